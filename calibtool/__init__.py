@@ -1,0 +1,3 @@
+"""calibtool: extrinsic and odometry calibration of 3D sensors on wheeled robots, from recorded logs."""
+
+__version__ = "0.1.0"

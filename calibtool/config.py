@@ -1,0 +1,185 @@
+"""Configuration: pydantic models, ``extra="forbid"`` on every one, unit-bearing names.
+
+One root, :class:`CalibConfig`, with a section per area. ``load_config`` is the only place defaults
+are derived; every run writes the effective config (``dump_config``) next to its results.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from calibtool.errors import ConfigError, one_line
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+
+
+class Strict(BaseModel):
+    """Base of every config model: unknown keys are errors, values are validated on assignment."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class DiffDriveNominal(Strict):
+    """Nominal wheel geometry for the ``diff_drive`` odometry model (from JointState)."""
+
+    left_joint: str = "left_wheel_joint"
+    right_joint: str = "right_wheel_joint"
+    wheel_radius_m: PositiveFloat = 0.2413
+    track_width_m: PositiveFloat = 0.5382
+
+
+class OdometryConfig(Strict):
+    """Where the wheel odometry comes from and how its bias is modelled.
+
+    ``twist_scale``: ``nav_msgs/Odometry`` on ``topic``; bias = linear and angular scale factors.
+    ``diff_drive``: ``sensor_msgs/JointState`` on ``joint_state_topic``; bias = left and right wheel
+    radius and track width, around the nominal values in ``diff_drive``.
+    """
+
+    model: Literal["twist_scale", "diff_drive"] = "twist_scale"
+    topic: str | None = Field(default=None, description="nav_msgs/Odometry topic; None = the only one")
+    joint_state_topic: str | None = Field(default=None, description="JointState topic for diff_drive")
+    diff_drive: DiffDriveNominal = DiffDriveNominal()
+    prior_sigma_scale: PositiveFloat = Field(default=0.05, description="prior sigma of each scale (1 = 100 %)")
+    prior_sigma_geometry_m: PositiveFloat = Field(default=0.01, description="prior sigma, wheel radii and track")
+
+
+class RobotConfig(Strict):
+    """The robot's base and odometry frames and its wheel odometry."""
+
+    base_frame: str = "base_link"
+    odom_frame: str = "odom"
+    odometry: OdometryConfig = OdometryConfig()
+
+
+class InitialGuess(Strict):
+    """A sensor's starting extrinsic: from the log's ``/tf_static`` (or ``/tf``), or given here."""
+
+    source: Literal["tf", "given"] = "tf"
+    translation_m: tuple[float, float, float] | None = None
+    rotation_rpy_rad: tuple[float, float, float] | None = None
+
+    @model_validator(mode="after")
+    def _given_needs_values(self) -> InitialGuess:
+        if self.source == "given" and (self.translation_m is None or self.rotation_rpy_rad is None):
+            raise ValueError("initial_guess with source 'given' needs translation_m and rotation_rpy_rad")
+        return self
+
+
+class PriorSigma(Strict):
+    """Prior standard deviations on an extrinsic, around its initial guess."""
+
+    translation_m: PositiveFloat = 0.2
+    rotation_rad: PositiveFloat = 0.2
+
+
+class SensorConfig(Strict):
+    """One 3D sensor giving ``sensor_msgs/PointCloud2``."""
+
+    name: str
+    topic: str
+    type: Literal["lidar", "rgbd"]
+    frame_id: str | None = Field(default=None, description="None = the clouds' header.frame_id")
+    initial_guess: InitialGuess = InitialGuess()
+    prior_sigma: PriorSigma = PriorSigma()
+
+    @field_validator("name")
+    @classmethod
+    def _name_is_identifier(cls, v: str) -> str:
+        if not v or not all(c.isalnum() or c in "_-" for c in v):
+            raise ValueError(f"sensor name must be letters, digits, '_' or '-', got {v!r}")
+        return v
+
+
+class CalibConfig(Strict):
+    """Root of the calibtool configuration."""
+
+    robot: RobotConfig = RobotConfig()
+    sensors: list[SensorConfig] = Field(default_factory=list, description="empty = guessed from the log")
+
+    @field_validator("sensors")
+    @classmethod
+    def _unique_names(cls, v: list[SensorConfig]) -> list[SensorConfig]:
+        names = [s.name for s in v]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"sensor names must be unique, repeated: {', '.join(dup)}")
+        return v
+
+
+def _format_validation_error(err: ValidationError, source: str) -> str:
+    parts = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "<root>"
+        if e["type"] == "extra_forbidden":
+            parts.append(f"unknown key '{loc}'")
+        else:
+            parts.append(f"'{loc}': {e['msg']}")
+    return one_line(
+        f"invalid config {source}: " + "; ".join(parts) + " (see `calibtool config dump` for every key)"
+    )
+
+
+def config_from_dict(data: dict[str, Any] | None, source: str = "<dict>") -> CalibConfig:
+    """Validate plain data into a :class:`CalibConfig`, raising :class:`ConfigError`."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config {source} must be a YAML mapping at top level, found {type(data).__name__}")
+    try:
+        return CalibConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_validation_error(err, source)) from err
+
+
+def load_config(path: Path | str | None) -> CalibConfig:
+    """Load and validate a YAML config; ``None`` gives the defaults."""
+    if path is None:
+        return CalibConfig()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file {p} not found; pass an existing YAML file (see configs/)")
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except yaml.YAMLError as err:
+        raise ConfigError(one_line(f"config {p} is not valid YAML: {err}")) from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"config {p} is not UTF-8 text; pass a YAML file") from err
+    return config_from_dict(data, str(p))
+
+
+def dump_config(cfg: CalibConfig) -> str:
+    """The config as YAML text (plain data, loadable by :func:`load_config`)."""
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)
+
+
+def describe_config() -> str:
+    """Defaults as YAML with a comment per field giving its meaning (for ``config dump``)."""
+    lines: list[str] = []
+
+    def walk(model: type[BaseModel], indent: int) -> None:
+        for name, f in model.model_fields.items():
+            ann = f.annotation
+            default = f.get_default(call_default_factory=True)
+            desc = f" # {f.description}" if f.description else ""
+            pad = "  " * indent
+            if isinstance(ann, type) and issubclass(ann, BaseModel):
+                lines.append(f"{pad}{name}:{desc}")
+                walk(ann, indent + 1)
+            else:
+                val = default.model_dump(mode="json") if isinstance(default, BaseModel) else default
+                text = yaml.safe_dump(val, default_flow_style=True).strip()
+                if text.endswith("..."):
+                    text = text[:-3].strip()
+                lines.append(f"{pad}{name}: {text}{desc}")
+
+    walk(CalibConfig, 0)
+    lines.append("# sensors: list of entries like:")
+    example = SensorConfig(name="lidar", topic="/points", type="lidar")
+    for ln in yaml.safe_dump([example.model_dump(mode="json")], sort_keys=False).splitlines():
+        lines.append("#   " + ln)
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,118 @@
+"""Rigid-body helpers on 4x4 homogeneous matrices (numpy + scipy only).
+
+Conventions (REP-103): ``T_a_b`` maps coordinates in frame ``b`` into frame ``a``
+(``p_a = T_a_b @ p_b``). Quaternions are ``quat_xyzw`` (ROS order). Roll, pitch, yaw are the
+URDF/ROS fixed-axis angles: ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``. User-facing 6-vectors are
+always ordered ``x y z roll pitch yaw``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation, Slerp
+
+PARAM_NAMES_6DOF: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+def make_T(rotation: NDArray[np.float64] | Rotation, translation_m: ArrayLike) -> NDArray[np.float64]:
+    """4x4 transform from a (3, 3) rotation matrix (or scipy Rotation) and a translation (3,)."""
+    T = np.eye(4)
+    T[:3, :3] = rotation.as_matrix() if isinstance(rotation, Rotation) else np.asarray(rotation, float)
+    T[:3, 3] = np.asarray(translation_m, float).reshape(3)
+    return T
+
+
+def T_from_xyz_quat(translation_m: ArrayLike, quat_xyzw: ArrayLike) -> NDArray[np.float64]:
+    """4x4 transform from a translation (3,) and a quaternion (4,) in xyzw order (normalized here)."""
+    q = np.asarray(quat_xyzw, float).reshape(4)
+    n = np.linalg.norm(q)
+    if not np.isfinite(n) or n < 1e-9:
+        raise ValueError(f"quaternion must be finite and non-zero, got {q.tolist()}")
+    return make_T(Rotation.from_quat(q / n), translation_m)
+
+
+def T_from_xyz_rpy(translation_m: ArrayLike, rpy_rad: ArrayLike) -> NDArray[np.float64]:
+    """4x4 transform from a translation (3,) and ROS roll-pitch-yaw (3,) in radians."""
+    return make_T(Rotation.from_euler("xyz", np.asarray(rpy_rad, float).reshape(3)), translation_m)
+
+
+def xyz_quat_from_T(T: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(translation (3,), quat_xyzw (4,)) of a 4x4 transform; the quaternion has w >= 0."""
+    T = np.asarray(T, float)
+    q = Rotation.from_matrix(T[:3, :3]).as_quat()
+    if q[3] < 0:
+        q = -q
+    return T[:3, 3].copy(), q
+
+
+def xyz_rpy_from_T(T: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(translation (3,), rpy (3,) radians) of a 4x4 transform."""
+    T = np.asarray(T, float)
+    return T[:3, 3].copy(), Rotation.from_matrix(T[:3, :3]).as_euler("xyz")
+
+
+def vec6_from_T(T: ArrayLike) -> NDArray[np.float64]:
+    """(6,) ``x y z roll pitch yaw`` of a 4x4 transform."""
+    t, rpy = xyz_rpy_from_T(T)
+    return np.concatenate([t, rpy])
+
+
+def T_from_vec6(v: ArrayLike) -> NDArray[np.float64]:
+    """4x4 transform from ``x y z roll pitch yaw`` (6,)."""
+    v = np.asarray(v, float).reshape(6)
+    return T_from_xyz_rpy(v[:3], v[3:])
+
+
+def inv_T(T: ArrayLike) -> NDArray[np.float64]:
+    """Inverse of a rigid transform."""
+    T = np.asarray(T, float)
+    out = np.eye(4)
+    R = T[:3, :3]
+    out[:3, :3] = R.T
+    out[:3, 3] = -R.T @ T[:3, 3]
+    return out
+
+
+def transform_points(T_a_b: ArrayLike, points_b: ArrayLike) -> NDArray[np.float64]:
+    """Apply ``T_a_b`` to (N, 3) points in frame b; returns (N, 3) float64 points in frame a."""
+    T = np.asarray(T_a_b, float)
+    p = np.asarray(points_b, float).reshape(-1, 3)
+    return p @ T[:3, :3].T + T[:3, 3]
+
+
+def rotation_angle_rad(R: ArrayLike) -> float:
+    """Angle of a (3, 3) rotation matrix, in radians, in [0, pi]."""
+    R = np.asarray(R, float)
+    c = (np.trace(R) - 1.0) / 2.0
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def pose_error(T_est: ArrayLike, T_ref: ArrayLike) -> tuple[float, float]:
+    """(translation error m, rotation error rad) between two transforms."""
+    E = inv_T(T_ref) @ np.asarray(T_est, float)
+    return float(np.linalg.norm(E[:3, 3])), rotation_angle_rad(E[:3, :3])
+
+
+def interpolate_T(
+    stamps_ns: NDArray[np.int64], Ts: NDArray[np.float64], query_ns: ArrayLike
+) -> NDArray[np.float64]:
+    """Interpolate (M, 4, 4) poses at sorted ``stamps_ns`` (M,) to ``query_ns`` (K,).
+
+    Translation is linear, rotation is slerp. Queries must lie within the stamps' span (the
+    caller checks and reports); returns (K, 4, 4).
+    """
+    stamps_ns = np.asarray(stamps_ns, np.int64)
+    q = np.atleast_1d(np.asarray(query_ns, np.int64))
+    Ts = np.asarray(Ts, float)
+    if len(stamps_ns) == 1:
+        return np.repeat(Ts[:1], len(q), axis=0)
+    t0 = stamps_ns[0]
+    ts = (stamps_ns - t0).astype(float) * 1e-9
+    qs = (q - t0).astype(float) * 1e-9
+    slerp = Slerp(ts, Rotation.from_matrix(Ts[:, :3, :3]))
+    out = np.repeat(np.eye(4)[None], len(q), axis=0)
+    out[:, :3, :3] = slerp(qs).as_matrix()
+    for k in range(3):
+        out[:, k, 3] = np.interp(qs, ts, Ts[:, k, 3])
+    return out
