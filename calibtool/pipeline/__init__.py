@@ -1,0 +1,1 @@
+"""calibtool.pipeline."""

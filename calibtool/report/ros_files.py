@@ -1,0 +1,105 @@
+"""ROS artefacts of a calibration: a URDF/xacro joint snippet and a ROS 2 static-transform launch file.
+
+Both give ``T_parent_sensor`` (REP-103) of every sensor: the URDF with ``origin xyz rpy`` (URDF
+fixed-axis roll, pitch, yaw, radians), the launch file with ``tf2_ros static_transform_publisher``
+new-style arguments and a quaternion. Numbers are written with ``repr`` so they read back exactly.
+"""
+
+from __future__ import annotations
+
+import re
+from xml.sax.saxutils import quoteattr
+
+from calibtool import __version__
+from calibtool.result import CalibrationResult, SensorEstimate, format_quantity, param_unit
+
+
+def number_text(value: float) -> str:
+    """Shortest text that reads back as exactly ``value`` (``repr`` of a Python float)."""
+    return repr(float(value))
+
+
+def _xml_comment(text: str) -> str:
+    return "<!-- " + text.replace("--", "- -") + " -->"
+
+
+def _sigma_note(s: SensorEstimate) -> str:
+    if s.sigma is None:
+        return "no covariance"
+    return "sigma " + ", ".join(f"{k} {format_quantity(v, param_unit(k))}" for k, v in s.sigma.items())
+
+
+def urdf_xacro_text(result: CalibrationResult) -> str:
+    """A ``sensors.urdf.xacro`` snippet: one fixed joint per sensor, ``parent_frame`` to ``frame_id``.
+
+    Include it in a robot description whose links already exist (``<xacro:include>``), or copy each
+    joint's ``<origin>`` over the existing joint to that sensor frame.
+    """
+    lines = [
+        '<?xml version="1.0"?>',
+        _xml_comment(
+            f"Sensor extrinsics estimated by calibtool {__version__} (status: {result.status.value}). "
+            "origin = T_parent_sensor, REP-103; rpy are URDF fixed-axis angles in radians."
+        ),
+        '<robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="calibtool_sensors">',
+    ]
+    for s in result.sensors.values():
+        xyz = " ".join(number_text(v) for v in s.translation_m)
+        rpy = " ".join(number_text(v) for v in s.rotation_rpy_rad)
+        lines += [
+            "  " + _xml_comment(f"sensor {s.name} ({s.type.value}, {s.topic}): {_sigma_note(s)}"),
+            f'  <joint name={quoteattr(s.frame_id + "_joint")} type="fixed">',
+            f"    <parent link={quoteattr(s.parent_frame)}/>",
+            f"    <child link={quoteattr(s.frame_id)}/>",
+            f'    <origin xyz="{xyz}" rpy="{rpy}"/>',
+            "  </joint>",
+        ]
+    lines.append("</robot>")
+    return "\n".join(lines) + "\n"
+
+
+def _node_name(sensor: str) -> str:
+    return "calibtool_tf_" + re.sub(r"[^A-Za-z0-9_]", "_", sensor)
+
+
+def _node_lines(s: SensorEstimate) -> list[str]:
+    values = [*s.translation_m, *s.quaternion_xyzw]
+    keys = ("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw")
+    args = [f"{k!r}, {number_text(v)!r}," for k, v in zip(keys, values, strict=True)]
+    args += [f"'--frame-id', {s.parent_frame!r},", f"'--child-frame-id', {s.frame_id!r},"]
+    return [
+        f"            # {s.name} ({s.type.value}, {s.topic!r})",
+        f"            # {_sigma_note(s)}",
+        "            Node(",
+        "                package='tf2_ros',",
+        "                executable='static_transform_publisher',",
+        f"                name={_node_name(s.name)!r},",
+        "                arguments=[",
+        *(f"                    {a}" for a in args),
+        "                ],",
+        "            ),",
+    ]
+
+
+def launch_py_text(result: CalibrationResult) -> str:
+    """A ROS 2 Python launch file with one ``static_transform_publisher`` Node per sensor."""
+    lines = [
+        f'"""Static transforms of the sensors calibrated by calibtool {__version__} '
+        f"(status: {result.status.value}).",
+        "",
+        "Each publishes T_parent_sensor (REP-103); quaternions are x, y, z, w.",
+        "Run: ros2 launch static_transforms.launch.py",
+        '"""',
+        "",
+        "from launch import LaunchDescription",
+        "from launch_ros.actions import Node",
+        "",
+        "",
+        "def generate_launch_description() -> LaunchDescription:",
+        "    return LaunchDescription(",
+        "        [",
+    ]
+    for s in result.sensors.values():
+        lines += _node_lines(s)
+    lines += ["        ]", "    )"]
+    return "\n".join(lines) + "\n"

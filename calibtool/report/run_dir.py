@@ -1,0 +1,122 @@
+"""Write a run directory atomically: everything goes into a temporary sibling, which is then renamed.
+
+A killed or failed run leaves no half-written result and never touches an existing directory;
+with ``force`` an existing run directory is replaced only once the new one is complete.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import uuid
+from pathlib import Path
+
+from calibtool import __version__
+from calibtool.errors import OutputError, one_line
+from calibtool.report.html import report_html
+from calibtool.report.plots import FIGURES, render_figures
+from calibtool.report.ros_files import launch_py_text, urdf_xacro_text
+from calibtool.report.tum import tum_filename, tum_text
+from calibtool.result import CalibrationResult, dumps_json, dumps_yaml
+
+RUN_MARKER = "result.json"
+
+
+def check_target(out_dir: Path, force: bool) -> None:
+    """Refuse an existing ``out_dir`` without ``force``, and anything but a run directory with it."""
+    if not out_dir.exists() and not out_dir.is_symlink():
+        return
+    if not force:
+        raise OutputError(
+            f"output directory {out_dir} already exists; choose a new --out or pass --force to replace it"
+        )
+    if not out_dir.is_dir():
+        raise OutputError(
+            f"{out_dir} exists and is not a directory; not replacing it even with --force; "
+            "choose another --out"
+        )
+    if any(out_dir.iterdir()) and not (out_dir / RUN_MARKER).is_file():
+        raise OutputError(
+            f"{out_dir} is not a calibtool run directory (no {RUN_MARKER}); not replacing it even with "
+            "--force; choose another --out"
+        )
+
+
+def _write(path: Path, content: str) -> None:
+    path.write_text(content, encoding="utf-8")
+
+
+def render_into(result: CalibrationResult, run_dir: Path, *, html: bool = True) -> list[str]:
+    """Write every file of a run into the existing empty ``run_dir``; returns the file names."""
+    tum = {tum_filename(t): t for t in result.trajectories}
+    if len(tum) != len(result.trajectories):
+        raise OutputError("two trajectories share a log name and label; give each (name, label) pair once")
+    header = (
+        f"# calibtool {__version__} calibration (status: {result.status.value}); layout: docs/formats.md\n"
+    )
+    files = {
+        "result.json": dumps_json(result.to_json_dict()),
+        "calibration.yaml": header + dumps_yaml(result.to_calibration().to_yaml_dict()),
+        "sensors.urdf.xacro": urdf_xacro_text(result),
+        "static_transforms.launch.py": launch_py_text(result),
+        "config.yaml": "# effective configuration of this run\n" + dumps_yaml(result.effective_config),
+        **{name: tum_text(t) for name, t in tum.items()},
+    }
+    for name, text in files.items():
+        _write(run_dir / name, text)
+    names = list(files)
+    if html:
+        captions = {key: caption for key, caption, _ in FIGURES}
+        _write(run_dir / "report.html", report_html(result, render_figures(result), captions, names))
+        names.append("report.html")
+    return names
+
+
+def _swap_in(tmp: Path, out_dir: Path) -> None:
+    """Rename ``tmp`` to ``out_dir``; an existing ``out_dir`` is moved aside first and removed after."""
+    if not out_dir.exists():
+        os.rename(tmp, out_dir)
+        return
+    old = out_dir.with_name(f".{out_dir.name}.old-{uuid.uuid4().hex[:8]}")
+    os.rename(out_dir, old)
+    try:
+        os.rename(tmp, out_dir)
+    except OSError:
+        os.rename(old, out_dir)
+        raise
+    if old.is_symlink():
+        old.unlink()
+    else:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def write_run_dir(
+    result: CalibrationResult, out_dir: Path | str, *, force: bool = False, html: bool = True
+) -> Path:
+    """Write ``result`` as a fresh run directory ``out_dir`` and return its path.
+
+    Files: result.json, calibration.yaml, sensors.urdf.xacro, static_transforms.launch.py,
+    config.yaml, trajectory_<log>_<label>.tum per trajectory and (``html``) report.html.
+    Raises :class:`OutputError` when ``out_dir`` exists without ``force`` or cannot be written.
+    """
+    out_dir = Path(out_dir)
+    check_target(out_dir, force)
+    tmp = out_dir.with_name(f".{out_dir.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        tmp.mkdir()
+    except OSError as err:
+        raise OutputError(
+            one_line(f"cannot create the run directory beside {out_dir}: {err}; choose a writable --out")
+        ) from err
+    try:
+        render_into(result, tmp, html=html)
+        check_target(out_dir, force)
+        _swap_in(tmp, out_dir)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise OutputError(one_line(f"cannot write the run directory {out_dir}: {err}")) from err
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir

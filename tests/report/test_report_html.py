@@ -1,0 +1,66 @@
+"""report.html: self-contained, every figure embedded, status and parameters in words and tables."""
+
+from __future__ import annotations
+
+import base64
+import re
+from dataclasses import replace
+from html.parser import HTMLParser
+from pathlib import Path
+
+from calibtool.report.html import report_html
+from calibtool.report.plots import FIGURES, render_figures
+from calibtool.result import CalibrationResult
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+class _Images(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.images: dict[str, str] = {}
+        self.rows = 0
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = dict(attrs)
+        if tag == "img":
+            self.images[a["alt"] or ""] = a["src"] or ""
+        if tag == "td" and a.get("class") == "name":
+            self.rows += 1
+
+
+def test_report_embeds_every_figure(written: tuple[CalibrationResult, Path]) -> None:
+    _, run = written
+    text = (run / "report.html").read_text()
+    assert len(text) > 50_000
+    parser = _Images()
+    parser.feed(text)
+    assert set(parser.images) == {key for key, _, _ in FIGURES}
+    for src in parser.images.values():
+        assert src.startswith("data:image/png;base64,")
+        png = base64.b64decode(src.split(",", 1)[1], validate=True)
+        assert png.startswith(PNG_SIGNATURE) and len(png) > 5_000
+    assert not re.search(r'src="(?!data:)', text), "the page must not depend on other files for images"
+
+
+def test_report_states_status_and_every_parameter(written: tuple[CalibrationResult, Path]) -> None:
+    result, run = written
+    text = (run / "report.html").read_text()
+    assert "Status: degenerate" in text
+    assert "z of lidar: no floor seen; stays at its prior" in text
+    assert "left at their prior: <code>lidar.z</code>" in text
+    assert "only weakly determined: <code>lidar.yaw</code>" in text
+    for p in result.parameters():
+        assert f'<td class="name">{p.label}</td>' in text
+    assert '<tr class="observable over">' in text  # kinect.yaw sigma 0.36 deg > 0.2 deg tolerance
+    assert 'href="calibration.yaml"' in text
+
+
+def test_report_without_plot_data_says_so(result: CalibrationResult) -> None:
+    bare = replace(result, trajectories=(), report_data=None, convergence=())
+    figures = render_figures(bare)
+    assert figures["sigmas"] is not None  # sigmas come from the covariances alone
+    assert all(figures[k] is None for k in ("trajectories", "map", "residuals", "convergence"))
+    text = report_html(bare, figures, {k: c for k, c, _ in FIGURES})
+    assert text.count("No data for this figure.") == 4
+    assert text.count("data:image/png;base64,") == 1

@@ -1,0 +1,66 @@
+"""sensors.urdf.xacro and static_transforms.launch.py reproduce every T_base_sensor."""
+
+from __future__ import annotations
+
+import ast
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from calibtool.geometry import T_from_xyz_quat, T_from_xyz_rpy
+from calibtool.result import CalibrationResult
+
+
+def test_urdf_joints_reproduce_transforms(written: tuple[CalibrationResult, Path]) -> None:
+    result, run = written
+    root = ET.parse(run / "sensors.urdf.xacro").getroot()
+    joints = {j.find("child").get("link"): j for j in root.findall("joint")}
+    assert len(joints) == len(result.sensors)
+    for s in result.sensors.values():
+        joint = joints[s.frame_id]
+        assert joint.get("type") == "fixed"
+        assert joint.find("parent").get("link") == "base_link"
+        origin = joint.find("origin")
+        xyz = [float(v) for v in origin.get("xyz").split()]
+        rpy = [float(v) for v in origin.get("rpy").split()]
+        assert np.allclose(T_from_xyz_rpy(xyz, rpy), s.T_base_sensor, rtol=0, atol=1e-9)
+
+
+def _launch_arguments(path: Path) -> list[list[str]]:
+    tree = ast.parse(path.read_text())
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "Node":
+            kw = {k.arg: ast.literal_eval(k.value) for k in node.keywords}
+            assert (kw["package"], kw["executable"]) == ("tf2_ros", "static_transform_publisher")
+            out.append(kw["arguments"])
+    return out
+
+
+def test_launch_file_reproduces_transforms(written: tuple[CalibrationResult, Path]) -> None:
+    result, run = written
+    calls = _launch_arguments(run / "static_transforms.launch.py")
+    assert len(calls) == len(result.sensors)
+    by_child = {}
+    for args in calls:
+        assert all(isinstance(a, str) for a in args)
+        pairs = dict(zip(args[::2], args[1::2], strict=True))
+        assert set(pairs) == {
+            "--x",
+            "--y",
+            "--z",
+            "--qx",
+            "--qy",
+            "--qz",
+            "--qw",
+            "--frame-id",
+            "--child-frame-id",
+        }
+        by_child[pairs["--child-frame-id"]] = pairs
+    for s in result.sensors.values():
+        p = by_child[s.frame_id]
+        assert p["--frame-id"] == "base_link"
+        t = [float(p[k]) for k in ("--x", "--y", "--z")]
+        q = [float(p[k]) for k in ("--qx", "--qy", "--qz", "--qw")]
+        assert np.allclose(T_from_xyz_quat(t, q), s.T_base_sensor, rtol=0, atol=1e-9)
