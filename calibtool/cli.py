@@ -28,6 +28,8 @@ app = typer.Typer(
 )
 config_app = typer.Typer(no_args_is_help=True, help="Show and check configuration files.")
 app.add_typer(config_app, name="config")
+grr_app = typer.Typer(no_args_is_help=True, help="Gauge R&R studies over repeated calibrations.")
+app.add_typer(grr_app, name="grr")
 
 T = TypeVar("T")
 _STATE: dict[str, bool] = {"debug": False}
@@ -64,6 +66,51 @@ def _run(fn: Callable[[], T]) -> T:
             raise
         _stderr(f"internal error: {type(err).__name__}: {one_line(str(err))} (rerun with --debug for the traceback)")
         raise typer.Exit(70) from None
+
+
+class _Bar:
+    """A rich progress bar fed by ``(step, index, total)`` or ``fraction`` callbacks; silent if quiet."""
+
+    def __init__(self, label: str, quiet: bool) -> None:
+        self._progress: Any = None
+        self._task: Any = None
+        if not quiet and sys.stderr.isatty():
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._progress = Progress(
+                TextColumn(label), BarColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
+                transient=True,
+            )
+
+    def __enter__(self) -> _Bar:
+        if self._progress is not None:
+            self._progress.__enter__()
+            self._task = self._progress.add_task("", total=1.0)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._progress is not None:
+            self._progress.__exit__(*exc)
+
+    def steps(self, step: str, index: int, total: int) -> None:
+        if self._progress is not None:
+            self._progress.update(self._task, completed=index / max(total, 1), description=step)
+
+    def fraction(self, done: float, what: str = "") -> None:
+        if self._progress is not None:
+            self._progress.update(self._task, completed=done, description=what)
+
+
+def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=title, show_lines=False)
+    for i, h in enumerate(header):
+        table.add_column(h, justify="left" if i == 0 else "right")
+    for r in rows:
+        table.add_row(*r)
+    Console(width=max(100, len(header) * 14)).print(table)
 
 
 def _print_json(data: Any) -> None:
@@ -137,6 +184,73 @@ def config_check(config: Annotated[Path, typer.Argument(help="YAML config to val
     def body() -> None:
         cfg = load_config(config)
         typer.echo(f"{config}: ok ({len(cfg.sensors)} sensors, odometry model {cfg.robot.odometry.model})")
+
+    _run(body)
+
+
+@app.command("compare")
+def compare_cmd(
+    result: Annotated[Path, typer.Argument(help="result.json, calibration.yaml or a run directory.")],
+    truth: Annotated[Path, typer.Argument(help="LOG.truth.yaml or a calibration.yaml to compare against.")],
+    as_json: JsonOpt = False,
+) -> None:
+    """Per-parameter errors of a calibration against a reference, and whether each lies within 3 sigma.
+
+    Example: calibtool compare runs/fig8 sample_logs/jeeves_room_fig8.truth.yaml
+    """
+    from calibtool.pipeline.compare import compare
+
+    def body() -> None:
+        cmp = compare(result, truth)
+        if as_json:
+            _print_json(cmp.to_dict())
+        else:
+            typer.echo(cmp.pretty_str())
+
+    _run(body)
+
+
+@grr_app.command("report")
+def grr_report_cmd(
+    study: Annotated[Path, typer.Argument(help="Long CSV (part,operator,trial,value) or a study file (YAML/CSV).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Report directory to create.")],
+    alpha: Annotated[float, typer.Option(help="Pool the part x operator interaction when its p >= alpha.")] = 0.05,
+    keep_interaction: Annotated[bool, typer.Option("--keep-interaction", help="Never pool the interaction.")] = False,
+    k: Annotated[float, typer.Option("--k", help="Study-variation multiplier: 6 (Minitab) or 5.15 (old AIAG).")] = 6.0,
+    tolerance: Annotated[
+        float | None, typer.Option(help="Tolerance width USL-LSL for a long CSV (study files carry their own).")
+    ] = None,
+    one_sided: Annotated[float | None, typer.Option(help="A one-sided specification limit for a long CSV.")] = None,
+    ci: Annotated[str, typer.Option("--ci", help="Confidence intervals: mls or satterthwaite.")] = "mls",
+    ci_level: Annotated[float, typer.Option(help="Confidence level of the intervals.")] = 0.90,
+    design: Annotated[str, typer.Option(help="auto, crossed or nested.")] = "auto",
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing report directory.")] = False,
+    as_json: JsonOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Gauge R&R (ANOVA and Average-and-Range) of every calibration parameter across trials.
+
+    Examples:
+      calibtool grr report measurements.csv --out grr/ --tolerance 8
+      calibtool grr report study.yaml --out grr/ --force
+    """
+    from calibtool.pipeline.grr import grr_report
+
+    def body() -> None:
+        with _Bar("Gauge R&R", quiet or as_json) as bar:
+            res = grr_report(
+                study, out, alpha=alpha, keep_interaction=keep_interaction, k=k, tolerance=tolerance,
+                one_sided=one_sided, ci_method=ci, ci_level=ci_level, design=design, force=force,
+                progress=bar.steps,
+            )
+        if as_json:
+            _print_json(res.summary_dict())
+            return
+        rows = [
+            [name, f"{sv:.2f}", "-" if tol is None else f"{tol:.2f}", str(ndc), str(verdict)]
+            for name, sv, tol, ndc, verdict in res.summary_table()
+        ]
+        _table(f"Gauge R&R -> {out}", ["parameter", "%StudyVar GRR", "%Tolerance GRR", "ndc", "verdict"], rows)
 
     _run(body)
 

@@ -34,3 +34,34 @@ def test_config_check_rejects_a_typo_in_one_line(tmp_path):
     assert "unknown key 'robot.base_frme'" in res.output
     assert "Traceback" not in res.output
     assert len(res.output.strip().splitlines()) == 1
+
+
+GRR_AIAG = ROOT.parent / "shared" / "data" / "grr" / "grr_aiag_msa4.csv"
+
+
+def test_grr_report_writes_a_report_and_refuses_to_overwrite(tmp_path):
+    if not GRR_AIAG.is_file():
+        import pytest
+
+        pytest.skip(f"published Gauge R&R data not found at {GRR_AIAG}")
+    out = tmp_path / "grr"
+    res = runner.invoke(app, ["grr", "report", str(GRR_AIAG), "--out", str(out), "--tolerance", "8", "--json"])
+    assert res.exit_code == 0, res.output
+    import json
+
+    summary = json.loads(res.output)
+    row = summary["parameters"][0]
+    assert row["parameter"] == "value"
+    assert (out / "grr.json").is_file() and (out / "grr.html").is_file()
+    res = runner.invoke(app, ["grr", "report", str(GRR_AIAG), "--out", str(out)])
+    assert res.exit_code != 0
+    assert "--force" in res.output and "Traceback" not in res.output
+
+
+def test_grr_report_bad_csv_is_one_line(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("part,operator,trial,value\n1,A,1,abc\n1,A,2,0.2\n")
+    res = runner.invoke(app, ["grr", "report", str(bad), "--out", str(tmp_path / "out")])
+    assert res.exit_code == 2
+    assert res.output.startswith("error: ") and len(res.output.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
