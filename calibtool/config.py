@@ -13,6 +13,8 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from calibtool.errors import ConfigError, one_line
+from calibtool.frontend.settings import FrontendConfig
+from calibtool.solver.settings import SolverConfig
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 
@@ -100,6 +102,9 @@ class CalibConfig(Strict):
 
     robot: RobotConfig = RobotConfig()
     sensors: list[SensorConfig] = Field(default_factory=list, description="empty = guessed from the log")
+    frontend: FrontendConfig = Field(default_factory=FrontendConfig)
+    solver: SolverConfig = Field(default_factory=SolverConfig)
+    seed: int = Field(default=0, description="seed of every random choice (RANSAC, sampling)")
 
     @field_validator("sensors")
     @classmethod
@@ -161,23 +166,24 @@ def describe_config() -> str:
     """Defaults as YAML with a comment per field giving its meaning (for ``config dump``)."""
     lines: list[str] = []
 
-    def walk(model: type[BaseModel], indent: int) -> None:
-        for name, f in model.model_fields.items():
-            ann = f.annotation
-            default = f.get_default(call_default_factory=True)
+    def walk(model: BaseModel, indent: int) -> None:
+        for name, f in type(model).model_fields.items():
+            value = getattr(model, name)
             desc = f" # {f.description}" if f.description else ""
             pad = "  " * indent
-            if isinstance(ann, type) and issubclass(ann, BaseModel):
+            if isinstance(value, BaseModel):
                 lines.append(f"{pad}{name}:{desc}")
-                walk(ann, indent + 1)
+                walk(value, indent + 1)
             else:
-                val = default.model_dump(mode="json") if isinstance(default, BaseModel) else default
-                text = yaml.safe_dump(val, default_flow_style=True).strip()
+                plain = [v.model_dump(mode="json") if isinstance(v, BaseModel) else v for v in value] if (
+                    isinstance(value, list)
+                ) else value
+                text = yaml.safe_dump(plain, default_flow_style=True, width=10_000).strip()
                 if text.endswith("..."):
                     text = text[:-3].strip()
                 lines.append(f"{pad}{name}: {text}{desc}")
 
-    walk(CalibConfig, 0)
+    walk(CalibConfig(), 0)
     lines.append("# sensors: list of entries like:")
     example = SensorConfig(name="lidar", topic="/points", type="lidar")
     for ln in yaml.safe_dump([example.model_dump(mode="json")], sort_keys=False).splitlines():

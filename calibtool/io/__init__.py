@@ -1,0 +1,38 @@
+"""Log reading: ROS 1 / ROS 2 logs -> typed numpy records (``calibtool.model``).
+
+The only package that imports rosbags and mcap. Entry point: ``open_log``.
+"""
+
+from calibtool.io.collect import (
+    ImuTrack,
+    JointTrack,
+    OdometryTrack,
+    load_imu,
+    load_joint_states,
+    load_odometry,
+)
+from calibtool.io.decode import IMU, JOINT_STATE, ODOMETRY, POINTCLOUD2, TF_MESSAGE, TF_TYPES, Record
+from calibtool.io.log import Log, open_log
+from calibtool.io.pointcloud2 import decode_pointcloud2
+from calibtool.io.tf_buffer import TfBuffer, TfEdge
+
+__all__ = [
+    "IMU",
+    "JOINT_STATE",
+    "ODOMETRY",
+    "POINTCLOUD2",
+    "TF_MESSAGE",
+    "TF_TYPES",
+    "ImuTrack",
+    "JointTrack",
+    "Log",
+    "OdometryTrack",
+    "Record",
+    "TfBuffer",
+    "TfEdge",
+    "decode_pointcloud2",
+    "load_imu",
+    "load_joint_states",
+    "load_odometry",
+    "open_log",
+]

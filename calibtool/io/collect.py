@@ -1,0 +1,137 @@
+"""Whole-topic collectors: one topic's small messages stacked into arrays, sorted by header stamp."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calibtool.errors import LogError
+from calibtool.io.decode import IMU, JOINT_STATE, ODOMETRY
+from calibtool.io.log import Log
+from calibtool.model import Imu, JointState, Odometry
+
+
+@dataclass(frozen=True)
+class OdometryTrack:
+    """``nav_msgs/Odometry`` of one topic, sorted by stamp.
+
+    stamps_ns (N,) int64; positions_xyz (N, 3) m and quats_xyzw (N, 4): pose of ``child_frame_id``
+    in ``frame_id``; linear_xyz (N, 3) m/s and angular_xyz (N, 3) rad/s: twist in ``child_frame_id``.
+    """
+
+    topic: str
+    frame_id: str
+    child_frame_id: str
+    stamps_ns: NDArray[np.int64]
+    positions_xyz: NDArray[np.float64]
+    quats_xyzw: NDArray[np.float64]
+    linear_xyz: NDArray[np.float64]
+    angular_xyz: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class JointTrack:
+    """``sensor_msgs/JointState`` of one topic, sorted by stamp.
+
+    names (J,) in first-seen order; position (N, J) rad or m, velocity (N, J) rad/s or m/s; NaN where
+    a message does not carry that joint (or that quantity).
+    """
+
+    topic: str
+    names: tuple[str, ...]
+    stamps_ns: NDArray[np.int64]
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ImuTrack:
+    """``sensor_msgs/Imu`` of one topic, sorted by stamp: quats_xyzw (N, 4), angular_velocity_xyz
+    (N, 3) rad/s, linear_acceleration_xyz (N, 3) m/s^2, in ``frame_id``."""
+
+    topic: str
+    frame_id: str
+    stamps_ns: NDArray[np.int64]
+    quats_xyzw: NDArray[np.float64]
+    angular_velocity_xyz: NDArray[np.float64]
+    linear_acceleration_xyz: NDArray[np.float64]
+
+
+def _require(log: Log, topic: str, msgtype: str) -> None:
+    info = log.topics.get(topic)
+    if info is None or info.msgtype != msgtype:
+        found = f"it carries {info.msgtype}" if info else "it is not there"
+        there = ", ".join(log.topics_of_type(msgtype)) or "none"
+        raise LogError(f"expected {msgtype} on {topic}, but {found}; {msgtype} topics in the log: {there}")
+
+
+def _order(stamps: list[int]) -> NDArray[np.intp]:
+    return np.argsort(np.asarray(stamps, dtype=np.int64), kind="stable")
+
+
+def load_odometry(log: Log, topic: str) -> OdometryTrack:
+    """Every ``nav_msgs/Odometry`` message of ``topic`` stacked (raises LogError for a wrong topic)."""
+    _require(log, topic, ODOMETRY)
+    recs = [r for r in log.messages(topics=[topic]) if isinstance(r, Odometry)]
+    order = _order([r.stamp_ns for r in recs])
+
+    def stack(attr: str, width: int) -> NDArray[np.float64]:
+        return np.array([getattr(r, attr) for r in recs], dtype=np.float64).reshape(-1, width)[order]
+
+    return OdometryTrack(
+        topic=topic,
+        frame_id=recs[0].frame_id if recs else "",
+        child_frame_id=recs[0].child_frame_id if recs else "",
+        stamps_ns=np.array([r.stamp_ns for r in recs], dtype=np.int64)[order],
+        positions_xyz=stack("position_xyz", 3),
+        quats_xyzw=stack("quat_xyzw", 4),
+        linear_xyz=stack("linear_xyz", 3),
+        angular_xyz=stack("angular_xyz", 3),
+    )
+
+
+def load_joint_states(log: Log, topic: str) -> JointTrack:
+    """Every ``sensor_msgs/JointState`` of ``topic`` as (N, J) arrays aligned by joint name."""
+    _require(log, topic, JOINT_STATE)
+    recs = [r for r in log.messages(topics=[topic]) if isinstance(r, JointState)]
+    names: dict[str, int] = {}
+    for r in recs:
+        for n in r.names:
+            names.setdefault(n, len(names))
+    order = _order([r.stamp_ns for r in recs])
+    position = np.full((len(recs), len(names)), np.nan)
+    velocity = np.full((len(recs), len(names)), np.nan)
+    for row, r in enumerate(recs):
+        cols = [names[n] for n in r.names]
+        if len(r.position) == len(cols):
+            position[row, cols] = r.position
+        if len(r.velocity) == len(cols):
+            velocity[row, cols] = r.velocity
+    return JointTrack(
+        topic=topic,
+        names=tuple(names),
+        stamps_ns=np.array([r.stamp_ns for r in recs], dtype=np.int64)[order],
+        position=position[order],
+        velocity=velocity[order],
+    )
+
+
+def load_imu(log: Log, topic: str) -> ImuTrack:
+    """Every ``sensor_msgs/Imu`` of ``topic`` stacked."""
+    _require(log, topic, IMU)
+    recs = [r for r in log.messages(topics=[topic]) if isinstance(r, Imu)]
+    order = _order([r.stamp_ns for r in recs])
+
+    def stack(attr: str, width: int) -> NDArray[np.float64]:
+        return np.array([getattr(r, attr) for r in recs], dtype=np.float64).reshape(-1, width)[order]
+
+    return ImuTrack(
+        topic=topic,
+        frame_id=recs[0].frame_id if recs else "",
+        stamps_ns=np.array([r.stamp_ns for r in recs], dtype=np.int64)[order],
+        quats_xyzw=stack("quat_xyzw", 4),
+        angular_velocity_xyz=stack("angular_velocity_xyz", 3),
+        linear_acceleration_xyz=stack("linear_acceleration_xyz", 3),
+    )

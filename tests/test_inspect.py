@@ -1,0 +1,152 @@
+"""inspect_logs: per-topic summary from indexes, bounded sampling, the TF tree, what is missing."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from calibtool.errors import LogError
+from calibtool.pipeline.inspect import inspect_logs
+
+BAGS = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "bags"
+T0 = 1_700_000_000_000_000_000
+STEP = 100_000_000
+
+
+def _factory() -> ModuleType:
+    """The synthetic-log factory of tests/io (that directory is not a package)."""
+    path = Path(__file__).resolve().parent / "io" / "io_bagfactory.py"
+    spec = importlib.util.spec_from_file_location("io_bagfactory", path)
+    assert spec is not None and spec.loader is not None
+    module = sys.modules.get("io_bagfactory") or importlib.util.module_from_spec(spec)
+    if "io_bagfactory" not in sys.modules:
+        sys.modules["io_bagfactory"] = module
+        spec.loader.exec_module(module)
+    return module
+
+
+F = _factory()
+XYZ = np.dtype({"names": ["x", "y", "z"], "formats": ["<f4"] * 3, "offsets": [0, 4, 8], "itemsize": 16})
+
+
+def clouds(ts: object, topic: str, frame: str, n: int, sizes: list[int]) -> list[object]:
+    out = []
+    for k in range(n):
+        pts = np.zeros(sizes[k % len(sizes)], XYZ)
+        pts["x"] = 1.0
+        out.append(F.Msg(topic, F.PC2, T0 + k * STEP, F.pointcloud2(ts, T0 + k * STEP, frame, pts)))
+    return out
+
+
+def complete_log(tmp_path: Path, storage: str = "mcap") -> Path:
+    """Odometry driving 1 m steps while turning 0.1 rad per step, a lidar attached by tf_static."""
+    ts = F.store(2)
+    msgs = clouds(ts, "/lidar/points", "lidar", 50, [100, 120, 80])
+    for i in range(11):
+        yaw = 0.1 * i
+        msgs.append(
+            F.Msg(
+                "/odom",
+                F.ODOM,
+                T0 + i * STEP,
+                F.odometry(ts, T0 + i * STEP, [i, 0, 0], [0, 0, np.sin(yaw / 2), np.cos(yaw / 2)]),
+            )
+        )
+        msgs.append(
+            F.Msg(
+                "/tf",
+                F.TF2,
+                T0 + i * STEP,
+                F.tf_message(ts, [(T0 + i * STEP, "odom", "base_link", [i, 0, 0], [0, 0, 0, 1])]),
+            )
+        )
+    msgs.append(
+        F.Msg(
+            "/tf_static",
+            F.TF2,
+            T0,
+            F.tf_message(ts, [(T0, "base_link", "lidar", [0.1, 0, 0.3], [0, 0, 0, 1])]),
+        )
+    )
+    msgs.sort(key=lambda m: m.stamp_ns)
+    return F.write_rosbag2(tmp_path / "complete", msgs, ts, storage)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_complete_log_needs_nothing(tmp_path: Path, storage: str) -> None:
+    report = inspect_logs(complete_log(tmp_path, storage))
+    assert report.missing == ()
+    topics = {t.topic: t for t in report.topics}
+    cloud = topics["/lidar/points"]
+    assert cloud.count == 50 and cloud.frame_id == "lidar"
+    assert cloud.rate_hz == pytest.approx(10.0)
+    assert cloud.cloud is not None and cloud.cloud.sampled == 5
+    assert (cloud.cloud.points_min, cloud.cloud.points_median, cloud.cloud.points_max) == (80, 100, 120)
+    assert cloud.cloud.fields == "x:f4@0 y:f4@4 z:f4@8" and not cloud.cloud.organized
+    odom = topics["/odom"]
+    assert odom.motion is not None and odom.frame_id == "odom"
+    assert odom.motion.distance_m == pytest.approx(10.0) and odom.motion.rotation_rad == pytest.approx(1.0)
+    edges = {(e.parent, e.child): e for e in report.tf_edges}
+    assert edges[("base_link", "lidar")].is_static and edges[("odom", "base_link")].count == 11
+    assert report.duration_s == pytest.approx(4.9)
+    data = json.loads(json.dumps(report.to_dict()))
+    assert data["topics"][0]["topic"] == "/lidar/points" and data["missing"] == []
+    text = report.to_text()
+    assert "/lidar/points" in text and "80/100/120 pts" in text and "nothing" in text
+
+
+def test_what_is_missing_is_named(tmp_path: Path) -> None:
+    ts = F.store(1)
+    msgs = clouds(ts, "/kinect/points", "kinect_depth", 3, [10])
+    msgs.append(
+        F.Msg(
+            "/tf_static", F.TF2, T0, F.tf_message(ts, [(T0, "base_link", "laser", [0, 0, 0], [0, 0, 0, 1])])
+        )
+    )
+    report = inspect_logs(F.write_ros1(tmp_path / "partial.bag", msgs, ts))
+    assert report.missing == (
+        "no nav_msgs/Odometry or sensor_msgs/JointState topic",
+        "no tf_static for frame kinect_depth (cloud frame of /kinect/points)",
+    )
+    columns, rows = report.topic_table()
+    assert columns[0] == "topic" and [r[0] for r in rows] == ["/kinect/points", "/tf_static"]
+
+
+def test_no_clouds_no_tf(tmp_path: Path) -> None:
+    ts = F.store(2)
+    msgs = [
+        F.Msg("/joint_states", F.JOINTS, T0 + i, F.joint_state(ts, T0 + i, ["l", "r"], [i, i]))
+        for i in range(3)
+    ]
+    report = inspect_logs(F.write_rosbag2(tmp_path / "joints", msgs, ts))
+    assert report.missing == ("no PointCloud2 topic", "no base_link frame in TF")
+    assert report.topics[0].joints == ("l", "r")
+
+
+def test_standing_still_is_reported(tmp_path: Path) -> None:
+    ts = F.store(2)
+    msgs = [F.Msg("/odom", F.ODOM, T0 + i, F.odometry(ts, T0 + i, [0, 0, 0], [0, 0, 0, 1])) for i in range(5)]
+    report = inspect_logs(F.write_rosbag2(tmp_path / "still", msgs, ts))
+    assert "no motion: the odometry moves less than 5 cm and 0.05 rad" in report.missing
+
+
+def test_real_bag_tf_tree_and_warnings() -> None:
+    if not (BAGS / "MANIFEST.md").is_file():
+        pytest.skip(f"third-party bags not found at {BAGS}")
+    report = inspect_logs(BAGS / "rosbag.js__example.bag")
+    kinds = {(e.parent, e.child): (e.is_static, e.count) for e in report.tf_edges}
+    assert kinds[("world", "turtle1")] == (False, 1344) and kinds[("turtle1", "carrot")] == (True, 1)
+    assert "no base_link frame in TF" in report.missing
+    services = inspect_logs(BAGS / "ros2_rosbag2__only_services.mcap")
+    assert services.topics == () and any("/add_two_ints/_service_event" in w for w in services.warnings)
+
+
+def test_unreadable_log_raises(tmp_path: Path) -> None:
+    with pytest.raises(LogError, match="nothing at that path"):
+        inspect_logs(tmp_path / "missing.mcap")
