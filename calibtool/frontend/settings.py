@@ -1,0 +1,217 @@
+"""Settings of the front end: pydantic models, ``extra="forbid"``, unit-bearing names.
+
+Defaults come from the measurements summarized in ``DOMAIN_NOTES.md`` (indoor room, 16-beam LiDAR at
+10 Hz, RGB-D clouds of a few thousand points at 6 Hz, robot speeds below 1 m/s). This module imports
+only pydantic, so ``calibtool.config`` can nest :class:`FrontendConfig` at no import cost.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegativeFloat = Annotated[float, Field(ge=0)]
+PositiveInt = Annotated[int, Field(gt=0)]
+
+
+def sensor_type_key(sensor_type: str) -> Literal["lidar", "rgbd"]:
+    """``"lidar"`` or ``"rgbd"`` from a string or a :class:`calibtool.model.SensorType`."""
+    key = str(getattr(sensor_type, "value", sensor_type)).lower()
+    if key not in ("lidar", "rgbd"):
+        raise ValueError(f"sensor type must be 'lidar' or 'rgbd', got {sensor_type!r}")
+    return "lidar" if key == "lidar" else "rgbd"
+
+
+class _Frozen(BaseModel):
+    """Base of every front-end settings model: unknown keys are errors, instances are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class KissSettings(_Frozen):
+    """KISS-ICP settings for one sensor type (unpacked into ``kiss_icp``'s config at the adapter)."""
+
+    voxel_size_m: PositiveFloat = Field(
+        default=0.25, description="map voxel size; frames are sampled at 0.5x and 1.5x"
+    )
+    max_range_m: PositiveFloat = Field(default=30.0, description="farther points are dropped")
+    min_range_m: NonNegativeFloat = Field(default=0.3, description="closer points (robot body) are dropped")
+    initial_threshold_m: PositiveFloat = Field(
+        default=1.0, description="ICP correspondence threshold before adaptation"
+    )
+    min_motion_th_m: PositiveFloat = Field(
+        default=0.05, description="motion after which the threshold starts adapting"
+    )
+    fixed_threshold_m: PositiveFloat | None = Field(default=None, description="None = adaptive threshold")
+    deskew: bool = Field(
+        default=True, description="constant-velocity deskew from per-point time, when clouds have it"
+    )
+    max_points_per_voxel: PositiveInt = Field(
+        default=5,
+        description="map points kept per voxel; 5 instead of kiss-icp's 20 cut the under-estimated "
+        "travel of a 16-beam LiDAR in a synthetic room from 4.3 % to 1.5 %",
+    )
+    max_num_iterations: PositiveInt = 500
+    convergence_criterion: PositiveFloat = 1e-4
+    max_num_threads: Annotated[int, Field(ge=0, description="0 = all cores")] = 0
+    min_points_per_frame: PositiveInt = Field(default=100, description="sparser frames are skipped")
+    seed_with_wheel_odometry: bool = Field(
+        default=True, description="predict each frame's motion from wheel odometry when a predictor is given"
+    )
+
+    @model_validator(mode="after")
+    def _range_order(self) -> KissSettings:
+        if self.min_range_m >= self.max_range_m:
+            raise ValueError(
+                f"min_range_m ({self.min_range_m}) must be below max_range_m ({self.max_range_m})"
+            )
+        return self
+
+
+def _rgbd_kiss() -> KissSettings:
+    return KissSettings(
+        voxel_size_m=0.08,
+        max_points_per_voxel=20,
+        max_range_m=5.0,
+        min_range_m=0.2,
+        initial_threshold_m=0.5,
+        min_motion_th_m=0.05,
+        deskew=False,
+    )
+
+
+class KissByType(_Frozen):
+    """KISS-ICP settings per sensor type."""
+
+    lidar: KissSettings = Field(default_factory=KissSettings)
+    rgbd: KissSettings = Field(default_factory=_rgbd_kiss)
+
+    def for_type(self, sensor_type: str) -> KissSettings:
+        """Settings of ``sensor_type`` (``"lidar"`` or ``"rgbd"``)."""
+        return self.lidar if sensor_type_key(sensor_type) == "lidar" else self.rgbd
+
+
+class KeyframeSettings(_Frozen):
+    """A cloud becomes a keyframe when the base moved enough since the last one, or time passed."""
+
+    min_translation_m: PositiveFloat = 0.15
+    min_rotation_rad: PositiveFloat = Field(default=0.1, description="about 5.7 degrees")
+    max_interval_s: PositiveFloat = Field(default=2.0, description="keyframe at least this often")
+
+
+class PlaneSettings(_Frozen):
+    """Plane extraction from one cloud: voxel downsampling, repeated RANSAC, least-squares refit."""
+
+    voxel_size_m: PositiveFloat = 0.05
+    distance_threshold_m: PositiveFloat = Field(default=0.03, description="RANSAC and refit inlier band")
+    max_planes: PositiveInt = Field(default=6, description="planes kept per cloud")
+    min_inliers: PositiveInt = Field(default=150, description="after voxel downsampling")
+    ransac_iterations: PositiveInt = 200
+    min_extent_m: PositiveFloat = Field(
+        default=0.3, description="minimum 2-sigma half width along the plane's narrower in-plane axis"
+    )
+    min_incidence_rad: NonNegativeFloat = Field(
+        default=0.08,
+        description="median angle between the inliers' rays and the plane; lower = grazing, e.g. one "
+        "near-horizontal LiDAR ring across all walls, which fits a false plane through the sensor",
+    )
+    refit_iterations: PositiveInt = Field(default=3, description="inlier re-selection rounds after RANSAC")
+    seed: int = Field(default=0, description="seed of open3d's RANSAC sampler")
+
+
+def _rgbd_planes() -> PlaneSettings:
+    return PlaneSettings(voxel_size_m=0.04, distance_threshold_m=0.04, min_inliers=100, min_extent_m=0.2)
+
+
+class PlanesByType(_Frozen):
+    """Plane extraction settings per sensor type (RGB-D range noise grows with range squared)."""
+
+    lidar: PlaneSettings = Field(default_factory=PlaneSettings)
+    rgbd: PlaneSettings = Field(default_factory=_rgbd_planes)
+
+    def for_type(self, sensor_type: str) -> PlaneSettings:
+        """Settings of ``sensor_type`` (``"lidar"`` or ``"rgbd"``)."""
+        return self.lidar if sensor_type_key(sensor_type) == "lidar" else self.rgbd
+
+
+class FloorSettings(_Frozen):
+    """How the floor is recognized. The world (odometry) frame has the base moving in its z = 0 plane."""
+
+    z_base_m: float = Field(default=0.0, description="floor height in the base frame (0 for base_footprint)")
+    angle_gate_rad: PositiveFloat = Field(
+        default=0.35, description="floor normal within this of +z (allows a 10 degree wrong nominal)"
+    )
+    height_gate_m: PositiveFloat = Field(default=0.3, description="floor within this of z_base_m")
+
+
+class AssociationSettings(_Frozen):
+    """Gates for grouping plane observations into landmarks (world frame)."""
+
+    angle_gate_rad: PositiveFloat = Field(default=0.1, description="normals within this angle")
+    distance_gate_m: PositiveFloat = Field(default=0.15, description="centroid to landmark plane distance")
+    overlap_margin_m: NonNegativeFloat = Field(
+        default=1.0, description="in-plane centroid distance allowed beyond the sum of the two extents"
+    )
+    mahalanobis_gate: PositiveFloat = Field(default=11.34, description="chi2(3) 99 %")
+    pose_sigma_rot_rad: PositiveFloat = Field(
+        default=0.02, description="uncertainty of T_world_sensor added to the gate's covariance"
+    )
+    pose_sigma_trans_m: PositiveFloat = 0.03
+    match_to: Literal["recent", "fused"] = Field(
+        default="recent",
+        description="compare with a landmark's latest observation (robust to odometry drift) "
+        "or with its fused plane",
+    )
+    min_observations: PositiveInt = Field(default=2, description="landmarks seen fewer times are dropped")
+
+
+class HandEyeSettings(_Frozen):
+    """Planar-aware extrinsic initialization from sensor and wheel-odometry relative motions."""
+
+    pair_baseline_s: PositiveFloat = Field(default=1.5, description="time between the two poses of a pair")
+    pair_stride_s: PositiveFloat = Field(default=0.25, description="time between successive pair starts")
+    min_turn_rad: PositiveFloat = Field(default=0.1, description="pairs turning less do not inform the axis")
+    max_pair_rotation_rad: PositiveFloat = Field(default=2.5, description="larger turns are ambiguous")
+    max_rotation_disagreement_rad: PositiveFloat = Field(
+        default=0.05, description="|angle(B) - angle(A)| above this marks a failed sensor motion"
+    )
+    ransac_iterations: PositiveInt = 300
+    ransac_threshold_m: PositiveFloat = Field(default=0.08, description="planar translation residual")
+    min_inlier_fraction: Annotated[float, Field(gt=0, le=1)] = Field(
+        default=0.3, description="fewer coupling inliers than this: x, y, yaw left at the nominal"
+    )
+    seed: int = 0
+    noise_floor_m: PositiveFloat = Field(default=0.005, description="lower bound of the residual sigma")
+    noise_floor_rad: PositiveFloat = Field(
+        default=0.002, description="lower bound of the axis residual sigma"
+    )
+    prior_sigma_m: PositiveFloat = Field(default=1.0, description="weak pull towards the nominal, metres")
+    prior_sigma_rad: PositiveFloat = Field(default=1.0, description="weak pull towards the nominal, radians")
+    observable_sigma_m: PositiveFloat = 0.02
+    observable_sigma_rad: PositiveFloat = 0.01
+    weak_sigma_m: PositiveFloat = 0.2
+    weak_sigma_rad: PositiveFloat = 0.1
+
+
+class MotionFactorSettings(_Frozen):
+    """Which sensor relative motions are trusted as motion factors (gated against wheel odometry)."""
+
+    baseline_s: PositiveFloat = Field(default=1.0, description="time between the two poses of a factor")
+    max_translation_disagreement_m: PositiveFloat = Field(
+        default=0.15, description="vs wheel odometry through the current extrinsic"
+    )
+    max_rotation_disagreement_rad: PositiveFloat = Field(default=0.07, description="about 4 degrees")
+
+
+class FrontendConfig(_Frozen):
+    """Root of the front-end settings."""
+
+    kiss: KissByType = Field(default_factory=KissByType)
+    keyframes: KeyframeSettings = Field(default_factory=KeyframeSettings)
+    planes: PlanesByType = Field(default_factory=PlanesByType)
+    floor: FloorSettings = Field(default_factory=FloorSettings)
+    association: AssociationSettings = Field(default_factory=AssociationSettings)
+    handeye: HandEyeSettings = Field(default_factory=HandEyeSettings)
+    motion_factors: MotionFactorSettings = Field(default_factory=MotionFactorSettings)

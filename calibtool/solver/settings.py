@@ -1,0 +1,198 @@
+"""Settings of the batch SCLAM back end (pydantic, no gtsam import: ``config.py`` imports this).
+
+Every field carries its unit in its name. Defaults come from the figures in ``DOMAIN_NOTES.md``
+(KISS-ICP relative-motion errors, single-frame plane fits) and from the tolerances the project
+reports against (5 mm, 0.1 degree, 0.1 % scale).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+PositiveInt = Annotated[int, Field(gt=0)]
+
+
+class _Strict(BaseModel):
+    """Unknown keys are errors; instances are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class OptimizerSettings(_Strict):
+    """Levenberg-Marquardt on the whole graph (sparse multifrontal Cholesky, COLAMD ordering)."""
+
+    max_iterations: PositiveInt = Field(default=100, description="LM iterations per solve")
+    relative_error_tol: PositiveFloat = Field(
+        default=1e-6, description="stop when the cost decreases by less than this fraction"
+    )
+    absolute_error_tol: PositiveFloat = Field(
+        default=1e-8, description="stop when the cost decreases by less than this (cost units)"
+    )
+    lambda_initial: PositiveFloat = Field(default=1e-5, description="initial LM damping")
+    lambda_upper_bound: PositiveFloat = Field(default=1e7, description="LM gives up past this damping")
+
+
+class RobustKernel(_Strict):
+    """M-estimator applied to sensor factors (planes, sensor motion).
+
+    GTSAM reweights a factor by the Mahalanobis norm of its whole residual (block scheme), whose
+    inlier spread grows with the factor's dimension; the width k is therefore the square root of
+    the chi-square quantile ``width_quantile`` for that dimension (k = 2.80 for a 3-dim plane
+    factor, 3.55 for a 6-dim motion factor at 0.95).
+    """
+
+    kind: Literal["huber", "cauchy", "none"] = "huber"
+    width_quantile: Annotated[float, Field(gt=0, lt=1)] = Field(
+        default=0.95, description="chi-square quantile of an inlier's squared whitened norm"
+    )
+
+
+class MotionNoise(_Strict):
+    """Noise of a sensor's own relative-motion measurement (KISS-ICP between keyframes).
+
+    The defaults per sensor type are the per-axis sigmas matching the medians measured over 1 s
+    windows (a 3D Gaussian's norm has median 1.54 sigma): LiDAR 2.8 cm / 0.6 degree median,
+    RGB-D 26-36 cm / 1.7-2.8 degree median (unusable: off by default).
+    """
+
+    use: bool = Field(default=True, description="add this sensor type's motion factors at all")
+    sigma_translation_m: PositiveFloat = 0.018
+    sigma_rotation_rad: PositiveFloat = Field(default=math.radians(0.4))
+    gate_translation_m: PositiveFloat = Field(
+        default=0.15, description="drop a motion whose |translation| differs from odometry's by more"
+    )
+    gate_rotation_rad: PositiveFloat = Field(
+        default=math.radians(3.0), description="drop a motion whose rotation angle differs by more"
+    )
+
+
+def _rgbd_motion_default() -> MotionNoise:
+    return MotionNoise(use=False, sigma_translation_m=0.2, sigma_rotation_rad=math.radians(1.5))
+
+
+class MotionFactors(_Strict):
+    """Sensor motion factor noise per sensor type."""
+
+    lidar: MotionNoise = MotionNoise()
+    rgbd: MotionNoise = Field(default_factory=_rgbd_motion_default)
+
+
+class OdometryNoise(_Strict):
+    """Noise of the wheel-odometry motion between consecutive keyframes, when the problem gives none.
+
+    Planar sigmas grow with the interval's motion: sigma = floor + fraction * |motion|. The
+    out-of-plane components (z, roll, pitch of the relative motion) model floor unevenness.
+    """
+
+    translation_fraction: PositiveFloat = Field(default=0.01, description="sigma per metre travelled")
+    translation_floor_m: PositiveFloat = 0.002
+    rotation_fraction: PositiveFloat = Field(default=0.01, description="sigma per radian turned")
+    rotation_per_metre_rad: PositiveFloat = Field(default=0.002, description="heading sigma per metre")
+    rotation_floor_rad: PositiveFloat = Field(default=math.radians(0.1))
+    out_of_plane_sigma_m: PositiveFloat = Field(default=0.005, description="z of each relative motion")
+    out_of_plane_sigma_rad: PositiveFloat = Field(
+        default=math.radians(0.3), description="roll / pitch of each relative motion"
+    )
+
+
+class FlatFloorPrior(_Strict):
+    """Per-keyframe prior that ``base_link`` stays on a flat floor (z, roll, pitch in ``odom``)."""
+
+    use: bool = True
+    sigma_z_m: PositiveFloat = 0.005
+    sigma_roll_rad: PositiveFloat = Field(default=math.radians(0.3))
+    sigma_pitch_rad: PositiveFloat = Field(default=math.radians(0.3))
+
+
+class FloorLandmarkPrior(_Strict):
+    """Prior tying each log's floor landmark to the plane ``z = floor height`` with normal +z."""
+
+    use: bool = True
+    sigma_normal_rad: PositiveFloat = Field(default=math.radians(0.05))
+    sigma_distance_m: PositiveFloat = 0.001
+
+
+class FirstPosePrior(_Strict):
+    """Gauge prior fixing each log's first base pose at its initial value (odom frame)."""
+
+    sigma_translation_m: PositiveFloat = 1e-4
+    sigma_rotation_rad: PositiveFloat = 1e-4
+
+
+class PlaneNoise(_Strict):
+    """Noise floor added (in quadrature) to each plane measurement's own covariance."""
+
+    floor_normal_rad: PositiveFloat = Field(default=math.radians(0.03))
+    floor_distance_m: PositiveFloat = 0.001
+
+
+class EMSettings(_Strict):
+    """Expectation-maximization: re-associate planes (E-step), optimize (M-step), repeat."""
+
+    max_iterations: PositiveInt = 10
+    max_association_changes: Annotated[int, Field(ge=0)] = Field(
+        default=0, description="converged when at most this many observations changed landmark"
+    )
+    param_change_tol: PositiveFloat = Field(
+        default=0.1, description="converged when every calibration change is below this many tolerances"
+    )
+
+
+class Tolerances(_Strict):
+    """What 'good enough' means per calibration parameter (normalizes information and reports)."""
+
+    translation_m: PositiveFloat = 0.005
+    rotation_rad: PositiveFloat = Field(default=math.radians(0.1))
+    odometry_scale: PositiveFloat = Field(default=0.001, description="linear / angular scale (1 = 100 %)")
+    odometry_geometry_m: PositiveFloat = Field(default=0.0005, description="wheel radii and track width")
+
+
+class ObservabilitySettings(_Strict):
+    """Turns the data-only information of the calibration block into verdicts.
+
+    Information is normalized by the tolerances: a direction with normalized information 1 is
+    determined by the data alone to one tolerance. ``rank_tolerance`` is Maye's column-normalized
+    rank test (singular value > s_max * n * rank_tolerance).
+    """
+
+    tolerances: Tolerances = Tolerances()
+    rank_tolerance: PositiveFloat = 1e-3
+    weak_sigma_ratio: PositiveFloat = Field(
+        default=1.0, description="data-only sigma above this many tolerances: 'weak'"
+    )
+    unobservable_sigma_ratio: PositiveFloat = Field(
+        default=100.0, description="data-only sigma above this many tolerances: 'unobservable'"
+    )
+    participation: PositiveFloat = Field(
+        default=0.05,
+        description="a parameter takes part in a direction when |component| >= this * the largest one "
+        "(tolerance units): moving the leading parameter by 100 tolerances moves it by 5",
+    )
+    prior_dominance_ratio: PositiveFloat = Field(
+        default=0.5, description="posterior sigma above this fraction of the prior sigma: decided by prior"
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> ObservabilitySettings:
+        if self.unobservable_sigma_ratio <= self.weak_sigma_ratio:
+            raise ValueError("unobservable_sigma_ratio must exceed weak_sigma_ratio")
+        return self
+
+
+class SolverConfig(_Strict):
+    """Root of the back-end settings."""
+
+    optimizer: OptimizerSettings = OptimizerSettings()
+    robust: RobustKernel = RobustKernel()
+    motion: MotionFactors = MotionFactors()
+    odometry_noise: OdometryNoise = OdometryNoise()
+    flat_floor: FlatFloorPrior = FlatFloorPrior()
+    floor_landmark: FloorLandmarkPrior = FloorLandmarkPrior()
+    first_pose: FirstPosePrior = FirstPosePrior()
+    plane_noise: PlaneNoise = PlaneNoise()
+    em: EMSettings = EMSettings()
+    observability: ObservabilitySettings = ObservabilitySettings()
