@@ -106,11 +106,15 @@ def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
     from rich.table import Table
 
     table = Table(title=title, show_lines=False)
+    def numeric(cell: str) -> bool:
+        return cell.replace(".", "", 1).replace("-", "", 1).replace("e", "", 1).isdigit() or cell == "-"
+
     for i, h in enumerate(header):
-        table.add_column(h, justify="left" if i == 0 else "right")
+        right = bool(rows) and all(numeric(r[i]) for r in rows)
+        table.add_column(h, justify="right" if right else "left")
     for r in rows:
         table.add_row(*r)
-    Console(width=max(100, len(header) * 14)).print(table)
+    Console(width=160).print(table)
 
 
 def _print_json(data: Any) -> None:
@@ -184,6 +188,46 @@ def config_check(config: Annotated[Path, typer.Argument(help="YAML config to val
     def body() -> None:
         cfg = load_config(config)
         typer.echo(f"{config}: ok ({len(cfg.sensors)} sensors, odometry model {cfg.robot.odometry.model})")
+
+    _run(body)
+
+
+@app.command("inspect")
+def inspect_cmd(
+    logs: LogsArg,
+    base_frame: Annotated[str, typer.Option(help="The robot's base frame the sensors must connect to.")] = "base_link",
+    merge: Annotated[bool, typer.Option("--merge", help="Read all LOGs as one log (e.g. split .bag files).")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """What a log holds, and what a calibration would still need.
+
+    Per topic: type, count, rate, time span, frame; clouds: points per frame and fields; odometry:
+    distance driven and rotation; the TF tree; missing pieces ("no tf_static for frame ...").
+
+    Examples:
+      calibtool inspect sample_logs/jeeves_room_fig8
+      calibtool inspect --json run1.bag run2.bag
+    """
+    from rich.console import Console
+
+    from calibtool.pipeline.inspect import inspect_logs
+
+    def body() -> None:
+        groups = [logs] if merge else [[p] for p in logs]
+        reports = [inspect_logs(g, base_frame=base_frame) for g in groups]
+        if as_json:
+            _print_json([r.to_dict() for r in reports] if len(reports) > 1 else reports[0].to_dict())
+            return
+        console = Console(width=160)
+        for r in reports:
+            console.print(f"[bold]{', '.join(r.paths)}[/bold]: {r.message_count} messages over {r.duration_s:.2f} s")
+            for title, (cols, rows) in (("topics", r.topic_table()), ("TF tree", r.tf_table())):
+                _table(title, list(cols), [list(row) for row in rows])
+            console.print(f"missing for a calibration (base frame {r.base_frame}):")
+            for m in r.missing or ("nothing",):
+                console.print(f"  - {m}")
+            for w in r.warnings:
+                console.print(f"  [yellow]warning[/yellow]: {w}")
 
     _run(body)
 

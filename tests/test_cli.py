@@ -65,3 +65,44 @@ def test_grr_report_bad_csv_is_one_line(tmp_path):
     assert res.exit_code == 2
     assert res.output.startswith("error: ") and len(res.output.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+SAMPLE = ROOT / "sample_logs" / "jeeves_room_fig8"
+BAGS = ROOT.parent / "shared" / "data" / "bags"
+
+
+def test_inspect_sample_log_text_and_json():
+    res = runner.invoke(app, ["inspect", str(SAMPLE)])
+    assert res.exit_code == 0, res.output
+    assert "/kinect/depth/points" in res.output and "kinect_depth_optical_frame" in res.output
+    res = runner.invoke(app, ["inspect", "--json", str(SAMPLE)])
+    assert res.exit_code == 0, res.output
+    import json
+
+    data = json.loads(res.output)
+    assert data["missing"] == []
+    assert {t["topic"] for t in data["topics"]} >= {"/odom", "/re05/points", "/tf_static"}
+
+
+def test_inspect_refuses_garbage_and_missing_files_in_one_line(tmp_path):
+    garbage = tmp_path / "garbage.bag"
+    garbage.write_bytes(b"\x00not a bag at all" * 64)
+    for path in (garbage, tmp_path / "does_not_exist.mcap"):
+        res = runner.invoke(app, ["inspect", str(path)])
+        assert res.exit_code == 3, res.output
+        assert res.output.startswith("error: ") and len(res.output.strip().splitlines()) == 1
+    assert garbage.read_bytes() == b"\x00not a bag at all" * 64
+
+
+def test_inspect_reports_what_a_calibration_lacks():
+    bag = BAGS / "robot_localization__test2.bag"
+    if not bag.is_file():
+        import pytest
+
+        pytest.skip(f"third-party bag not found at {bag}")
+    res = runner.invoke(app, ["inspect", "--json", str(bag)])
+    assert res.exit_code == 0, res.output
+    import json
+
+    missing = " ".join(json.loads(res.output)["missing"])
+    assert "PointCloud2" in missing
