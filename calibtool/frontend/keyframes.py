@@ -1,0 +1,50 @@
+"""Keyframe selection by base motion: plane extraction and graph poses only where the robot moved."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from calibtool.frontend.motion import PoseFunction, relative_motions
+from calibtool.frontend.settings import KeyframeSettings
+
+
+def select_keyframes(
+    stamps_ns: ArrayLike, T_world_base_at: PoseFunction, settings: KeyframeSettings
+) -> NDArray[np.intp]:
+    """Indices (K,) into ``stamps_ns`` (N,) of the keyframes of one sensor.
+
+    The first cloud is a keyframe; a later one is when, since the last keyframe, the base translated
+    at least ``min_translation_m``, or turned at least ``min_rotation_rad``, or ``max_interval_s``
+    passed. T_world_base_at: base poses as a function of time (e.g. wheel odometry through
+    :func:`calibtool.frontend.motion.pose_interpolator`). stamps_ns must be sorted.
+    """
+    stamps = np.asarray(stamps_ns, np.int64).reshape(-1)
+    if len(stamps) == 0:
+        return np.zeros(0, np.intp)
+    Tb = T_world_base_at(stamps)
+    max_gap_ns = round(settings.max_interval_s * 1e9)
+    cos_min = np.cos(settings.min_rotation_rad)
+    keys = [0]
+    k = 0
+    while k < len(stamps) - 1:
+        end = min(int(np.searchsorted(stamps, stamps[k] + max_gap_ns)) + 1, len(stamps))
+        rel = relative_motions(np.broadcast_to(Tb[k], (end - k - 1, 4, 4)), Tb[k + 1 : end])
+        moved = np.linalg.norm(rel[:, :3, 3], axis=1) >= settings.min_translation_m
+        turned = (np.trace(rel[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0 <= cos_min
+        waited = stamps[k + 1 : end] - stamps[k] >= max_gap_ns
+        hits = np.flatnonzero(moved | turned | waited)
+        if len(hits) == 0:
+            break
+        k = k + 1 + int(hits[0])
+        keys.append(k)
+    return np.asarray(keys, np.intp)
+
+
+def select_keyframes_per_sensor(
+    stamps_ns_by_sensor: Mapping[str, ArrayLike], T_world_base_at: PoseFunction, settings: KeyframeSettings
+) -> dict[str, NDArray[np.intp]]:
+    """:func:`select_keyframes` for each sensor's cloud stamps; same keys as the input."""
+    return {name: select_keyframes(s, T_world_base_at, settings) for name, s in stamps_ns_by_sensor.items()}

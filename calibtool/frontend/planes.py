@@ -1,0 +1,282 @@
+"""Plane extraction from one cloud, plane algebra, and deskewing of LiDAR sweeps.
+
+A plane is ``coeffs = [a, b, c, d]`` with unit normal ``n = (a, b, c)``: ``n . p + d = 0``. A
+:class:`~calibtool.model.PlaneObs` is signed so that ``d >= 0`` (the sensor sees the side the normal
+points to).
+
+Covariance of a fitted plane. With the unit normal perturbed in its tangent plane,
+``n' = n + B dtheta`` (``B`` (3, 2): the two in-plane principal axes) and ``d' = d + dd``, the
+point-to-plane residual of inlier ``p_i`` is ``r_i = n'. p_i + d'``, with Jacobian
+``J_i = [p_i^T B, 1]`` (1, 3). Residuals are independent with variance ``sigma^2``, estimated as
+``sum r_i^2 / (N - 3)``; the Gauss-Newton information of ``(dtheta, dd)`` is ``H = J^T J / sigma^2``:
+
+    H = [[B^T (S + N c c^T) B,  N B^T c],
+         [N c^T B,              N      ]] / sigma^2
+
+where ``c`` is the inliers' centroid and ``S`` their scatter about it (``B^T S B`` = diag of the two
+in-plane eigenvalues). The (4, 4) covariance of the coefficients is ``G H^-1 G^T`` with
+``G = [[B, 0], [0, 1]]``: rank 3, nothing along the normal's length. The normal's covariance then
+shrinks with the in-plane spread, the offset's with N, and the two are correlated when the centroid
+is off the sensor's foot point, as for any line fit. No noise floor is added here (the back end adds
+its own in quadrature): a noiseless cloud gives a near-zero covariance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from calibtool.errors import FrontendError
+from calibtool.frontend.settings import PlaneSettings
+from calibtool.model import PlaneObs
+
+
+@dataclass(frozen=True)
+class PlaneFit:
+    """Least-squares (PCA) plane of a point set.
+
+    coeffs (4,), centroid_xyz (3,), eigenvalues (3,) of the scatter matrix in decreasing order (m^2,
+    summed over points), axes (3, 3) columns = matching unit eigenvectors (the last is the normal up
+    to sign), n_points, sigma2_m2 residual variance ``sum r^2 / (N - 3)``.
+    """
+
+    coeffs: NDArray[np.float64]
+    centroid_xyz: NDArray[np.float64]
+    eigenvalues: NDArray[np.float64]
+    axes: NDArray[np.float64]
+    n_points: int
+    sigma2_m2: float
+
+
+def fit_plane(points_xyz: ArrayLike) -> PlaneFit:
+    """Total least-squares plane of (N >= 3, 3) points, signed so that ``d >= 0``."""
+    P = np.asarray(points_xyz, float).reshape(-1, 3)
+    if len(P) < 4:
+        raise FrontendError(f"a plane fit needs at least 4 points, got {len(P)}")
+    c = P.mean(axis=0)
+    Q = P - c
+    w, V = np.linalg.eigh(Q.T @ Q)  # ascending
+    w, V = w[::-1].copy(), V[:, ::-1].copy()
+    n = V[:, 2]
+    d = -float(n @ c)
+    if d < 0:
+        n, d = -n, -d
+        V[:, 2] = n
+    r = Q @ n
+    return PlaneFit(np.r_[n, d], c, np.clip(w, 0.0, None), V, len(P), float(r @ r / max(len(P) - 3, 1)))
+
+
+def plane_covariance(fit: PlaneFit) -> NDArray[np.float64]:
+    """(4, 4) covariance of ``fit.coeffs`` from its inliers (see the module docstring)."""
+    B = fit.axes[:, :2]
+    N = float(fit.n_points)
+    Bc = B.T @ fit.centroid_xyz
+    H = np.empty((3, 3))
+    H[:2, :2] = np.diag(fit.eigenvalues[:2]) + N * np.outer(Bc, Bc)
+    H[:2, 2] = H[2, :2] = N * Bc
+    H[2, 2] = N
+    G = np.zeros((4, 3))
+    G[:3, :2] = B
+    G[3, 2] = 1.0
+    cov3 = np.linalg.inv(H) * fit.sigma2_m2
+    cov = G @ cov3 @ G.T
+    return 0.5 * (cov + cov.T)
+
+
+def transform_plane(coeffs: ArrayLike, T_a_b: ArrayLike) -> NDArray[np.float64]:
+    """Plane (4,) given in frame b, expressed in frame a: ``n_a = R n_b``, ``d_a = d_b - n_a . t``.
+
+    The normal keeps its orientation (no re-signing), so ``d_a`` may be negative.
+    """
+    q = np.asarray(coeffs, float).reshape(4)
+    T = np.asarray(T_a_b, float)
+    n_a = T[:3, :3] @ q[:3]
+    return np.r_[n_a, q[3] - n_a @ T[:3, 3]]
+
+
+def transform_plane_covariance(cov: ArrayLike, T_a_b: ArrayLike) -> NDArray[np.float64]:
+    """(4, 4) covariance of :func:`transform_plane`'s output (first order, exact for a fixed T)."""
+    T = np.asarray(T_a_b, float)
+    G = np.zeros((4, 4))
+    G[:3, :3] = T[:3, :3]
+    G[3, :3] = -T[:3, 3] @ T[:3, :3]
+    G[3, 3] = 1.0
+    return G @ np.asarray(cov, float) @ G.T
+
+
+def _voxel_down(points_xyz: NDArray, voxel_size_m: float) -> NDArray[np.float64]:
+    """Voxel-grid average of (N, 3) points (open3d), float64."""
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_xyz))
+    return np.asarray(pcd.voxel_down_sample(voxel_size_m).points)
+
+
+def _ransac_plane(points_xyz: NDArray, settings: PlaneSettings) -> NDArray[np.float64]:
+    """open3d ``segment_plane`` model (4,) of the largest plane in (N, 3) points."""
+    import open3d as o3d
+
+    o3d.utility.random.seed(settings.seed)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_xyz))
+    model, _ = pcd.segment_plane(settings.distance_threshold_m, 3, settings.ransac_iterations)
+    return np.asarray(model, float)
+
+
+def _refit(points_xyz: NDArray, model: NDArray, settings: PlaneSettings) -> tuple[NDArray, PlaneFit | None]:
+    """Alternate inlier selection (|distance| < threshold) and PCA refits, from a RANSAC model.
+
+    Returns (inlier indices into points_xyz, fit) or (empty, None) when too few inliers remain.
+    The alternation makes the result independent of which near-equal RANSAC sample won.
+    """
+    n, d = model[:3] / np.linalg.norm(model[:3]), model[3] / np.linalg.norm(model[:3])
+    idx = np.zeros(0, np.intp)
+    fit = None
+    for _ in range(settings.refit_iterations):
+        new = np.flatnonzero(np.abs(points_xyz @ n + d) < settings.distance_threshold_m)
+        if len(new) < max(settings.min_inliers, 4):
+            return np.zeros(0, np.intp), None
+        if np.array_equal(new, idx):
+            break
+        idx = new
+        fit = fit_plane(points_xyz[idx])
+        n, d = fit.coeffs[:3], fit.coeffs[3]
+    return idx, fit
+
+
+def _plane_obs(fit: PlaneFit, sensor: str, stamp_ns: int) -> PlaneObs:
+    """PlaneObs record of a fit; extents are 2-sigma half widths along the in-plane axes."""
+    r2 = fit.sigma2_m2 * max(fit.n_points - 3, 1) / fit.n_points
+    return PlaneObs(
+        sensor=sensor,
+        stamp_ns=int(stamp_ns),
+        coeffs=fit.coeffs,
+        covariance=plane_covariance(fit),
+        centroid_xyz=fit.centroid_xyz,
+        extent_m=2.0 * np.sqrt(fit.eigenvalues[:2] / fit.n_points),
+        n_inliers=fit.n_points,
+        rms_m=float(np.sqrt(r2)),
+    )
+
+
+@dataclass(frozen=True)
+class _Segment:
+    """One RANSAC plane of a cloud: its fit, inlier points (K, 3), in-plane bounds, kept or not."""
+
+    fit: PlaneFit
+    points_xyz: NDArray[np.float64]
+    lo: NDArray[np.float64]
+    hi: NDArray[np.float64]
+    kept: bool
+
+
+def _acceptable(fit: PlaneFit, points_xyz: NDArray, settings: PlaneSettings) -> bool:
+    """Wide enough along both in-plane axes, and not seen only at grazing incidence."""
+    extent_m = 2.0 * np.sqrt(fit.eigenvalues[:2] / fit.n_points)
+    ranges = np.linalg.norm(points_xyz, axis=1)
+    sin_incidence = float(np.median(fit.coeffs[3] / np.maximum(ranges, 1e-9)))
+    return bool(extent_m[1] >= settings.min_extent_m and sin_incidence >= np.sin(settings.min_incidence_rad))
+
+
+def _segment(fit: PlaneFit, points_xyz: NDArray, settings: PlaneSettings) -> _Segment:
+    uv = (points_xyz - fit.centroid_xyz) @ fit.axes[:, :2]
+    return _Segment(fit, points_xyz, uv.min(axis=0), uv.max(axis=0), _acceptable(fit, points_xyz, settings))
+
+
+def _near_segment(points_xyz: NDArray, seg: _Segment, band_m: float) -> NDArray[np.bool_]:
+    """(K,) points within ``band_m`` of a segment's plane and inside its in-plane bounds (+ band)."""
+    n, d = seg.fit.coeffs[:3], seg.fit.coeffs[3]
+    uv = (points_xyz - seg.fit.centroid_xyz) @ seg.fit.axes[:, :2]
+    inside = np.all((uv >= seg.lo - band_m) & (uv <= seg.hi + band_m), axis=1)
+    return (np.abs(points_xyz @ n + d) < band_m) & inside
+
+
+def _without_intersections(seg: _Segment, others: list[_Segment], settings: PlaneSettings) -> PlaneFit:
+    """Refit of ``seg`` without the points it shares with another, non-parallel segment.
+
+    Inliers within the band of another surface near their intersection (the foot of a wall seen in
+    the floor's band, the floor's edge in a wall's band) lie on one side of the plane and bias it;
+    they are dropped when enough inliers remain.
+    """
+    keep = np.ones(len(seg.points_xyz), bool)
+    for other in others:
+        if abs(float(other.fit.coeffs[:3] @ seg.fit.coeffs[:3])) < np.cos(np.radians(20.0)):
+            keep &= ~_near_segment(seg.points_xyz, other, settings.distance_threshold_m)
+    if keep.all() or keep.sum() < max(settings.min_inliers, 4):
+        return seg.fit
+    return fit_plane(seg.points_xyz[keep])
+
+
+def _segments(down: NDArray, settings: PlaneSettings) -> list[_Segment]:
+    """Repeated RANSAC + refit on the remaining points; every found plane, kept or not.
+
+    The search goes on past ``max_planes`` kept planes (up to twice as many segments) so that the
+    smaller surfaces found are known for :func:`_without_intersections`.
+    """
+    remaining = np.arange(len(down))
+    segments: list[_Segment] = []
+    for _ in range(2 * settings.max_planes):
+        if len(remaining) < max(settings.min_inliers, 4):
+            break
+        pts = down[remaining]
+        idx, fit = _refit(pts, _ransac_plane(pts, settings), settings)
+        if fit is None:
+            break
+        segments.append(_segment(fit, pts[idx], settings))
+        remaining = np.delete(remaining, idx)
+    return segments
+
+
+def extract_planes(
+    points_xyz: ArrayLike, sensor: str, stamp_ns: int, settings: PlaneSettings
+) -> list[PlaneObs]:
+    """Planes in one cloud, largest first.
+
+    points_xyz: (N, 3) metres, sensor frame (deskewed for LiDAR sweeps, see :func:`deskew_points`).
+    Steps: voxel-grid averaging; open3d RANSAC for the largest plane among the remaining points;
+    least-squares refit with inlier re-selection; the plane is kept when it has ``min_inliers``
+    (voxelized) points, its narrower 2-sigma half width reaches ``min_extent_m`` (rejecting thin
+    strips such as one LiDAR ring on a wall, which do not determine a plane) and its inliers are not
+    seen at grazing incidence (``min_incidence_rad``); its inliers are removed either way. The search
+    stops after ``2 * max_planes`` planes or when the largest remaining plane is too small. Each kept
+    plane is then refitted without the inliers it shares with another found surface near their
+    intersection, and the ``max_planes`` largest are returned.
+    """
+    P = np.asarray(points_xyz, float).reshape(-1, 3)
+    P = P[np.all(np.isfinite(P), axis=1)]
+    down = _voxel_down(P, settings.voxel_size_m) if len(P) else np.zeros((0, 3))
+    segments = _segments(down, settings)
+    out: list[PlaneObs] = []
+    for i, seg in enumerate(segments):
+        if seg.kept:
+            fit = _without_intersections(seg, segments[:i] + segments[i + 1 :], settings)
+            if fit is seg.fit or _acceptable(fit, seg.points_xyz, settings):
+                out.append(_plane_obs(fit, sensor, stamp_ns))
+    return sorted(out, key=lambda o: -o.n_inliers)[: settings.max_planes]
+
+
+def deskew_points(
+    points_xyz: ArrayLike,
+    point_stamps_ns: ArrayLike,
+    T_odom_sensor_at: Callable[[NDArray[np.int64]], NDArray[np.float64]],
+    ref_stamp_ns: int,
+) -> NDArray[np.float64]:
+    """Undo the motion during a sweep: every point moved into the sensor frame at ``ref_stamp_ns``.
+
+    points_xyz: (N, 3) sensor frame at each point's own time; point_stamps_ns: (N,) int64.
+    T_odom_sensor_at: maps (K,) int64 stamps to (K, 4, 4) sensor poses in any fixed frame. Prefer
+    the sensor's own odometry (:meth:`calibtool.frontend.kiss.SensorTrajectory.pose_function`): it
+    does not depend on the extrinsic. Wheel odometry through a wrong extrinsic turns the sweep about
+    a tilted axis (a 7 degree error tilted the floor by 0.1 degree while turning at 0.8 rad/s).
+    Returns (N, 3) float64 ``inv(T(ref)) @ T(t_i) @ p_i``. Poses are evaluated once per distinct stamp.
+    """
+    P = np.asarray(points_xyz, float).reshape(-1, 3)
+    t = np.asarray(point_stamps_ns, np.int64).reshape(-1)
+    if len(t) != len(P):
+        raise FrontendError(f"deskew needs one stamp per point, got {len(t)} stamps for {len(P)} points")
+    uniq, inverse = np.unique(t, return_inverse=True)
+    T_ref = np.asarray(T_odom_sensor_at(np.array([ref_stamp_ns], np.int64)), float)[0]
+    M = np.linalg.inv(T_ref)[None] @ np.asarray(T_odom_sensor_at(uniq), float)
+    return np.einsum("nab,nb->na", M[inverse, :3, :3], P) + M[inverse, :3, 3]

@@ -1,0 +1,39 @@
+"""Keyframe selection by base motion."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from calibtool.frontend.keyframes import select_keyframes, select_keyframes_per_sensor
+from calibtool.frontend.motion import pose_interpolator
+from calibtool.frontend.settings import KeyframeSettings
+
+from .synthetic import planar_pose
+
+SETTINGS = KeyframeSettings(min_translation_m=0.15, min_rotation_rad=0.1, max_interval_s=2.0)
+FRAME_NS = 100_000_000
+
+
+def _odometry(poses: list[np.ndarray]):
+    stamps = np.arange(len(poses), dtype=np.int64) * FRAME_NS
+    return stamps, pose_interpolator(stamps, np.stack(poses))
+
+
+def test_translation_rotation_and_time_triggers() -> None:
+    straight = [planar_pose(0.06 * k, 0, 0) for k in range(10)]
+    spin = [planar_pose(0.54, 0, 0.04 * k) for k in range(1, 11)]
+    still = [spin[-1]] * 45
+    stamps, at = _odometry(straight + spin + still)
+    keys = select_keyframes(stamps, at, SETTINGS).tolist()
+    # 0.18 m every 3 frames; then 0.12 rad every 3 frames; then every 2 s standing still
+    assert keys[:4] == [0, 3, 6, 9]
+    assert keys[4:7] == [12, 15, 18]
+    assert keys[7:] == [38, 58]
+
+
+def test_per_sensor_and_empty() -> None:
+    stamps, at = _odometry([planar_pose(0.06 * k, 0, 0) for k in range(30)])
+    out = select_keyframes_per_sensor({"lidar": stamps, "kinect": stamps[::2] + 1}, at, SETTINGS)
+    assert out["lidar"].tolist()[:3] == [0, 3, 6]
+    assert out["kinect"].tolist()[:3] == [0, 2, 4]  # 0.12 m per kinect frame: every other one
+    assert select_keyframes(np.zeros(0, np.int64), at, SETTINGS).size == 0

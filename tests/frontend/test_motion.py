@@ -1,0 +1,68 @@
+"""Pose interpolation, relative motions, motion pairs and their gating."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calibtool.errors import FrontendError
+from calibtool.frontend.motion import (
+    gate_motion_pairs,
+    make_motion_pairs,
+    motion_disagreement,
+    pair_indices,
+    pose_interpolator,
+    relative_motions,
+    sensor_pose_function,
+)
+from calibtool.geometry import T_from_xyz_rpy, inv_T
+
+from .synthetic import planar_pose, rich_planar_path, sensor_trajectory
+
+
+def test_interpolator_checks_span_and_order() -> None:
+    stamps = np.array([0, 10, 20], np.int64)
+    poses = np.stack([planar_pose(0, 0, 0), planar_pose(1, 0, 0), planar_pose(2, 0, 0.5)])
+    at = pose_interpolator(stamps, poses, "wheel odometry")
+    assert np.allclose(at(np.array([5]))[0, :3, 3], [0.5, 0, 0])
+    with pytest.raises(FrontendError, match="wheel odometry: query times"):
+        at(np.array([25]))
+    with pytest.raises(FrontendError, match="strictly increasing"):
+        pose_interpolator(stamps[::-1], poses)
+    with pytest.raises(FrontendError, match="as many stamps as poses"):
+        pose_interpolator(stamps[:2], poses)
+    X = T_from_xyz_rpy([0.3, 0, 0.5], [0, 0, 0.2])
+    assert np.allclose(sensor_pose_function(at, X)(np.array([20]))[0], poses[2] @ X)
+
+
+def test_relative_motions_match_matrix_algebra() -> None:
+    rng = np.random.default_rng(0)
+    Ti = np.stack([T_from_xyz_rpy(rng.normal(size=3), rng.normal(size=3)) for _ in range(4)])
+    Tj = np.stack([T_from_xyz_rpy(rng.normal(size=3), rng.normal(size=3)) for _ in range(4)])
+    assert np.allclose(relative_motions(Ti, Tj), [inv_T(a) @ b for a, b in zip(Ti, Tj, strict=True)])
+
+
+def test_pair_indices_baseline_stride_and_gaps() -> None:
+    stamps = np.arange(0, 5_000_000_000, 100_000_000, dtype=np.int64)  # 10 Hz, 5 s
+    i, j = pair_indices(stamps, 1.5, 0.5)
+    assert np.all(stamps[j] - stamps[i] == 1_500_000_000)
+    assert np.all(np.diff(stamps[i]) == 500_000_000) and len(i) == 7
+    gappy = np.r_[stamps[:10], stamps[30:]]  # a 2 s hole
+    i, j = pair_indices(gappy, 1.0, 0.1)
+    assert np.all(gappy[j] - gappy[i] <= 1_500_000_000)
+
+
+def test_gate_flags_failed_sensor_motions() -> None:
+    path = rich_planar_path()
+    X = T_from_xyz_rpy([0.3, -0.1, 0.6], [0.02, -0.01, 0.3])
+    Ts = sensor_trajectory(path, X)
+    stamps = np.arange(len(path), dtype=np.int64) * 100_000_000
+    pairs = make_motion_pairs(stamps, path, Ts, 1.0, 0.5)
+    dt, dr = motion_disagreement(pairs, X)
+    assert dt.max() < 1e-9 and dr.max() < 1e-6
+    pairs.T_sensor_pairs[::5, :3, 3] += 0.3
+    ok = gate_motion_pairs(pairs, X, 0.15, 0.07)
+    assert not ok[::5].any() and ok.sum() == len(pairs) - len(ok[::5])
+    with pytest.raises(FrontendError, match="equally many"):
+        make_motion_pairs(stamps[:-1], path, Ts, 1.0, 0.5)
+    assert len(pairs.subset(ok)) == ok.sum()
