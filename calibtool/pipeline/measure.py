@@ -1,0 +1,251 @@
+"""Front end of one log: wheel odometry, sensor odometry, keyframes, planes and the initial guesses.
+
+Reads the log twice per sensor (once for KISS-ICP over every cloud, once for planes on keyframes),
+so memory is bounded by the keyframes, not by the log's length.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calibtool.config import CalibConfig
+from calibtool.errors import FrontendError, LogError
+from calibtool.frontend.floor import find_floor_in_sensor
+from calibtool.frontend.handeye import HandEyeInit, init_extrinsic
+from calibtool.frontend.keyframes import select_keyframes
+from calibtool.frontend.kiss import SensorTrajectory, run_sensor_odometry, wheel_motion_predictor
+from calibtool.frontend.motion import PoseFunction, make_motion_pairs, pose_interpolator, relative_motions
+from calibtool.frontend.planes import deskew_points, extract_planes
+from calibtool.geometry import T_from_xyz_quat
+from calibtool.io import Log, load_joint_states, load_odometry
+from calibtool.model import PlaneObs, PointCloud
+from calibtool.pipeline.discover import LogSetup, SensorSetup
+
+Progress = Callable[[float, str], None]
+MAP_POINTS_PER_KEYFRAME = 400
+
+
+@dataclass(frozen=True)
+class WheelOdometry:
+    """The log's wheel odometry: stamps_ns (N,), T_odom_base (N, 4, 4); wheel angles (N, 2) rad
+    [left, right] for the diff_drive model, else None."""
+
+    stamps_ns: NDArray[np.int64]
+    T_odom_base: NDArray[np.float64]
+    wheel_angles_rad: NDArray[np.float64] | None
+
+    def pose_function(self) -> PoseFunction:
+        return pose_interpolator(self.stamps_ns, self.T_odom_base, "wheel odometry")
+
+    def contains(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.bool_]:
+        return (stamps_ns >= self.stamps_ns[0]) & (stamps_ns <= self.stamps_ns[-1])
+
+
+@dataclass
+class SensorMeasurements:
+    """What the front end got from one sensor of one log."""
+
+    setup: SensorSetup
+    trajectory: SensorTrajectory | None
+    keyframe_stamps_ns: NDArray[np.int64]
+    planes: list[PlaneObs]
+    init: HandEyeInit | None
+    map_points: dict[int, NDArray[np.float32]] = field(default_factory=dict)
+    n_clouds: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def T_base_sensor_start(self) -> NDArray[np.float64]:
+        """Where the solve starts: the initialization when there is one, else the log's guess."""
+        return self.init.T_base_sensor if self.init is not None else self.setup.T_base_sensor_init
+
+
+@dataclass
+class LogMeasurements:
+    """Everything the front end extracted from one log."""
+
+    name: str
+    setup: LogSetup
+    odometry: WheelOdometry
+    sensors: dict[str, SensorMeasurements]
+    timing_s: dict[str, float] = field(default_factory=dict)
+
+
+def load_wheel_odometry(log: Log, setup: LogSetup, cfg: CalibConfig) -> WheelOdometry:
+    """Odometry poses (deduplicated, time-sorted) and, for diff_drive, wheel angles at the same stamps."""
+    track = load_odometry(log, setup.odom_topic)
+    stamps, idx = np.unique(track.stamps_ns, return_index=True)
+    where = ", ".join(map(str, log.paths))
+    if len(stamps) < 2:
+        raise LogError(f"odometry topic {setup.odom_topic} in {where} has {len(stamps)} distinct stamps; need >= 2")
+    pos, quat = track.positions_xyz[idx], track.quats_xyzw[idx]
+    bad = ~(np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(quat), axis=1))
+    if bad.all():
+        raise LogError(f"odometry topic {setup.odom_topic} in {where} has no finite pose")
+    stamps, pos, quat = stamps[~bad], pos[~bad], quat[~bad]
+    T = np.stack([T_from_xyz_quat(p, q) for p, q in zip(pos, quat, strict=True)])
+    wheels = None
+    if cfg.robot.odometry.model == "diff_drive":
+        wheels = _wheel_angles(log, setup, cfg, stamps)
+    return WheelOdometry(stamps.astype(np.int64), T, wheels)
+
+
+def _wheel_angles(log: Log, setup: LogSetup, cfg: CalibConfig, stamps: NDArray[np.int64]) -> NDArray[np.float64]:
+    assert setup.joint_state_topic is not None
+    js = load_joint_states(log, setup.joint_state_topic)
+    dd = cfg.robot.odometry.diff_drive
+    cols = []
+    for joint in (dd.left_joint, dd.right_joint):
+        if joint not in js.names:
+            raise LogError(
+                f"joint {joint} not in {setup.joint_state_topic} (joints: {', '.join(js.names)}); set "
+                "robot.odometry.diff_drive.left_joint / right_joint"
+            )
+        k = js.names.index(joint)
+        ok = np.isfinite(js.position[:, k])
+        t, a = js.stamps_ns[ok], js.position[ok, k]
+        t, first = np.unique(t, return_index=True)
+        cols.append(np.interp(stamps.astype(float), t.astype(float), a[first]))
+    return np.stack(cols, axis=1)
+
+
+def _clouds(log: Log, topic: str, odom: WheelOdometry, stats: dict[str, int]) -> Iterator[PointCloud]:
+    """The topic's clouds inside the odometry's time span (so every cloud has a base pose)."""
+    t0, t1 = int(odom.stamps_ns[0]), int(odom.stamps_ns[-1])
+    for rec in log.messages(topics=[topic]):
+        if not isinstance(rec, PointCloud):
+            continue
+        stats["read"] += 1
+        lo = hi = rec.stamp_ns
+        if rec.point_stamps_ns is not None and len(rec.point_stamps_ns):
+            lo, hi = min(lo, int(rec.point_stamps_ns.min())), max(hi, int(rec.point_stamps_ns.max()))
+        if lo < t0 or hi > t1 or len(rec.points_xyz) == 0:
+            stats["outside"] += 1
+            continue
+        yield rec
+
+
+def _deskewed(cloud: PointCloud, traj: SensorTrajectory | None, wheel_sensor: PoseFunction) -> NDArray[np.float64]:
+    """The cloud's points in the sensor frame at its header stamp (motion during the sweep undone)."""
+    P = np.asarray(cloud.points_xyz, float)
+    if cloud.point_stamps_ns is None or np.ptp(cloud.point_stamps_ns) == 0:
+        return P
+    if traj is not None:
+        try:
+            return deskew_points(P, cloud.point_stamps_ns, traj.pose_function(), cloud.stamp_ns)
+        except FrontendError:
+            pass  # sweep outside the sensor odometry's span (first sweep): use wheel odometry
+    return deskew_points(P, cloud.point_stamps_ns, wheel_sensor, cloud.stamp_ns)
+
+
+def measure_sensor(
+    log: Log, cfg: CalibConfig, setup: SensorSetup, odom: WheelOdometry, rng: np.random.Generator
+) -> SensorMeasurements:
+    """KISS-ICP, keyframes, planes and the initial extrinsic of one sensor."""
+    fe = cfg.frontend
+    base_at = odom.pose_function()
+    X0 = setup.T_base_sensor_init
+    stats = {"read": 0, "outside": 0}
+    stamps: list[int] = []
+
+    def tee() -> Iterator[PointCloud]:
+        for c in _clouds(log, setup.topic, odom, stats):
+            stamps.append(c.stamp_ns)
+            yield c
+
+    notes: list[str] = []
+    traj: SensorTrajectory | None
+    try:
+        traj = run_sensor_odometry(tee(), setup.type.value, fe, wheel_motion_predictor(base_at, X0))
+    except FrontendError as err:
+        traj = None
+        notes.append(f"{setup.name}: no sensor odometry ({err})")
+    if not stamps:
+        raise LogError(
+            f"sensor {setup.name}: no valid cloud on {setup.topic} inside the odometry's time span "
+            f"({stats['read']} read, {stats['outside']} outside it or empty); check the topic and the clocks"
+        )
+    cloud_stamps = np.unique(np.asarray(stamps, np.int64))
+    keys = cloud_stamps[select_keyframes(cloud_stamps, base_at, fe.keyframes)]
+    key_set = set(int(k) for k in keys)
+    planes: list[PlaneObs] = []
+    map_points: dict[int, NDArray[np.float32]] = {}
+    wheel_sensor = _sensor_function(base_at, X0)
+    plane_settings = fe.planes.rgbd if setup.type.value == "rgbd" else fe.planes.lidar
+    for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}):
+        if cloud.stamp_ns not in key_set:
+            continue
+        key_set.discard(cloud.stamp_ns)
+        P = _deskewed(cloud, traj, wheel_sensor)
+        planes.extend(extract_planes(P, setup.name, cloud.stamp_ns, plane_settings))
+        pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
+        map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
+    init = _initialize(setup, traj, planes, odom, cfg, notes)
+    return SensorMeasurements(setup, traj, keys, planes, init, map_points, int(len(cloud_stamps)), notes)
+
+
+def _sensor_function(base_at: PoseFunction, X: NDArray[np.float64]) -> PoseFunction:
+    def at(q: object) -> NDArray[np.float64]:
+        return base_at(q) @ X  # type: ignore[arg-type]
+
+    return at
+
+
+def _initialize(
+    setup: SensorSetup,
+    traj: SensorTrajectory | None,
+    planes: list[PlaneObs],
+    odom: WheelOdometry,
+    cfg: CalibConfig,
+    notes: list[str],
+) -> HandEyeInit | None:
+    """Planar-aware closed-form initial extrinsic from sensor vs wheel motion and the floor."""
+    fe = cfg.frontend
+    floor = find_floor_in_sensor(planes, setup.T_base_sensor_init, fe.floor)
+    if traj is None or len(traj) < 3:
+        if floor is None:
+            notes.append(f"{setup.name}: no sensor odometry and no floor: starting from the log's guess")
+            return None
+        stamps, T_first = np.zeros(0, np.int64), np.zeros((0, 4, 4))
+    else:
+        ok = odom.contains(traj.stamps_ns)
+        stamps, T_first = traj.stamps_ns[ok], traj.T_first_sensor[ok]
+    Tb = odom.pose_function()(stamps) if len(stamps) else np.zeros((0, 4, 4))
+    pairs = make_motion_pairs(stamps, Tb, T_first, fe.handeye.pair_baseline_s, fe.handeye.pair_stride_s)
+    try:
+        return init_extrinsic(pairs, fe.handeye, floor, fe.floor.z_base_m, setup.T_base_sensor_init)
+    except FrontendError as err:
+        notes.append(f"{setup.name}: initialization failed ({err}); starting from the log's guess")
+        return None
+
+
+def planar_increments(odom: WheelOdometry, t0: int, t1: int) -> NDArray[np.float64]:
+    """(K, 3) ``[d_forward_m, d_lateral_m, d_theta_rad]`` SE(2) logs of the odometry sub-steps in [t0, t1]."""
+    inner = odom.stamps_ns[(odom.stamps_ns > t0) & (odom.stamps_ns < t1)]
+    t = np.concatenate([[t0], inner, [t1]]).astype(np.int64)
+    T = odom.pose_function()(t)
+    rel = relative_motions(T[:-1], T[1:])
+    dx, dy = rel[:, 0, 3], rel[:, 1, 3]
+    th = np.arctan2(rel[:, 1, 0], rel[:, 0, 0])
+    small = np.abs(th) < 1e-9
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0, np.sin(safe) / safe)
+    b = np.where(small, 0.0, (1.0 - np.cos(safe)) / safe)
+    det = a * a + b * b
+    fwd = (a * dx + b * dy) / det
+    lat = (-b * dx + a * dy) / det
+    return np.stack([fwd, lat, th], axis=1)
+
+
+def wheel_increments(odom: WheelOdometry, t0: int, t1: int) -> NDArray[np.float64]:
+    """(K, 2) ``[dphi_left_rad, dphi_right_rad]`` wheel angle increments of the sub-steps in [t0, t1]."""
+    assert odom.wheel_angles_rad is not None
+    inner = odom.stamps_ns[(odom.stamps_ns > t0) & (odom.stamps_ns < t1)]
+    t = np.concatenate([[t0], inner, [t1]]).astype(float)
+    ts = odom.stamps_ns.astype(float)
+    ang = np.stack([np.interp(t, ts, odom.wheel_angles_rad[:, k]) for k in range(2)], axis=1)
+    return np.diff(ang, axis=0)
