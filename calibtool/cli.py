@@ -232,6 +232,113 @@ def inspect_cmd(
     _run(body)
 
 
+@app.command("simulate")
+def simulate_cmd(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Log to write (a rosbag2 directory, or LOG.bag).")],
+    world: Annotated[str | None, typer.Option(help="World name (configs/sim/worlds) or YAML path.")] = None,
+    robot: Annotated[str, typer.Option(help="Robot name (configs/sim/robots) or YAML path.")] = "jeeves",
+    motion: Annotated[str | None, typer.Option(help="Motion name (configs/sim/motions) or YAML path.")] = None,
+    scenario: Annotated[
+        str | None, typer.Option(help="Scenario name or YAML (world, robot, motion, seed, duration) instead.")
+    ] = None,
+    fmt: Annotated[str | None, typer.Option("--format", help="mcap, db3 or bag.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of every random draw: same seed, same bytes.")] = 0,
+    duration: Annotated[float | None, typer.Option(help="Recording length, s (default: the motion + 0.5 s).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing log.")] = False,
+    as_json: JsonOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Record a synthetic log with known ground truth (LOG.truth.yaml and LOG.trajectory.tum beside it).
+
+    Examples:
+      calibtool simulate --world room --motion room_fig8 --out /tmp/fig8 --seed 1
+      calibtool simulate --scenario jeeves_corridor --out /tmp/corridor --format bag
+    """
+    from calibtool.errors import SimulationError
+    from calibtool.pipeline.simulate import simulate, simulate_scenario
+
+    def body() -> None:
+        with _Bar("simulate", quiet or as_json) as bar:
+            if scenario is not None:
+                if world is not None or motion is not None:
+                    raise SimulationError("give either --scenario or --world/--motion, not both")
+                summary = simulate_scenario(scenario, out, fmt=fmt, force=force, progress=bar.fraction)  # type: ignore[arg-type]
+            else:
+                if world is None or motion is None:
+                    raise SimulationError(
+                        "--world and --motion are required without --scenario (e.g. --world room --motion room_fig8)"
+                    )
+                summary = simulate(
+                    world, robot, motion, out, fmt=fmt or "mcap", seed=seed, force=force,  # type: ignore[arg-type]
+                    progress=bar.fraction, duration_s=duration,
+                )
+        info = {
+            "log": str(summary.log_path), "truth": str(summary.truth_path), "format": summary.fmt,
+            "seed": summary.seed, "duration_s": summary.duration_s, "size_bytes": summary.size_bytes,
+            "wall_time_s": summary.wall_time_s,
+            "real_time_factor": summary.duration_s / summary.wall_time_s if summary.wall_time_s else None,
+            "messages": summary.message_counts,
+        }
+        if as_json:
+            _print_json(info)
+        else:
+            typer.echo(
+                f"wrote {summary.log_path} ({summary.size_bytes / 1e6:.1f} MB, {summary.duration_s:.1f} s of "
+                f"recording in {summary.wall_time_s:.1f} s) and {summary.truth_path}"
+            )
+
+    _run(body)
+
+
+@app.command("solve")
+def solve_cmd(
+    logs: LogsArg,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Run directory to create.")],
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config (default: from the log).")] = None,
+    em: Annotated[bool, typer.Option("--em", help="EM refinement: re-associate planes and re-solve until stable.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing run directory.")] = False,
+    no_html: Annotated[bool, typer.Option("--no-html", help="Skip report.html (faster).")] = False,
+    as_json: JsonOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Calibrate every 3D sensor's extrinsic and the odometry bias from one or more logs.
+
+    Without --config: the sensors are the log's PointCloud2 topics, the odometry its
+    nav_msgs/Odometry topic, the initial guesses its /tf_static. Writes result.json,
+    calibration.yaml, a URDF snippet, a ROS 2 launch file, TUM trajectories and report.html.
+
+    Examples:
+      calibtool solve sample_logs/jeeves_room_fig8 --out runs/fig8
+      calibtool solve day1.bag day2.bag --config configs/jeeves.yaml --out runs/both --em
+    """
+    from calibtool.config import load_config
+    from calibtool.pipeline.solve import solve_logs
+    from calibtool.report import write_run_dir
+    from calibtool.report.run_dir import check_target
+    from calibtool.result import format_quantity
+
+    def body() -> None:
+        cfg = load_config(config)
+        check_target(out, force)  # refuse before minutes of work, not after
+        with _Bar("solve", quiet or as_json) as bar:
+            result = solve_logs(logs, cfg, em=em, command=["calibtool", *sys.argv[1:]], progress=bar.fraction)
+            bar.fraction(1.0, "writing")
+            write_run_dir(result, out, force=force, html=not no_html)
+        if as_json:
+            _print_json(result.to_json_dict())
+            return
+        rows = [
+            [p.label, format_quantity(p.value, p.unit), format_quantity(p.sigma, p.unit),
+             p.verdict.value if p.verdict is not None else "-"]
+            for p in result.parameters()
+        ]
+        _table(f"calibration ({result.status.value}) -> {out}", ["parameter", "value", "sigma", "verdict"], rows)
+        for line in result.unobservable_directions:
+            typer.echo(f"  note: {line}")
+
+    _run(body)
+
+
 @app.command("compare")
 def compare_cmd(
     result: Annotated[Path, typer.Argument(help="result.json, calibration.yaml or a run directory.")],

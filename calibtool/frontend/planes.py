@@ -116,13 +116,29 @@ def _voxel_down(points_xyz: NDArray, voxel_size_m: float) -> NDArray[np.float64]
 
 
 def _ransac_plane(points_xyz: NDArray, settings: PlaneSettings) -> NDArray[np.float64]:
-    """open3d ``segment_plane`` model (4,) of the largest plane in (N, 3) points."""
-    import open3d as o3d
+    """RANSAC model (4,) of the largest plane in (N, 3) points; deterministic for ``settings.seed``.
 
-    o3d.utility.random.seed(settings.seed)
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_xyz))
-    model, _ = pcd.segment_plane(settings.distance_threshold_m, 3, settings.ransac_iterations)
-    return np.asarray(model, float)
+    Vectorized numpy: all ``ransac_iterations`` 3-point hypotheses at once, scored by inlier count
+    (ties: the first). open3d's ``segment_plane`` runs its hypotheses on several threads and returns
+    run-to-run different planes even with a fixed seed, which breaks "same inputs, same results".
+    """
+    P = np.asarray(points_xyz, float)
+    rng = np.random.default_rng(settings.seed)
+    idx = rng.integers(0, len(P), size=(settings.ransac_iterations, 3))
+    a, b, c = P[idx[:, 0]], P[idx[:, 1]], P[idx[:, 2]]
+    n = np.cross(b - a, c - a)
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-12
+    if not ok.any():
+        return np.array([0.0, 0.0, 1.0, 0.0])
+    n, a = n[ok] / norm[ok, None], a[ok]
+    d = -np.einsum("ij,ij->i", n, a)
+    counts = np.zeros(len(n), np.int64)
+    for start in range(0, len(P), 8192):  # bounded memory: (hypotheses x 8192) distances at a time
+        chunk = P[start : start + 8192]
+        counts += (np.abs(chunk @ n.T + d) < settings.distance_threshold_m).sum(axis=0)
+    best = int(np.argmax(counts))
+    return np.r_[n[best], d[best]]
 
 
 def _refit(points_xyz: NDArray, model: NDArray, settings: PlaneSettings) -> tuple[NDArray, PlaneFit | None]:
