@@ -15,12 +15,12 @@ from numpy.typing import NDArray
 from calibtool.config import CalibConfig
 from calibtool.errors import FrontendError, LogError
 from calibtool.frontend.floor import find_floor_in_sensor
-from calibtool.frontend.handeye import HandEyeInit, init_extrinsic
+from calibtool.frontend.handeye import HandEyeInit, ParamStatus, init_extrinsic
 from calibtool.frontend.keyframes import select_keyframes
 from calibtool.frontend.kiss import SensorTrajectory, run_sensor_odometry, wheel_motion_predictor
 from calibtool.frontend.motion import PoseFunction, make_motion_pairs, pose_interpolator, relative_motions
 from calibtool.frontend.planes import deskew_points, extract_planes
-from calibtool.geometry import T_from_xyz_quat
+from calibtool.geometry import PARAM_NAMES_6DOF, T_from_vec6, T_from_xyz_quat, vec6_from_T
 from calibtool.io import Log, load_joint_states, load_odometry
 from calibtool.model import PlaneObs, PointCloud
 from calibtool.pipeline.discover import LogSetup, SensorSetup
@@ -60,8 +60,19 @@ class SensorMeasurements:
 
     @property
     def T_base_sensor_start(self) -> NDArray[np.float64]:
-        """Where the solve starts: the initialization when there is one, else the log's guess."""
-        return self.init.T_base_sensor if self.init is not None else self.setup.T_base_sensor_init
+        """Where the solve starts: each parameter the initialization determined, the log's guess for the rest.
+
+        A parameter the motion cannot determine (x and y on a straight drive, say) keeps the
+        hand-measured value: the closed form's value there is arbitrary.
+        """
+        nominal = vec6_from_T(self.setup.T_base_sensor_init)
+        if self.init is None:
+            return self.setup.T_base_sensor_init
+        v = vec6_from_T(self.init.T_base_sensor)
+        for k, name in enumerate(PARAM_NAMES_6DOF):
+            if self.init.status.get(name) != ParamStatus.OBSERVABLE:
+                v[k] = nominal[k]
+        return T_from_vec6(v)
 
 
 @dataclass
