@@ -1,0 +1,245 @@
+"""The simulation run: plan everything from the specs, then write every message in time order.
+
+:func:`prepare` derives the true trajectory, the encoder odometry, the true and nominal extrinsics
+and the sensor models (all random draws come from per-purpose streams of one seed, so adding a
+sensor does not change the others' noise). :func:`write_messages` merges all streams by receive
+time and writes them through a :class:`calibtool.io.writer.LogWriter`; clouds are ray-cast on one
+worker thread a few frames ahead of the writer (same bytes as a serial run: each sensor's random
+stream is consumed in the same order).
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from itertools import islice
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calibtool.geometry import make_T, xyz_quat_from_T
+from calibtool.model import TransformStamped
+from calibtool.sim.extrinsics import SensorExtrinsics, sensor_extrinsics
+from calibtool.sim.motion import Trajectory, plan_trajectory
+from calibtool.sim.odometry import OdometryStream, simulate_odometry
+from calibtool.sim.sensors import CloudFrame, DepthCameraSim, LidarSim, SensorSim
+from calibtool.sim.specs import LidarSpec, MotionSpec, RobotSpec, StartPose, WorldSpec
+from calibtool.sim.world import World
+
+if TYPE_CHECKING:
+    from calibtool.io.writer import LogWriter
+
+#: log start, ns since the epoch (2023-11-14T22:13:20Z): fixed so equal inputs give equal bytes
+START_TIME_NS = 1_700_000_000_000_000_000
+#: (x y z rotX rotY rotZ) covariance diagonals as a ROS diff_drive_controller publishes them
+POSE_COV_DIAG = (1e-3, 1e-3, 1e6, 1e6, 1e6, 3e-2)
+TWIST_COV_DIAG = (1e-3, 1e-3, 1e6, 1e6, 1e6, 3e-2)
+
+ProgressFn = Callable[[float], None]
+#: clouds measured ahead of the writer (bounded memory: a few frames)
+LOOKAHEAD_FRAMES = 4
+
+
+def stream_rng(seed: int, purpose: str) -> np.random.Generator:
+    """Independent random stream for one purpose (e.g. ``"sensor:re05"``) of a seed."""
+    return np.random.default_rng([int(seed), zlib.crc32(purpose.encode())])
+
+
+def _rz(yaw: NDArray[np.float64]) -> NDArray[np.float64]:
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.zeros((len(yaw), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
+@dataclass(frozen=True)
+class SimulationSetup:
+    """Everything of a run but the writing. Times are ns from the log start unless ``_abs``."""
+
+    world: World
+    robot: RobotSpec
+    motion: MotionSpec
+    start_pose: StartPose
+    seed: int
+    trajectory: Trajectory
+    odometry: OdometryStream
+    extrinsics: dict[str, SensorExtrinsics]
+    sensors: dict[str, SensorSim]
+    start_time_ns: int = START_TIME_NS
+    meta: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def duration_ns(self) -> int:
+        """Recording length, ns."""
+        return self.trajectory.duration_ns
+
+    @property
+    def T_world_odom(self) -> NDArray[np.float64]:
+        """(4, 4) odom frame in the world: the start pose, at base_link height above the floor."""
+        sp = self.start_pose
+        return make_T(_rz(np.array([sp.yaw_rad]))[0], [sp.xy_m[0], sp.xy_m[1], self.robot.base_link_height_m])
+
+    def world_poses(self, t_ns: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """True planar base_link poses in the world at times (K,) ns: yaw (K,) rad, position (K, 3) m."""
+        xyy = self.trajectory.sample(t_ns)
+        sp = self.start_pose
+        c, s = np.cos(sp.yaw_rad), np.sin(sp.yaw_rad)
+        x = sp.xy_m[0] + c * xyy[:, 0] - s * xyy[:, 1]
+        y = sp.xy_m[1] + s * xyy[:, 0] + c * xyy[:, 1]
+        z = np.full(len(x), self.robot.base_link_height_m)
+        return xyy[:, 2] + sp.yaw_rad, np.column_stack([x, y, z])
+
+
+def prepare(
+    world: WorldSpec,
+    robot: RobotSpec,
+    motion: MotionSpec,
+    *,
+    seed: int,
+    duration_s: float | None = None,
+    start_pose: StartPose | None = None,
+    check_collisions: bool = True,
+) -> SimulationSetup:
+    """Plan a run: true trajectory, odometry, extrinsics, sensors; check the path is collision-free."""
+    w = World(world)
+    sp = start_pose or world.start_pose
+    traj = plan_trajectory(motion, duration_s)
+    odom = simulate_odometry(traj, robot.drive, stream_rng(seed, "drive"))
+    extr: dict[str, SensorExtrinsics] = {}
+    sims: dict[str, SensorSim] = {}
+    for name, spec in robot.sensors.items():
+        e = sensor_extrinsics(name, spec, robot.nominal_error, stream_rng(seed, f"nominal:{name}"))
+        extr[name] = e
+        rng = stream_rng(seed, f"sensor:{name}")
+        sims[name] = (
+            LidarSim(name, spec, e.T_base_frame_true, rng)
+            if isinstance(spec, LidarSpec)
+            else DepthCameraSim(name, spec, e.T_base_frame_true, rng)
+        )
+    setup = SimulationSetup(w, robot, motion, sp, seed, traj, odom, extr, sims)
+    if check_collisions:
+        t = np.arange(0, traj.duration_ns + 1, 50_000_000, dtype=np.int64)
+        _, pos = setup.world_poses(t)
+        w.check_path(pos[:, :2], t.astype(np.float64) * 1e-9, robot.footprint_radius_m)
+    return setup
+
+
+def _quat_z(yaw: float) -> NDArray[np.float64]:
+    return np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])
+
+
+def _measured_in_order(setup: SimulationSetup, sensor_events: list[tuple[str, int]]) -> Iterator[CloudFrame]:
+    """The clouds of ``sensor_events`` (sensor, stamp ns), in order, measured a few frames ahead.
+
+    Ray casting runs on one worker thread (it releases the GIL) while the caller serializes and
+    compresses; each sensor's random stream is still consumed in the same order, so the output does
+    not depend on the timing.
+    """
+
+    def measure(event: tuple[str, int]) -> CloudFrame:
+        name, stamp_ns = event
+        return setup.sensors[name].measure(stamp_ns, setup.world, setup.world_poses)
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="calibtool-raycast") as pool:
+        todo = iter(sensor_events)
+        pending: deque[Future[CloudFrame]] = deque(
+            pool.submit(measure, e) for e in islice(todo, LOOKAHEAD_FRAMES)
+        )
+        while pending:
+            frame = pending.popleft().result()
+            nxt = next(todo, None)
+            if nxt is not None:
+                pending.append(pool.submit(measure, nxt))
+            yield frame
+
+
+def write_messages(
+    setup: SimulationSetup, writer: LogWriter, progress: ProgressFn | None = None
+) -> dict[str, int]:
+    """Write /tf_static, odometry, /tf, joint states and every sensor cloud in receive-time order.
+
+    Returns the number of returns (valid points) written per sensor.
+    """
+    robot = setup.robot
+    t0 = setup.start_time_ns
+    base = robot.base_frame
+    statics = []
+    for e in setup.extrinsics.values():
+        t, q = xyz_quat_from_T(e.T_base_frame_nominal)
+        statics.append(TransformStamped(t0, base, e.frame_id, t, q, True))
+    writer.write_tf(statics, static=True, log_time_ns=t0)
+
+    # events: (log time, priority, stream, index); priority keeps same-time messages in a fixed order
+    events: list[tuple[int, int, str, int]] = []
+    for k, st in enumerate(setup.odometry.stamps_ns.tolist()):
+        events.append((st, 0, "", k))
+    sensor_order = list(setup.sensors)
+    frame_stamps: dict[str, NDArray[np.int64]] = {}
+    for prio, name in enumerate(sensor_order, start=1):
+        sim = setup.sensors[name]
+        stamps = sim.frame_stamps_ns(setup.duration_ns)
+        frame_stamps[name] = stamps
+        span = sim.period_ns if isinstance(sim, LidarSim) else 0
+        events.extend((int(s) + span, prio, name, k) for k, s in enumerate(stamps.tolist()))
+    events.sort()
+
+    sensor_events = [(stream, int(frame_stamps[stream][k])) for _, _, stream, k in events if stream]
+    frames = _measured_in_order(setup, sensor_events)
+    points: dict[str, int] = dict.fromkeys(sensor_order, 0)
+    pose_cov = np.diag(POSE_COV_DIAG)
+    twist_cov = np.diag(TWIST_COV_DIAG)
+    od = setup.odometry
+    drive = robot.drive
+    total = max(setup.duration_ns, 1)
+    last_report = -1.0
+    for log_ns, _, stream, k in events:
+        if stream == "":
+            st = t0 + int(od.stamps_ns[k])
+            pos = np.array([od.x_m[k], od.y_m[k], 0.0])
+            q = _quat_z(float(od.yaw_rad[k]))
+            writer.write_odometry(
+                drive.odom_topic,
+                st,
+                robot.odom_frame,
+                base,
+                pos,
+                q,
+                [od.v_mps[k], 0.0, 0.0],
+                [0.0, 0.0, od.w_radps[k]],
+                pose_cov=pose_cov,
+                twist_cov=twist_cov,
+            )
+            if drive.publish_tf:
+                writer.write_tf([TransformStamped(st, robot.odom_frame, base, pos, q, False)], static=False)
+            writer.write_joint_state(
+                drive.joint_state_topic,
+                st,
+                [drive.left_joint, drive.right_joint],
+                od.wheel_angle_rad[k],
+                od.wheel_rate_radps[k],
+            )
+        else:
+            frame = next(frames)
+            writer.write_pointcloud(
+                frame.topic,
+                t0 + frame.stamp_ns,
+                frame.frame_id,
+                frame.points_xyz,
+                point_time_offsets_ns=frame.t_offsets_ns,
+                intensity=frame.intensity,
+                organized_hw=frame.organized_hw,
+                log_time_ns=t0 + frame.log_ns,
+            )
+            points[stream] += frame.n_valid
+        if progress is not None:
+            frac = min(1.0, log_ns / total)
+            if frac - last_report >= 0.01:
+                progress(frac)
+                last_report = frac
+    if progress is not None:
+        progress(1.0)
+    return points

@@ -1,0 +1,209 @@
+"""Simulated 3D sensors: a spinning multi-beam LiDAR and a depth camera, ray-cast in a World.
+
+Each sensor casts all rays of one message in a single ``World.cast`` call. Points are returned in
+the sensor's cloud frame (``frame_id``) at the time each ray was cast: LiDAR columns are cast from
+the pose at their own time, so a moving sweep is motion-distorted exactly as a real one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calibtool.sim.extrinsics import R_BODY_OPTICAL
+from calibtool.sim.specs import LidarSpec, RgbdSpec
+from calibtool.sim.world import World
+
+#: planar poses of base_link in the world at times (K,) ns -> yaw (K,) rad and positions (K, 3) m
+PoseFn = Callable[[NDArray[np.int64]], tuple[NDArray[np.float64], NDArray[np.float64]]]
+
+
+def _rotate_z(v: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotate vectors v (..., 3) about z by yaw, broadcast over v's leading axes."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.empty(np.broadcast_shapes(v.shape, (*np.shape(c), 3)))
+    out[..., 0] = c * v[..., 0] - s * v[..., 1]
+    out[..., 1] = s * v[..., 0] + c * v[..., 1]
+    out[..., 2] = v[..., 2]
+    return out
+
+
+@dataclass(frozen=True)
+class CloudFrame:
+    """One simulated cloud, ready to write.
+
+    stamp_ns / log_ns: header stamp and receive time, ns from the log start. points_xyz: (N, 3)
+    float32 metres in ``frame_id`` (NaN rows = no return when organized). intensity (N,) float32
+    or None; t_offsets_ns (N,) uint32 ns after stamp_ns or None; organized_hw (height, width) or None.
+    """
+
+    sensor: str
+    topic: str
+    frame_id: str
+    stamp_ns: int
+    log_ns: int
+    points_xyz: NDArray[np.float32]
+    intensity: NDArray[np.float32] | None
+    t_offsets_ns: NDArray[np.uint32] | None
+    organized_hw: tuple[int, int] | None
+
+    @property
+    def n_valid(self) -> int:
+        """Number of returns (finite points)."""
+        return int(np.isfinite(self.points_xyz[:, 0]).sum())
+
+
+def _quantize(p: NDArray[np.float64], quantum_m: float) -> NDArray[np.float32]:
+    """Points (N, 3) as float32, rounded to multiples of ``quantum_m`` (exact for powers of two)."""
+    out = p.astype(np.float32)
+    if quantum_m > 0:
+        out *= np.float32(1.0 / quantum_m)
+        np.rint(out, out=out)
+        out *= np.float32(quantum_m)
+    return out
+
+
+def _frame_starts(offset_s: float, rate_hz: float, span_ns: int, duration_ns: int) -> NDArray[np.int64]:
+    """Start times of frames lasting ``span_ns`` that fit in [0, duration_ns]."""
+    period = 1e9 / rate_hz
+    n = max(0, math.floor((duration_ns - span_ns - offset_s * 1e9) / period + 1e-9) + 1)
+    return np.round(offset_s * 1e9 + period * np.arange(n)).astype(np.int64)
+
+
+class LidarSim:
+    """A spinning LiDAR: ``beams`` x ``azimuth_steps`` rays per sweep, turning counter-clockwise.
+
+    Ray (column j, beam i) points along azimuth ``2 pi j / azimuth_steps`` and elevation ``e_i`` in
+    the sensor frame and is cast at ``stamp + j * period / azimuth_steps``.
+    """
+
+    def __init__(
+        self, name: str, spec: LidarSpec, T_base_sensor: NDArray[np.float64], rng: np.random.Generator
+    ):
+        self.name = name
+        self.spec = spec
+        self.T_base_sensor = T_base_sensor
+        self.rng = rng
+        e0, e1 = spec.elevation_deg
+        elev = np.deg2rad(np.linspace(e0, e1, spec.beams) if spec.beams > 1 else np.array([(e0 + e1) / 2]))
+        n = spec.azimuth_steps
+        az = 2 * np.pi * np.arange(n) / n
+        ce = np.cos(elev)
+        #: (N, B, 3) unit ray directions in the sensor frame, column-major (time order)
+        self.dirs = np.stack(
+            [
+                np.cos(az)[:, None] * ce[None, :],
+                np.sin(az)[:, None] * ce[None, :],
+                np.broadcast_to(np.sin(elev), (n, len(elev))),
+            ],
+            axis=-1,
+        )
+        self._dirs_base = self.dirs @ T_base_sensor[:3, :3].T  # (N, B, 3) in base_link axes
+        self.period_ns = round(1e9 / spec.rate_hz)
+        self.col_offsets_ns = np.round(np.arange(n) * (1e9 / spec.rate_hz) / n).astype(np.int64)
+        self._t_off = np.repeat(self.col_offsets_ns, len(elev)).astype(np.uint32)  # per ray, time order
+
+    def frame_stamps_ns(self, duration_ns: int) -> NDArray[np.int64]:
+        """Sweep start stamps (from the log start) of sweeps that end within the recording."""
+        return _frame_starts(self.spec.time_offset_s, self.spec.rate_hz, self.period_ns, duration_ns)
+
+    def measure(self, stamp_ns: int, world: World, poses: PoseFn) -> CloudFrame:
+        """Simulate the sweep starting at ``stamp_ns``."""
+        spec = self.spec
+        n_col, n_beam = self.dirs.shape[:2]
+        yaw, t_wb = poses(stamp_ns + self.col_offsets_ns)
+        # planar base: each column's directions are the base-frame directions turned by its yaw
+        dirs_w = _rotate_z(self._dirs_base, yaw[:, None])  # (N, B, 3)
+        t_ws = _rotate_z(self.T_base_sensor[:3, 3], yaw) + t_wb  # (N, 3)
+        origins = np.broadcast_to(t_ws[:, None, :], dirs_w.shape)
+        hits = world.cast(origins.reshape(-1, 3), dirs_w.reshape(-1, 3))
+        noise = self.rng.standard_normal(n_col * n_beam)
+        drop = self.rng.random(n_col * n_beam) < spec.dropout
+        r = hits.range_m.astype(np.float64) + spec.range_noise_m * noise
+        lo, hi = spec.range_m
+        valid = np.isfinite(hits.range_m) & (r >= lo) & (r <= hi) & ~drop  # the measured range is gated
+        pts = self.dirs.reshape(-1, 3) * r[:, None]
+        inten = np.round(255.0 * hits.reflectivity * hits.cos_incidence).astype(np.float32)
+        t_off = self._t_off
+        pts_q = _quantize(pts, spec.quantum_m)
+        if spec.organized:
+            pts_q[~valid] = np.nan
+            inten[~valid] = 0.0
+            # rows = beams, columns = azimuth steps
+            order = np.arange(n_col * n_beam).reshape(n_col, n_beam).T.reshape(-1)
+            return CloudFrame(
+                self.name,
+                spec.topic,
+                spec.frame_id,
+                stamp_ns,
+                stamp_ns + self.period_ns,
+                pts_q[order],
+                inten[order],
+                t_off[order],
+                (n_beam, n_col),
+            )
+        return CloudFrame(
+            self.name,
+            spec.topic,
+            spec.frame_id,
+            stamp_ns,
+            stamp_ns + self.period_ns,
+            pts_q[valid],
+            inten[valid],
+            t_off[valid],
+            None,
+        )
+
+
+class DepthCameraSim:
+    """A global-shutter depth camera: a pinhole grid of (height, width) rays cast at the stamp."""
+
+    def __init__(
+        self, name: str, spec: RgbdSpec, T_base_frame: NDArray[np.float64], rng: np.random.Generator
+    ):
+        self.name = name
+        self.spec = spec
+        self.T_base_frame = T_base_frame
+        self.rng = rng
+        w, h = spec.resolution
+        tx = math.tan(math.radians(spec.fov_deg[0]) / 2)
+        ty = math.tan(math.radians(spec.fov_deg[1]) / 2)
+        xs = tx * (2 * (np.arange(w) + 0.5) / w - 1)
+        ys = ty * (2 * (np.arange(h) + 0.5) / h - 1)
+        gx, gy = np.meshgrid(xs, ys)
+        d_opt = np.stack([gx, gy, np.ones_like(gx)], axis=-1).reshape(-1, 3)  # optical: z forward, depth = t
+        #: (H*W, 3) ray directions in the cloud frame, scaled so that the optical z component is 1
+        self.dirs = d_opt if spec.optical else d_opt @ R_BODY_OPTICAL.T
+        self._dirs_base = self.dirs @ T_base_frame[:3, :3].T
+        self.hw = (h, w)
+
+    def frame_stamps_ns(self, duration_ns: int) -> NDArray[np.int64]:
+        """Exposure stamps (from the log start) within the recording."""
+        return _frame_starts(self.spec.time_offset_s, self.spec.rate_hz, 0, duration_ns)
+
+    def measure(self, stamp_ns: int, world: World, poses: PoseFn) -> CloudFrame:
+        """Simulate the depth frame exposed at ``stamp_ns``."""
+        spec = self.spec
+        yaw, t_wb = poses(np.array([stamp_ns], dtype=np.int64))
+        dirs_w = _rotate_z(self._dirs_base, yaw[0])
+        t_ws = _rotate_z(self.T_base_frame[:3, 3], yaw[0]) + t_wb[0]
+        hits = world.cast(np.broadcast_to(t_ws, dirs_w.shape), dirs_w, with_surface=False)
+        n = len(self.dirs)
+        noise = self.rng.standard_normal(n)
+        drop = self.rng.random(n) < spec.dropout
+        z_true = hits.range_m.astype(np.float64)  # direction has unit optical z: t_hit is the depth
+        lo, hi = spec.range_m
+        finite = np.isfinite(z_true)
+        z = np.where(finite, z_true, 0.0)
+        z_meas = z + spec.depth_noise_per_m * z * z * noise
+        valid = finite & (z_meas >= lo) & (z_meas <= hi) & ~drop  # the measured depth is gated
+        pts = _quantize(self.dirs * z_meas[:, None], spec.quantum_m)
+        pts[~valid] = np.nan
+        return CloudFrame(self.name, spec.topic, spec.frame_id, stamp_ns, stamp_ns, pts, None, None, self.hw)
+
+
+SensorSim = LidarSim | DepthCameraSim
