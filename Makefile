@@ -5,9 +5,11 @@ BIN    := $(VENV)/bin
 # open3d's wheels link against these system libraries (Debian/Ubuntu package names).
 SYSTEM_PACKAGES := libusb-1.0-0 libgl1 libgomp1
 SYSTEM_SONAMES  := libusb-1.0.so.0 libGL.so.1 libgomp.so.1
-DEMO_LOG ?= sample_logs/jeeves_room_fig8.mcap
+DEMO_LOG ?= sample_logs/jeeves_room_fig8
+DEMO_RUN ?= runs/demo
+JOBS ?= 2
 
-.PHONY: help venv system-deps test demo lint typecheck bench sample-logs clean
+.PHONY: help venv system-deps test demo lint typecheck bench bench-io bench-sim bench-solve sample-logs grr-demo clean
 
 help:
 	@echo "make demo        create .venv, install calibtool, run it on a sample log"
@@ -16,6 +18,7 @@ help:
 	@echo "make typecheck   mypy on calibtool/"
 	@echo "make bench       benchmarks under bench/ (figures into bench/results/)"
 	@echo "make sample-logs regenerate sample_logs/ from configs/sim/scenarios/"
+	@echo "make grr-demo    simulate a small Gauge R&R study, solve it (JOBS=$(JOBS)), report it"
 
 # Detect missing system libraries; install them when root with apt, else say exactly what to run.
 system-deps:
@@ -48,6 +51,9 @@ test: venv
 
 demo: venv
 	$(BIN)/calibtool inspect $(DEMO_LOG)
+	$(BIN)/calibtool solve $(DEMO_LOG) --out $(DEMO_RUN) --force
+	$(BIN)/calibtool compare $(DEMO_RUN) $(DEMO_LOG).truth.yaml
+	@echo "report: $(DEMO_RUN)/report.html"
 
 lint: venv
 	$(BIN)/ruff check calibtool tests bench
@@ -55,9 +61,23 @@ lint: venv
 typecheck: venv
 	$(BIN)/mypy calibtool
 
-bench: venv
-	@mkdir -p bench/results
+bench: bench-io bench-sim bench-solve
+
+bench-io: venv
 	$(BIN)/python bench/bench_io.py
 
+bench-sim: venv
+	$(BIN)/python bench/bench_sim.py
+
+bench-solve: venv
+	$(BIN)/python bench/bench_accuracy.py
+	$(BIN)/python bench/bench_solve.py
+
+sample-logs: venv
+	$(BIN)/python sample_logs/make_samples.py
+
+grr-demo: venv
+	$(BIN)/python bench/grr_demo.py --jobs $(JOBS) --out runs/grr_demo
+
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build *.egg-info
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build *.egg-info runs

@@ -1,0 +1,157 @@
+"""End-to-end solve on the committed sample logs: accuracy, honest sigmas, degenerate data, bad input."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calibtool.config import config_from_dict
+from calibtool.errors import CalibtoolError, LogError
+from calibtool.geometry import T_from_vec6, pose_error, vec6_from_T
+from calibtool.pipeline.compare import compare
+from calibtool.pipeline.discover import guess_sensor_type, sensor_name_from_topic
+from calibtool.pipeline.solve import solve_logs
+from calibtool.result import load_calibration
+
+ROOT = Path(__file__).resolve().parents[2]
+FIG8 = ROOT / "sample_logs" / "jeeves_room_fig8"
+STRAIGHT = ROOT / "sample_logs" / "jeeves_room_straight"
+BAGS = ROOT.parent / "shared" / "data" / "bags"
+TOPICS = {
+    "re05": ("/re05/points", "lidar"),
+    "kinect": ("/kinect/depth/points", "rgbd"),
+    "xtion": ("/xtion/depth/points", "rgbd"),
+}
+
+
+@pytest.fixture(scope="module")
+def fig8_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fig8") / "run"
+    result = solve_logs([FIG8], config_from_dict({}))
+    result.write(out)
+    return result, out
+
+
+def test_zero_config_finds_the_three_sensors_and_their_types(fig8_run):
+    result, _ = fig8_run
+    assert {n: (s.topic, s.type.value) for n, s in result.sensors.items()} == TOPICS
+    assert result.base_frame == "base_link"
+
+
+def test_fig8_recovers_every_extrinsic_within_tolerance_and_3_sigma(fig8_run):
+    result, out = fig8_run
+    assert result.status.value == "ok"
+    truth = load_calibration(f"{FIG8}.truth.yaml")
+    for name, s in result.sensors.items():
+        dt, dr = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)
+        lim_t, lim_r = (0.005, np.radians(0.2)) if s.type.value == "lidar" else (0.01, np.radians(0.2))
+        assert dt < lim_t and dr < lim_r, (name, dt, np.degrees(dr))
+    cmp = compare(out, f"{FIG8}.truth.yaml")
+    assert cmp.summary()["all_within_3sigma"] is True, cmp.pretty_str()
+
+
+def test_fig8_odometry_scales_within_0_2_percent(fig8_run):
+    result, _ = fig8_run
+    eq = load_calibration(f"{FIG8}.truth.yaml").odometry_in("twist_scale")
+    assert result.odometry is not None and eq is not None
+    for k in ("linear_scale", "angular_scale"):
+        assert abs(result.odometry.params[k] - eq.params[k]) < 0.002, k
+
+
+def test_solve_improves_on_the_hand_measured_guess(fig8_run):
+    result, _ = fig8_run
+    truth = load_calibration(f"{FIG8}.truth.yaml")
+    for name, s in result.sensors.items():
+        before = pose_error(s.T_base_sensor_initial, truth.sensors[name].T_base_sensor)
+        after = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)
+        assert after[0] < before[0] / 4 and after[1] < before[1] / 4, name
+
+
+def test_run_directory_has_every_output(fig8_run):
+    _, out = fig8_run
+    names = {p.name for p in out.iterdir()}
+    assert {"result.json", "calibration.yaml", "sensors.urdf.xacro", "static_transforms.launch.py",
+            "config.yaml", "report.html"} <= names
+    assert any(n.endswith("_optimized.tum") for n in names)
+
+
+def test_straight_line_is_degenerate_and_never_confidently_wrong():
+    result = solve_logs([STRAIGHT], config_from_dict({}))
+    assert result.status.value == "degenerate"
+    truth = load_calibration(f"{STRAIGHT}.truth.yaml")
+    flagged = [(n, k) for n, s in result.sensors.items() for k, v in s.observable.items() if v.value != "observable"]
+    assert any(k in ("x", "y") for _, k in flagged)
+    for name, s in result.sensors.items():
+        err = vec6_from_T(s.T_base_sensor) - vec6_from_T(truth.sensors[name].T_base_sensor)
+        for k, param in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
+            if s.observable[param].value == "observable":
+                assert abs(err[k]) <= 3 * s.sigma[param] + 1e-9, (name, param, err[k], s.sigma[param])
+        for param in ("z", "roll", "pitch"):  # the floor plane gives these on any motion
+            assert s.observable[param].value == "observable", (name, param)
+
+
+def _perturbed_config(seed: int, dt_m: float, dr_rad: float) -> dict:
+    rng = np.random.default_rng(seed)
+    truth = load_calibration(f"{FIG8}.truth.yaml")
+    sensors = []
+    for name, (topic, kind) in TOPICS.items():
+        ex = truth.sensors[name]
+        u, w = rng.normal(size=3), rng.normal(size=3)
+        from scipy.spatial.transform import Rotation
+
+        T = ex.T_base_sensor.copy()
+        T[:3, 3] += dt_m * u / np.linalg.norm(u)
+        T[:3, :3] = Rotation.from_rotvec(dr_rad * w / np.linalg.norm(w)).as_matrix() @ T[:3, :3]
+        v = vec6_from_T(T)
+        sensors.append({
+            "name": name, "topic": topic, "type": kind, "frame_id": ex.frame_id,
+            "initial_guess": {"source": "given", "translation_m": v[:3].tolist(), "rotation_rpy_rad": v[3:].tolist()},
+        })
+    return {"sensors": sensors}
+
+
+@pytest.mark.slow
+def test_converges_from_20_cm_and_10_degrees_off():
+    cfg = config_from_dict(_perturbed_config(7, 0.20, np.radians(10.0)))
+    result = solve_logs([FIG8], cfg)
+    truth = load_calibration(f"{FIG8}.truth.yaml")
+    for name, s in result.sensors.items():
+        dt, dr = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)
+        assert dt < 0.01 and dr < np.radians(0.5), (name, dt, np.degrees(dr))
+        err = vec6_from_T(s.T_base_sensor) - vec6_from_T(truth.sensors[name].T_base_sensor)
+        sig = np.array([s.sigma[k] for k in ("x", "y", "z", "roll", "pitch", "yaw")])
+        assert np.all(np.abs(err) <= 3 * sig), (name, err, sig)
+
+
+def test_a_wrong_sensor_topic_is_named_with_the_alternatives():
+    cfg = config_from_dict({"sensors": [{"name": "velodyne", "topic": "/velodyne_points", "type": "lidar"}]})
+    with pytest.raises(LogError, match=r"/velodyne_points not in .*PointCloud2 topics there: .*/re05/points"):
+        solve_logs([STRAIGHT], cfg)
+
+
+def test_a_log_without_odometry_or_clouds_is_refused():
+    bag = BAGS / "ros_numpy__test.bag"
+    if not bag.is_file():
+        pytest.skip(f"third-party bag not found at {bag}")
+    with pytest.raises(LogError, match="no nav_msgs/Odometry topic"):
+        solve_logs([bag], config_from_dict({}))
+
+
+def test_missing_log_is_refused(tmp_path):
+    with pytest.raises(CalibtoolError, match="not found"):
+        solve_logs([tmp_path / "nope.mcap"], config_from_dict({}))
+
+
+def test_sensor_names_and_type_guess():
+    assert sensor_name_from_topic("/kinect/depth/points", set()) == "kinect"
+    assert sensor_name_from_topic("/kinect/depth/points", {"kinect"}) == "kinect_depth"
+    from calibtool.model import PointCloud
+
+    rng = np.random.default_rng(0)
+    az = rng.uniform(-np.pi, np.pi, 2000)
+    ring = np.stack([np.cos(az), np.sin(az), 0.1 * rng.normal(size=2000)], 1).astype(np.float32) * 5
+    cone = np.stack([rng.uniform(-0.6, 0.6, 2000), rng.uniform(-0.5, 0.5, 2000), np.ones(2000)], 1).astype(np.float32)
+    for pts, kind in ((ring, "lidar"), (cone * 2, "rgbd")):
+        cloud = PointCloud("/p", "f", 0, pts, None, None, 1, len(pts), len(pts))
+        assert guess_sensor_type(cloud).value == kind
+    assert T_from_vec6(np.zeros(6)).shape == (4, 4)
