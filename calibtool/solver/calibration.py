@@ -1,0 +1,117 @@
+"""The calibration block: its user-unit vector, tolerances, and marginal / data-only information.
+
+User order: per sensor ``x y z roll pitch yaw`` (metres in base_link, URDF angles), then the
+odometry parameters. GTSAM's tangent order per sensor is ``[rot, trans]`` (body axes); the
+conversion uses :func:`calibtool.solver.tangent.xyzrpy_from_tangent_jacobian`.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import block_diag
+
+from calibtool.geometry import PARAM_NAMES_6DOF, vec6_from_T
+from calibtool.solver.graph import BIAS_KEY, GraphIndex
+from calibtool.solver.observability import CalibParam
+from calibtool.solver.problem import CalibProblem
+from calibtool.solver.settings import Tolerances
+from calibtool.solver.tangent import xyzrpy_from_tangent_jacobian
+
+
+def calib_params(problem: CalibProblem) -> list[CalibParam]:
+    """The calibration parameters in user order, with their tolerances and prior sigmas."""
+    tol: Tolerances = problem.settings.observability.tolerances
+    out: list[CalibParam] = []
+    for s in problem.sensors:
+        for k, name in enumerate(PARAM_NAMES_6DOF):
+            is_t = k < 3
+            out.append(
+                CalibParam(
+                    s.name,
+                    name,
+                    tol.translation_m if is_t else tol.rotation_rad,
+                    s.prior_sigma_translation_m if is_t else s.prior_sigma_rotation_rad,
+                )
+            )
+    odo = problem.odometry
+    t_odo = tol.odometry_scale if odo.model == "twist_scale" else tol.odometry_geometry_m
+    for name, sig in zip(odo.param_names, odo.prior_sigma_vector(), strict=True):
+        out.append(CalibParam("odometry", name, t_odo, float(sig)))
+    return out
+
+
+def calib_vector(values: gtsam.Values, problem: CalibProblem, index: GraphIndex) -> NDArray[np.float64]:
+    """(n,) user-order calibration vector of ``values``."""
+    parts = [vec6_from_T(values.atPose3(index.extrinsic_keys[s.name]).matrix()) for s in problem.sensors]
+    parts.append(np.asarray(values.atVector(BIAS_KEY), float))
+    return np.concatenate(parts)
+
+
+def normalized_change(a: NDArray[np.float64], b: NDArray[np.float64], params: list[CalibParam]) -> float:
+    """Largest |b - a| over the calibration parameters, in tolerances (angles wrapped)."""
+    d = np.asarray(b, float) - np.asarray(a, float)
+    is_angle = np.array([p.group != "odometry" and p.name in ("roll", "pitch", "yaw") for p in params])
+    d[is_angle] = (d[is_angle] + np.pi) % (2 * np.pi) - np.pi
+    tol = np.array([p.tolerance for p in params])
+    return float(np.max(np.abs(d) / tol)) if len(d) else 0.0
+
+
+def _calib_keys(problem: CalibProblem, index: GraphIndex) -> list[int]:
+    return [index.extrinsic_keys[s.name] for s in problem.sensors] + [BIAS_KEY]
+
+
+def _to_user_jacobian(values: gtsam.Values, problem: CalibProblem, index: GraphIndex) -> NDArray[np.float64]:
+    """Block-diagonal d(user vector) / d(tangent) at ``values``."""
+    blocks = [
+        xyzrpy_from_tangent_jacobian(values.atPose3(index.extrinsic_keys[s.name]).matrix())
+        for s in problem.sensors
+    ]
+    blocks.append(np.eye(len(problem.odometry.param_names)))
+    return block_diag(*blocks)
+
+
+def _prior_information(
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: list[int], index: GraphIndex
+) -> NDArray[np.float64]:
+    """Tangent information the priors on E and B add, linearized at ``values``."""
+    offsets = np.cumsum([0] + [_dim(values, k) for k in keys])
+    info = np.zeros((offsets[-1], offsets[-1]))
+    for fi in index.calib_priors:
+        lin = graph.at(fi).linearize(values)
+        A, _ = lin.jacobian()
+        k = keys.index(lin.keys()[0])
+        sl = slice(offsets[k], offsets[k + 1])
+        info[sl, sl] += A.T @ A
+    return info
+
+
+def _dim(values: gtsam.Values, key: int) -> int:
+    return 6 if key != BIAS_KEY else len(values.atVector(BIAS_KEY))
+
+
+def calibration_information(
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, problem: CalibProblem, index: GraphIndex
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(posterior covariance, data-only information), both (n, n) in user units.
+
+    The joint marginal of the calibration keys comes from GTSAM's sparse ``Marginals``; the
+    data-only information is its inverse minus the priors' information at the solution (the
+    priors act on these keys only, so this is the Schur complement of the data-only Hessian).
+    """
+    keys = _calib_keys(problem, index)
+    joint = gtsam.Marginals(graph.linearize(values), values).jointMarginalCovariance(keys)
+    dims = [_dim(values, k) for k in keys]
+    off = np.cumsum([0, *dims])
+    cov = np.zeros((off[-1], off[-1]))
+    for a, ka in enumerate(keys):
+        for b, kb in enumerate(keys):
+            cov[off[a] : off[a + 1], off[b] : off[b + 1]] = joint.at(ka, kb)
+    cov = 0.5 * (cov + cov.T)
+    w, V = np.linalg.eigh(cov)
+    info_post = (V / np.clip(w, np.finfo(float).tiny, None)) @ V.T
+    info_data = info_post - _prior_information(graph, values, keys, index)
+    J = _to_user_jacobian(values, problem, index)
+    Jinv = np.linalg.inv(J)
+    return J @ cov @ J.T, Jinv.T @ info_data @ Jinv

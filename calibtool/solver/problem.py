@@ -1,0 +1,223 @@
+"""The batch calibration problem handed to the back end (numpy only, no gtsam).
+
+Frames: ``odom`` (one per log, the wheel-odometry frame), ``base_link`` (the robot), one frame per
+sensor. ``T_a_b`` maps coordinates in frame ``b`` into frame ``a``. Planes are ``[a, b, c, d]`` with
+``a x + b y + c z + d = 0`` and a unit normal (``calibtool.model.PlaneObs``). Several logs share the
+extrinsics (one ``T_base_sensor`` per sensor) and the odometry bias; poses and plane landmarks are
+per log, keyed by the log's ``TrajectoryData.name``.
+
+Odometry increments (one array per keyframe interval ``i-1 -> i``, sub-steps in time order):
+
+- ``twist_scale``: (K, 3) ``[d_forward_m, d_lateral_m, d_theta_rad]``, the planar twist of each
+  sub-step times its duration in the base frame (equivalently the SE(2) logarithm of the relative
+  odometry pose between consecutive samples). Corrected: ``[s_lin*d_fwd, s_lin*d_lat, s_ang*d_theta]``.
+- ``diff_drive``: (K, 2) ``[dphi_left_rad, dphi_right_rad]`` wheel angle increments. Corrected:
+  forward ``(r_L dphi_L + r_R dphi_R) / 2``, heading ``(r_R dphi_R - r_L dphi_L) / track``.
+
+Each corrected sub-step is the SE(2) exponential of its twist; sub-steps compose exactly and the
+product is lifted to SE(3) (z = 0, roll = pitch = 0) (``docs/formats.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calibtool.solver.settings import SolverConfig
+
+OdometryModel = Literal["twist_scale", "diff_drive"]
+TWIST_SCALE_PARAMS: tuple[str, ...] = ("linear_scale", "angular_scale")
+DIFF_DRIVE_PARAMS: tuple[str, ...] = ("left_wheel_radius_m", "right_wheel_radius_m", "track_width_m")
+ODOMETRY_PARAMS: dict[str, tuple[str, ...]] = {
+    "twist_scale": TWIST_SCALE_PARAMS,
+    "diff_drive": DIFF_DRIVE_PARAMS,
+}
+SENSOR_TYPES: tuple[str, ...] = ("lidar", "rgbd")
+
+
+@dataclass(frozen=True, eq=False)
+class SensorSpec:
+    """One sensor whose extrinsic ``T_base_sensor`` (4, 4) is estimated.
+
+    ``T_base_sensor_init`` is both the starting value and the mean of the prior, whose isotropic
+    sigmas are ``prior_sigma_translation_m`` (m) and ``prior_sigma_rotation_rad`` (rad).
+    ``type`` is ``'lidar'`` or ``'rgbd'`` (selects the motion-factor noise and use).
+    """
+
+    name: str
+    frame_id: str
+    type: str
+    T_base_sensor_init: NDArray[np.float64]
+    prior_sigma_translation_m: float = 0.2
+    prior_sigma_rotation_rad: float = 0.2
+
+
+@dataclass(frozen=True, eq=False)
+class OdometrySpec:
+    """The odometry bias model, its starting values (= prior means) and prior sigmas.
+
+    ``initial_params`` / ``prior_sigmas`` are keyed by :data:`ODOMETRY_PARAMS` names: scales
+    (dimensionless, 1 = perfect) for ``twist_scale``; metres for ``diff_drive``.
+    """
+
+    model: OdometryModel
+    initial_params: Mapping[str, float]
+    prior_sigmas: Mapping[str, float]
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Parameter names in the order of the bias vector Omega."""
+        return ODOMETRY_PARAMS[self.model]
+
+    def initial_vector(self) -> NDArray[np.float64]:
+        """(n,) initial (= prior mean) bias vector in :attr:`param_names` order."""
+        return np.array([float(self.initial_params[n]) for n in self.param_names])
+
+    def prior_sigma_vector(self) -> NDArray[np.float64]:
+        """(n,) prior sigmas in :attr:`param_names` order."""
+        return np.array([float(self.prior_sigmas[n]) for n in self.param_names])
+
+    @staticmethod
+    def twist_scale(prior_sigma_scale: float = 0.05) -> OdometrySpec:
+        """Scales start at 1 (perfect odometry) with prior sigma ``prior_sigma_scale``."""
+        return OdometrySpec(
+            "twist_scale",
+            {n: 1.0 for n in TWIST_SCALE_PARAMS},
+            {n: prior_sigma_scale for n in TWIST_SCALE_PARAMS},
+        )
+
+    @staticmethod
+    def diff_drive(wheel_radius_m: float, track_width_m: float, prior_sigma_m: float = 0.01) -> OdometrySpec:
+        """Both wheels start at the nominal radius, the track at the nominal width."""
+        init = dict(zip(DIFF_DRIVE_PARAMS, (wheel_radius_m, wheel_radius_m, track_width_m), strict=True))
+        return OdometrySpec("diff_drive", init, {n: prior_sigma_m for n in DIFF_DRIVE_PARAMS})
+
+
+@dataclass(frozen=True, eq=False)
+class TrajectoryData:
+    """One log's keyframes and the raw odometry between them.
+
+    stamps_ns: (M,) int64 keyframe times. T_odom_base_init: (M, 4, 4) initial base poses in odom.
+    increments: M-1 arrays, entry ``i-1`` holds the sub-steps of interval ``i-1 -> i`` (see module doc).
+    odom_sigmas: (M-1, 3) ``[forward_m, lateral_m, yaw_rad]`` sigma of each interval's planar motion,
+        or None to derive them from ``SolverConfig.odometry_noise``.
+    """
+
+    name: str
+    stamps_ns: NDArray[np.int64]
+    T_odom_base_init: NDArray[np.float64]
+    increments: tuple[NDArray[np.float64], ...]
+    odom_sigmas: NDArray[np.float64] | None = None
+
+    @property
+    def n_poses(self) -> int:
+        """Number of keyframes M."""
+        return len(self.stamps_ns)
+
+
+@dataclass(frozen=True, eq=False)
+class SensorMotionObs:
+    """The sensor's own relative motion ``T_si_sj`` (4, 4) between keyframes i and j of a log.
+
+    Maps sensor coordinates at keyframe j into the sensor frame at keyframe i. Sigmas per axis
+    (m, rad); None takes the default of the sensor's type from ``SolverConfig.motion``.
+    """
+
+    log: str
+    sensor: str
+    i: int
+    j: int
+    T_si_sj: NDArray[np.float64]
+    sigma_translation_m: float | None = None
+    sigma_rotation_rad: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class PlaneMeasurement:
+    """A plane fitted at keyframe ``pose_index`` of ``log`` by ``sensor``, in the SENSOR frame.
+
+    coeffs: (4,) unit normal, ``d >= 0`` (normal towards the sensor). covariance: (4, 4) of coeffs
+    (rank 3 is fine). ``landmark`` is the id of the associated landmark of that log.
+    """
+
+    log: str
+    pose_index: int
+    sensor: str
+    landmark: int
+    coeffs: NDArray[np.float64]
+    covariance: NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class LandmarkInit:
+    """Initial value of a plane landmark (4,) in its log's odom frame; ``is_floor`` gets the floor prior."""
+
+    id: int
+    coeffs_world: NDArray[np.float64]
+    is_floor: bool = False
+
+
+LandmarkKey = tuple[str, int]
+
+
+@dataclass(frozen=True, eq=False)
+class Association:
+    """What the E-step returns: plane measurements with their landmarks and the landmarks' inits."""
+
+    planes: tuple[PlaneMeasurement, ...]
+    landmarks: Mapping[LandmarkKey, LandmarkInit]
+
+
+@dataclass(frozen=True, eq=False)
+class CalibProblem:
+    """Everything the back end needs; see the module docstring for frames and conventions.
+
+    floor_height_m: z of the floor plane in ``base_link`` (0 when base_link lies on the floor).
+    landmarks: keyed by ``(log name, landmark id)``.
+    """
+
+    sensors: tuple[SensorSpec, ...]
+    odometry: OdometrySpec
+    trajectories: tuple[TrajectoryData, ...]
+    motions: tuple[SensorMotionObs, ...]
+    planes: tuple[PlaneMeasurement, ...]
+    landmarks: Mapping[LandmarkKey, LandmarkInit]
+    floor_height_m: float = 0.0
+    settings: SolverConfig = field(default_factory=SolverConfig)
+
+    def sensor(self, name: str) -> SensorSpec:
+        """The sensor called ``name``."""
+        return next(s for s in self.sensors if s.name == name)
+
+    def trajectory(self, name: str) -> TrajectoryData:
+        """The log called ``name``."""
+        return next(t for t in self.trajectories if t.name == name)
+
+
+def is_rigid(T: NDArray[np.float64], tol: float = 1e-6) -> bool:
+    """True when T is a finite (4, 4) rigid transform."""
+    T = np.asarray(T, float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        return False
+    R = T[:3, :3]
+    return bool(
+        np.allclose(R.T @ R, np.eye(3), atol=tol)
+        and abs(np.linalg.det(R) - 1.0) < tol
+        and np.allclose(T[3], [0, 0, 0, 1], atol=tol)
+    )
+
+
+def is_plane(coeffs: NDArray[np.float64], tol: float = 1e-6) -> bool:
+    """True when coeffs is a finite (4,) plane with a unit normal."""
+    c = np.asarray(coeffs, float)
+    return c.shape == (4,) and bool(np.all(np.isfinite(c))) and bool(abs(np.linalg.norm(c[:3]) - 1.0) < tol)
+
+
+def finite_positive(x: float | None) -> bool:
+    """True for a finite number > 0."""
+    return x is not None and math.isfinite(x) and x > 0

@@ -1,0 +1,105 @@
+"""EM refinement: a toy re-association callback repairs a deliberately wrong initial association."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from calibtool.geometry import pose_error
+from calibtool.solver.problem import Association, CalibProblem, LandmarkInit, PlaneMeasurement
+from calibtool.solver.results import SolveOutput
+from calibtool.solver.settings import EMSettings, RobustKernel, SolverConfig
+from calibtool.solver.solve import count_association_changes, solve, solve_em
+
+from . import scenes
+
+WRONG_FROM, WRONG_TO = 2, 6  # wall x = -4 (normal +x) mislabelled as the box face (normal (1, 1, 0)/sqrt 2)
+
+
+def _corrupt(problem: CalibProblem) -> tuple[CalibProblem, int]:
+    planes, n_bad = [], 0
+    for p in problem.planes:
+        if p.sensor == "lidar" and p.landmark == WRONG_FROM and p.pose_index % 4 == 0:
+            p = replace(p, landmark=WRONG_TO)
+            n_bad += 1
+        planes.append(p)
+    return replace(problem, planes=tuple(planes)), n_bad
+
+
+def _nearest_landmark(p: PlaneMeasurement, out: SolveOutput) -> int:
+    """Landmark of the log closest to the measured plane mapped into odom by the current estimate."""
+    T_odom_sensor = out.trajectories[p.log].T_odom_base[p.pose_index] @ out.sensors[p.sensor].T_base_sensor
+    R, t = T_odom_sensor[:3, :3], T_odom_sensor[:3, 3]
+    n_w = R @ p.coeffs[:3]
+    d_w = p.coeffs[3] - n_w @ t
+    costs = {
+        j: np.arccos(np.clip(n_w @ c[:3], -1, 1)) / 0.05 + abs(d_w - c[3]) / 0.1
+        for j, c in out.trajectories[p.log].landmarks.items()
+    }
+    return min(costs, key=costs.__getitem__)
+
+
+def _make_reassociate(planes: tuple[PlaneMeasurement, ...], floor_ids: set[int]):  # type: ignore[no-untyped-def]
+    calls: list[int] = []
+
+    def reassociate(out: SolveOutput) -> Association:
+        calls.append(1)
+        new = tuple(replace(p, landmark=_nearest_landmark(p, out)) for p in planes)
+        lms = {
+            (log, j): LandmarkInit(j, c, j in floor_ids)
+            for log, t in out.trajectories.items()
+            for j, c in t.landmarks.items()
+        }
+        return Association(new, lms)
+
+    return reassociate, calls
+
+
+def _worst_error(out: SolveOutput, truth: scenes.Truth) -> tuple[float, float]:
+    errs = [pose_error(out.sensors[n].T_base_sensor, T) for n, T in truth.T_base_sensor.items()]
+    return max(e[0] for e in errs), max(e[1] for e in errs)
+
+
+def test_em_repairs_a_wrong_association() -> None:
+    """Without a robust kernel the wrong association biases the first M-step by centimetres; the
+    E-step re-associates under the current calibration and the next M-step lands on the truth."""
+    cfg = SolverConfig(robust=RobustKernel(kind="none"))
+    clean, truth = scenes.make_problem({"fig8": scenes.figure_eight_and_spins()}, seed=6, settings=cfg)
+    problem, n_bad = _corrupt(clean)
+    assert n_bad > 20
+    first_dt, _ = _worst_error(solve(problem), truth)
+    assert first_dt > 0.01
+    reassociate, calls = _make_reassociate(problem.planes, {0})
+    out = solve_em(problem, reassociate)
+    assert out.status == "ok", out.message
+    em_steps = [c for c in out.convergence if c.kind == "em"]
+    assert em_steps[1].association_changes == n_bad and em_steps[1].param_change > 1.0
+    assert em_steps[-1].association_changes == 0 and em_steps[-1].param_change < 0.1
+    assert len(calls) == len(em_steps) - 1
+    final = _make_reassociate(problem.planes, {0})[0](out)
+    assert count_association_changes(clean.planes, final.planes) == 0
+    dt, dr = _worst_error(out, truth)
+    assert dt < 0.005 and dr < np.radians(0.1), (dt, np.degrees(dr))
+
+
+def test_em_stops_when_reassociation_keeps_failing() -> None:
+    """A callback that flips associations every round never converges: status 'failed', no raise."""
+    problem, _ = scenes.make_problem({"spin": [(0.0, 0.8, 4.0)]}, seed=7, sensor_names=("lidar",))
+    bad, _ = _corrupt(problem)
+    rounds = [problem.planes, bad.planes]
+
+    def flip(out: SolveOutput) -> Association:
+        rounds.reverse()
+        return Association(rounds[0], problem.landmarks)
+
+    out = solve_em(problem, flip, EMSettings(max_iterations=2))
+    assert out.status == "failed" and "EM did not converge" in out.message
+    assert [c.association_changes > 0 for c in out.convergence if c.kind == "em"] == [False, True, True]
+
+
+def test_count_association_changes() -> None:
+    problem, _ = scenes.make_problem({"spin": [(0.0, 0.8, 3.0)]}, seed=1, sensor_names=("lidar",))
+    bad, n_bad = _corrupt(replace(problem, planes=problem.planes))
+    assert count_association_changes(problem.planes, bad.planes) == n_bad > 0
+    assert count_association_changes(problem.planes, problem.planes[1:]) == 1

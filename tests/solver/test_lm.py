@@ -1,0 +1,48 @@
+"""The Levenberg-Marquardt loop over GTSAM's sparse solver."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import gtsam
+import numpy as np
+
+from calibtool.solver.lm import levenberg_marquardt
+from calibtool.solver.settings import OptimizerSettings
+
+
+def _range_error(target: float, this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+    """Nonlinear 1-D factor: |x| - target on a 2-D vector x."""
+    x = values.atVector(this.keys()[0])
+    r = np.linalg.norm(x)
+    if H is not None:
+        H[0] = (x / r).reshape(1, 2)
+    return np.array([r - target])
+
+
+def _graph() -> gtsam.NonlinearFactorGraph:
+    g = gtsam.NonlinearFactorGraph()
+    g.add(gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(1, 0.01), [0], partial(_range_error, 2.0)))
+    g.add(gtsam.PriorFactorVector(0, np.array([0.5, 0.5]), gtsam.noiseModel.Isotropic.Sigma(2, 10.0)))
+    return g
+
+
+def test_lm_reaches_the_minimum_and_reports_each_step() -> None:
+    g = _graph()
+    v = gtsam.Values()
+    v.insert(0, np.array([3.0, 0.1]))
+    steps: list[tuple[int, float]] = []
+    out = levenberg_marquardt(g, v, [(0, 2)], OptimizerSettings(), lambda i, c, _: steps.append((i, c)))
+    assert out.converged
+    x = out.values.atVector(0)
+    assert abs(np.linalg.norm(x) - 2.0) < 1e-4
+    assert abs(x[0] - x[1]) < 0.05  # the weak prior pulls towards the diagonal
+    costs = [c for _, c in steps]
+    assert costs == sorted(costs, reverse=True) and [i for i, _ in steps] == list(range(1, len(steps) + 1))
+
+
+def test_lm_stops_at_the_iteration_budget() -> None:
+    v = gtsam.Values()
+    v.insert(0, np.array([30.0, 0.1]))
+    out = levenberg_marquardt(_graph(), v, [(0, 2)], OptimizerSettings(max_iterations=1))
+    assert not out.converged and out.iterations == 1 and "did not converge" in out.message
