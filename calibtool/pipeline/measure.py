@@ -140,14 +140,32 @@ def _clouds(log: Log, topic: str, odom: WheelOdometry, stats: dict[str, int]) ->
         yield rec
 
 
+# Sensor odometry used for deskewing only when its motion over the sweep agrees with the wheels.
+_DESKEW_GATE_M = 0.02
+_DESKEW_GATE_RAD = np.radians(1.0)
+
+
 def _deskewed(cloud: PointCloud, traj: SensorTrajectory | None, wheel_sensor: PoseFunction) -> NDArray[np.float64]:
-    """The cloud's points in the sensor frame at its header stamp (motion during the sweep undone)."""
+    """The cloud's points in the sensor frame at its header stamp (motion during the sweep undone).
+
+    The sensor's own odometry is preferred (it does not depend on the extrinsic), but LiDAR odometry
+    fails where the scene is degenerate (a corridor: it stops moving along the axis), so it is used
+    only where its motion over this sweep agrees with the wheel odometry's prediction.
+    """
     P = np.asarray(cloud.points_xyz, float)
     if cloud.point_stamps_ns is None or np.ptp(cloud.point_stamps_ns) == 0:
         return P
+    span = np.array([cloud.stamp_ns, int(cloud.point_stamps_ns.min()), int(cloud.point_stamps_ns.max())], np.int64)
+    span = np.array([span.min(), span.max()], np.int64)
     if traj is not None:
         try:
-            return deskew_points(P, cloud.point_stamps_ns, traj.pose_function(), cloud.stamp_ns)
+            own_at = traj.pose_function()
+            own = relative_motions(*own_at(span)[:, None])[0]
+            wheel = relative_motions(*wheel_sensor(span)[:, None])[0]
+            diff = relative_motions(own[None], wheel[None])[0]
+            angle = np.arccos(np.clip((np.trace(diff[:3, :3]) - 1.0) / 2.0, -1.0, 1.0))
+            if np.linalg.norm(diff[:3, 3]) <= _DESKEW_GATE_M and angle <= _DESKEW_GATE_RAD:
+                return deskew_points(P, cloud.point_stamps_ns, own_at, cloud.stamp_ns)
         except FrontendError:
             pass  # sweep outside the sensor odometry's span (first sweep): use wheel odometry
     return deskew_points(P, cloud.point_stamps_ns, wheel_sensor, cloud.stamp_ns)
