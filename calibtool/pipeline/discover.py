@@ -47,6 +47,7 @@ class LogSetup:
     joint_state_topic: str | None
     base_frame: str
     sensors: tuple[SensorSetup, ...]
+    sensor_configs: tuple[SensorConfig, ...] = ()
 
 
 def guess_sensor_type(cloud: PointCloud) -> SensorType:
@@ -68,9 +69,10 @@ def sensor_name_from_topic(topic: str, taken: set[str]) -> str:
     """A short sensor name from a topic: ``/kinect/depth/points`` -> ``kinect``."""
     parts = [p for p in re.split(r"[^A-Za-z0-9_-]+", topic) if p]
     generic = {"points", "point_cloud", "cloud", "depth", "points_raw", "registered", "pointcloud"}
-    for n in range(1, len(parts) + 1):
-        head = [p for p in parts if p.lower() not in generic][:n] or parts[:n]
-        name = "_".join(head)
+    specific = [p for p in parts if p.lower() not in generic]
+    candidates = ["_".join(specific[:n]) for n in range(1, len(specific) + 1)]
+    candidates += ["_".join(parts[:n]) for n in range(1, len(parts) + 1)]
+    for name in candidates:
         if name and name not in taken:
             return name
     base = "_".join(parts) or "sensor"
@@ -210,4 +212,4 @@ def discover(log: Log, cfg: CalibConfig, sensors: Sequence[SensorConfig] | None 
                 f"odometry model diff_drive needs a sensor_msgs/JointState topic; found "
                 f"{', '.join(topics) or 'none'} in {where}; set robot.odometry.joint_state_topic"
             )
-    return LogSetup(odom_topic=odom_topic, joint_state_topic=js, base_frame=base, sensors=tuple(setups))
+    return LogSetup(odom_topic, js, base, tuple(setups), tuple(chosen))

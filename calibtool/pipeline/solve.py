@@ -24,7 +24,7 @@ from calibtool.frontend.settings import AssociationSettings
 from calibtool.geometry import transform_points
 from calibtool.io import open_log
 from calibtool.model import PlaneObs, SensorType
-from calibtool.pipeline.discover import LogSetup, discover, sensor_configs
+from calibtool.pipeline.discover import LogSetup, discover
 from calibtool.pipeline.measure import (
     LogMeasurements,
     SensorMeasurements,
@@ -72,9 +72,8 @@ def measure_logs(
     for k, (path, name) in enumerate(zip(paths, names, strict=True)):
         t0 = time.perf_counter()
         with open_log([path]) as log:
-            if sensors is None:
-                sensors = sensor_configs(log, cfg)
-            setup = discover(log, cfg, sensors)
+            setup = discover(log, cfg, sensors)  # the first log decides the sensors (odometry checked first)
+            sensors = list(setup.sensor_configs)
             odom = load_wheel_odometry(log, setup, cfg)
             t_read = time.perf_counter() - t0
             measured: dict[str, SensorMeasurements] = {}
