@@ -39,7 +39,9 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JS
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
 LogsArg = Annotated[
     list[Path],
-    typer.Argument(help="Log files or rosbag2 directories (.bag, .db3, .mcap, rosbag2 dir).", show_default=False),
+    typer.Argument(
+        help="Log files or rosbag2 directories (.bag, .db3, .mcap, rosbag2 dir).", show_default=False
+    ),
 ]
 
 
@@ -64,7 +66,10 @@ def _run(fn: Callable[[], T]) -> T:
     except Exception as err:  # an internal bug: one line, and how to see the traceback
         if _STATE["debug"]:
             raise
-        _stderr(f"internal error: {type(err).__name__}: {one_line(str(err))} (rerun with --debug for the traceback)")
+        _stderr(
+            f"internal error: {type(err).__name__}: {one_line(str(err))} "
+            "(rerun with --debug for the traceback)"
+        )
         raise typer.Exit(70) from None
 
 
@@ -78,7 +83,10 @@ class _Bar:
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
             self._progress = Progress(
-                TextColumn(label), BarColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
+                TextColumn(label),
+                BarColumn(),
+                TextColumn("{task.description}"),
+                TimeElapsedColumn(),
                 transient=True,
             )
 
@@ -106,6 +114,7 @@ def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
     from rich.table import Table
 
     table = Table(title=title, show_lines=False)
+
     def numeric(cell: str) -> bool:
         return cell.replace(".", "", 1).replace("-", "", 1).replace("e", "", 1).isdigit() or cell == "-"
 
@@ -153,8 +162,12 @@ def _version_callback(value: bool) -> None:
 def _root(
     version: Annotated[
         bool,
-        typer.Option("--version", callback=_version_callback, is_eager=True,
-                     help="Show versions (and check that the native dependencies import)."),
+        typer.Option(
+            "--version",
+            callback=_version_callback,
+            is_eager=True,
+            help="Show versions (and check that the native dependencies import).",
+        ),
     ] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of errors.")] = False,
 ) -> None:
@@ -163,7 +176,9 @@ def _root(
 
 @config_app.command("dump")
 def config_dump(
-    config: Annotated[Path | None, typer.Option("--config", "-c", help="Show this file's effective config.")] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", "-c", help="Show this file's effective config.")
+    ] = None,
 ) -> None:
     """Print every config key with its default (or a file's effective config) as YAML.
 
@@ -195,8 +210,12 @@ def config_check(config: Annotated[Path, typer.Argument(help="YAML config to val
 @app.command("inspect")
 def inspect_cmd(
     logs: LogsArg,
-    base_frame: Annotated[str, typer.Option(help="The robot's base frame the sensors must connect to.")] = "base_link",
-    merge: Annotated[bool, typer.Option("--merge", help="Read all LOGs as one log (e.g. split .bag files).")] = False,
+    base_frame: Annotated[
+        str, typer.Option(help="The robot's base frame the sensors must connect to.")
+    ] = "base_link",
+    merge: Annotated[
+        bool, typer.Option("--merge", help="Read all LOGs as one log (e.g. split .bag files).")
+    ] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """What a log holds, and what a calibration would still need.
@@ -220,7 +239,9 @@ def inspect_cmd(
             return
         console = Console(width=160)
         for r in reports:
-            console.print(f"[bold]{', '.join(r.paths)}[/bold]: {r.message_count} messages over {r.duration_s:.2f} s")
+            console.print(
+                f"[bold]{', '.join(r.paths)}[/bold]: {r.message_count} messages over {r.duration_s:.2f} s"
+            )
             for title, (cols, rows) in (("topics", r.topic_table()), ("TF tree", r.tf_table())):
                 _table(title, list(cols), [list(row) for row in rows])
             console.print(f"missing for a calibration (base frame {r.base_frame}):")
@@ -237,13 +258,17 @@ def simulate_cmd(
     out: Annotated[Path, typer.Option("--out", "-o", help="Log to write (a rosbag2 directory, or LOG.bag).")],
     world: Annotated[str | None, typer.Option(help="World name (configs/sim/worlds) or YAML path.")] = None,
     robot: Annotated[str, typer.Option(help="Robot name (configs/sim/robots) or YAML path.")] = "jeeves",
-    motion: Annotated[str | None, typer.Option(help="Motion name (configs/sim/motions) or YAML path.")] = None,
+    motion: Annotated[
+        str | None, typer.Option(help="Motion name (configs/sim/motions) or YAML path.")
+    ] = None,
     scenario: Annotated[
         str | None, typer.Option(help="Scenario name or YAML (world, robot, motion, seed, duration) instead.")
     ] = None,
     fmt: Annotated[str | None, typer.Option("--format", help="mcap, db3 or bag.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of every random draw: same seed, same bytes.")] = 0,
-    duration: Annotated[float | None, typer.Option(help="Recording length, s (default: the motion + 0.5 s).")] = None,
+    duration: Annotated[
+        float | None, typer.Option(help="Recording length, s (default: the motion + 0.5 s).")
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing log.")] = False,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
@@ -266,15 +291,27 @@ def simulate_cmd(
             else:
                 if world is None or motion is None:
                     raise SimulationError(
-                        "--world and --motion are required without --scenario (e.g. --world room --motion room_fig8)"
+                        "--world and --motion are required without --scenario "
+                        "(e.g. --world room --motion room_fig8)"
                     )
                 summary = simulate(
-                    world, robot, motion, out, fmt=fmt or "mcap", seed=seed, force=force,  # type: ignore[arg-type]
-                    progress=bar.fraction, duration_s=duration,
+                    world,
+                    robot,
+                    motion,
+                    out,
+                    fmt=fmt or "mcap",  # type: ignore[arg-type]  # checked by simulate()
+                    seed=seed,
+                    force=force,
+                    progress=bar.fraction,
+                    duration_s=duration,
                 )
         info = {
-            "log": str(summary.log_path), "truth": str(summary.truth_path), "format": summary.fmt,
-            "seed": summary.seed, "duration_s": summary.duration_s, "size_bytes": summary.size_bytes,
+            "log": str(summary.log_path),
+            "truth": str(summary.truth_path),
+            "format": summary.fmt,
+            "seed": summary.seed,
+            "duration_s": summary.duration_s,
+            "size_bytes": summary.size_bytes,
             "wall_time_s": summary.wall_time_s,
             "real_time_factor": summary.duration_s / summary.wall_time_s if summary.wall_time_s else None,
             "messages": summary.message_counts,
@@ -294,8 +331,12 @@ def simulate_cmd(
 def solve_cmd(
     logs: LogsArg,
     out: Annotated[Path, typer.Option("--out", "-o", help="Run directory to create.")],
-    config: Annotated[Path | None, typer.Option("--config", "-c", help="YAML config (default: from the log).")] = None,
-    em: Annotated[bool, typer.Option("--em", help="EM refinement: re-associate planes and re-solve until stable.")] = False,
+    config: Annotated[
+        Path | None, typer.Option("--config", "-c", help="YAML config (default: from the log).")
+    ] = None,
+    em: Annotated[
+        bool, typer.Option("--em", help="EM refinement: re-associate planes and re-solve until stable.")
+    ] = False,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing run directory.")] = False,
     no_html: Annotated[bool, typer.Option("--no-html", help="Skip report.html (faster).")] = False,
     as_json: JsonOpt = False,
@@ -328,11 +369,17 @@ def solve_cmd(
             _print_json(result.to_json_dict())
             return
         rows = [
-            [p.label, format_quantity(p.value, p.unit), format_quantity(p.sigma, p.unit),
-             p.verdict.value if p.verdict is not None else "-"]
+            [
+                p.label,
+                format_quantity(p.value, p.unit),
+                format_quantity(p.sigma, p.unit),
+                p.verdict.value if p.verdict is not None else "-",
+            ]
             for p in result.parameters()
         ]
-        _table(f"calibration ({result.status.value}) -> {out}", ["parameter", "value", "sigma", "verdict"], rows)
+        _table(
+            f"calibration ({result.status.value}) -> {out}", ["parameter", "value", "sigma", "verdict"], rows
+        )
         for line in result.unobservable_directions:
             typer.echo(f"  note: {line}")
 
@@ -363,15 +410,26 @@ def compare_cmd(
 
 @grr_app.command("report")
 def grr_report_cmd(
-    study: Annotated[Path, typer.Argument(help="Long CSV (part,operator,trial,value) or a study file (YAML/CSV).")],
+    study: Annotated[
+        Path, typer.Argument(help="Long CSV (part,operator,trial,value) or a study file (YAML/CSV).")
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Report directory to create.")],
-    alpha: Annotated[float, typer.Option(help="Pool the part x operator interaction when its p >= alpha.")] = 0.05,
-    keep_interaction: Annotated[bool, typer.Option("--keep-interaction", help="Never pool the interaction.")] = False,
-    k: Annotated[float, typer.Option("--k", help="Study-variation multiplier: 6 (Minitab) or 5.15 (old AIAG).")] = 6.0,
+    alpha: Annotated[
+        float, typer.Option(help="Pool the part x operator interaction when its p >= alpha.")
+    ] = 0.05,
+    keep_interaction: Annotated[
+        bool, typer.Option("--keep-interaction", help="Never pool the interaction.")
+    ] = False,
+    k: Annotated[
+        float, typer.Option("--k", help="Study-variation multiplier: 6 (Minitab) or 5.15 (old AIAG).")
+    ] = 6.0,
     tolerance: Annotated[
-        float | None, typer.Option(help="Tolerance width USL-LSL for a long CSV (study files carry their own).")
+        float | None,
+        typer.Option(help="Tolerance width USL-LSL for a long CSV (study files carry their own)."),
     ] = None,
-    one_sided: Annotated[float | None, typer.Option(help="A one-sided specification limit for a long CSV.")] = None,
+    one_sided: Annotated[
+        float | None, typer.Option(help="A one-sided specification limit for a long CSV.")
+    ] = None,
     ci: Annotated[str, typer.Option("--ci", help="Confidence intervals: mls or satterthwaite.")] = "mls",
     ci_level: Annotated[float, typer.Option(help="Confidence level of the intervals.")] = 0.90,
     design: Annotated[str, typer.Option(help="auto, crossed or nested.")] = "auto",
@@ -390,8 +448,17 @@ def grr_report_cmd(
     def body() -> None:
         with _Bar("Gauge R&R", quiet or as_json) as bar:
             res = grr_report(
-                study, out, alpha=alpha, keep_interaction=keep_interaction, k=k, tolerance=tolerance,
-                one_sided=one_sided, ci_method=ci, ci_level=ci_level, design=design, force=force,
+                study,
+                out,
+                alpha=alpha,
+                keep_interaction=keep_interaction,
+                k=k,
+                tolerance=tolerance,
+                one_sided=one_sided,
+                ci_method=ci,
+                ci_level=ci_level,
+                design=design,
+                force=force,
                 progress=bar.steps,
             )
         if as_json:
@@ -401,7 +468,9 @@ def grr_report_cmd(
             [name, f"{sv:.2f}", "-" if tol is None else f"{tol:.2f}", str(ndc), str(verdict)]
             for name, sv, tol, ndc, verdict in res.summary_table()
         ]
-        _table(f"Gauge R&R -> {out}", ["parameter", "%StudyVar GRR", "%Tolerance GRR", "ndc", "verdict"], rows)
+        _table(
+            f"Gauge R&R -> {out}", ["parameter", "%StudyVar GRR", "%Tolerance GRR", "ndc", "verdict"], rows
+        )
 
     _run(body)
 
@@ -412,4 +481,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    main()

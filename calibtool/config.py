@@ -46,8 +46,12 @@ class OdometryConfig(Strict):
     topic: str | None = Field(default=None, description="nav_msgs/Odometry topic; None = the only one")
     joint_state_topic: str | None = Field(default=None, description="JointState topic for diff_drive")
     diff_drive: DiffDriveNominal = DiffDriveNominal()
-    prior_sigma_scale: PositiveFloat = Field(default=0.05, description="prior sigma of each scale (1 = 100 %)")
-    prior_sigma_geometry_m: PositiveFloat = Field(default=0.01, description="prior sigma, wheel radii and track")
+    prior_sigma_scale: PositiveFloat = Field(
+        default=0.05, description="prior sigma of each scale (1 = 100 %)"
+    )
+    prior_sigma_geometry_m: PositiveFloat = Field(
+        default=0.01, description="prior sigma, wheel radii and track"
+    )
 
 
 class RobotConfig(Strict):
@@ -175,9 +179,11 @@ def describe_config() -> str:
                 lines.append(f"{pad}{name}:{desc}")
                 walk(value, indent + 1)
             else:
-                plain = [v.model_dump(mode="json") if isinstance(v, BaseModel) else v for v in value] if (
-                    isinstance(value, list)
-                ) else value
+                plain = (
+                    [v.model_dump(mode="json") if isinstance(v, BaseModel) else v for v in value]
+                    if (isinstance(value, list))
+                    else value
+                )
                 text = yaml.safe_dump(plain, default_flow_style=True, width=10_000).strip()
                 if text.endswith("..."):
                     text = text[:-3].strip()

@@ -45,7 +45,9 @@ def test_grr_report_writes_a_report_and_refuses_to_overwrite(tmp_path):
 
         pytest.skip(f"published Gauge R&R data not found at {GRR_AIAG}")
     out = tmp_path / "grr"
-    res = runner.invoke(app, ["grr", "report", str(GRR_AIAG), "--out", str(out), "--tolerance", "8", "--json"])
+    res = runner.invoke(
+        app, ["grr", "report", str(GRR_AIAG), "--out", str(out), "--tolerance", "8", "--json"]
+    )
     assert res.exit_code == 0, res.output
     import json
 

@@ -35,16 +35,28 @@ def test_describe_config_is_loadable_yaml():
     ("data", "match"),
     [
         ({"robot": {"base_frme": "base_link"}}, r"unknown key 'robot\.base_frme'"),
-        ({"sensors": [{"name": "a", "topic": "/p", "type": "lidar", "max_rnage": 3}]}, r"unknown key 'sensors\.0\.max_rnage'"),
+        (
+            {"sensors": [{"name": "a", "topic": "/p", "type": "lidar", "max_rnage": 3}]},
+            r"unknown key 'sensors\.0\.max_rnage'",
+        ),
         ({"sensors": [{"name": "a", "topic": "/p", "type": "sonar"}]}, r"sensors\.0\.type"),
         ({"robot": {"odometry": {"model": "ackermann"}}}, r"robot\.odometry\.model"),
         ({"robot": {"odometry": {"prior_sigma_scale": -1}}}, r"prior_sigma_scale"),
         (
-            {"sensors": [{"name": "a", "topic": "/p", "type": "lidar"}, {"name": "a", "topic": "/q", "type": "rgbd"}]},
+            {
+                "sensors": [
+                    {"name": "a", "topic": "/p", "type": "lidar"},
+                    {"name": "a", "topic": "/q", "type": "rgbd"},
+                ]
+            },
             r"repeated: a",
         ),
         (
-            {"sensors": [{"name": "a", "topic": "/p", "type": "lidar", "initial_guess": {"source": "given"}}]},
+            {
+                "sensors": [
+                    {"name": "a", "topic": "/p", "type": "lidar", "initial_guess": {"source": "given"}}
+                ]
+            },
             r"needs translation_m",
         ),
         ({"sensors": [{"name": "bad name", "topic": "/p", "type": "lidar"}]}, r"sensor name"),

@@ -133,7 +133,9 @@ def _initial_guess(
     ig = sc.initial_guess
     if ig.source == "given":
         if ig.translation_m is None or ig.rotation_rpy_rad is None:
-            raise ConfigError(f"sensor {sc.name}: initial_guess 'given' needs translation_m and rotation_rpy_rad")
+            raise ConfigError(
+                f"sensor {sc.name}: initial_guess 'given' needs translation_m and rotation_rpy_rad"
+            )
         return T_from_xyz_rpy(ig.translation_m, ig.rotation_rpy_rad), "config"
     try:
         return tf.lookup(base_frame, frame_id), "tf"

@@ -92,7 +92,9 @@ def load_wheel_odometry(log: Log, setup: LogSetup, cfg: CalibConfig) -> WheelOdo
     stamps, idx = np.unique(track.stamps_ns, return_index=True)
     where = ", ".join(map(str, log.paths))
     if len(stamps) < 2:
-        raise LogError(f"odometry topic {setup.odom_topic} in {where} has {len(stamps)} distinct stamps; need >= 2")
+        raise LogError(
+            f"odometry topic {setup.odom_topic} in {where} has {len(stamps)} distinct stamps; need >= 2"
+        )
     pos, quat = track.positions_xyz[idx], track.quats_xyzw[idx]
     bad = ~(np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(quat), axis=1))
     if bad.all():
@@ -105,7 +107,9 @@ def load_wheel_odometry(log: Log, setup: LogSetup, cfg: CalibConfig) -> WheelOdo
     return WheelOdometry(stamps.astype(np.int64), T, wheels)
 
 
-def _wheel_angles(log: Log, setup: LogSetup, cfg: CalibConfig, stamps: NDArray[np.int64]) -> NDArray[np.float64]:
+def _wheel_angles(
+    log: Log, setup: LogSetup, cfg: CalibConfig, stamps: NDArray[np.int64]
+) -> NDArray[np.float64]:
     assert setup.joint_state_topic is not None
     js = load_joint_states(log, setup.joint_state_topic)
     dd = cfg.robot.odometry.diff_drive
@@ -145,7 +149,9 @@ _DESKEW_GATE_M = 0.02
 _DESKEW_GATE_RAD = np.radians(1.0)
 
 
-def _deskewed(cloud: PointCloud, traj: SensorTrajectory | None, wheel_sensor: PoseFunction) -> NDArray[np.float64]:
+def _deskewed(
+    cloud: PointCloud, traj: SensorTrajectory | None, wheel_sensor: PoseFunction
+) -> NDArray[np.float64]:
     """The cloud's points in the sensor frame at its header stamp (motion during the sweep undone).
 
     The sensor's own odometry is preferred (it does not depend on the extrinsic), but LiDAR odometry
@@ -155,7 +161,9 @@ def _deskewed(cloud: PointCloud, traj: SensorTrajectory | None, wheel_sensor: Po
     P = np.asarray(cloud.points_xyz, float)
     if cloud.point_stamps_ns is None or np.ptp(cloud.point_stamps_ns) == 0:
         return P
-    span = np.array([cloud.stamp_ns, int(cloud.point_stamps_ns.min()), int(cloud.point_stamps_ns.max())], np.int64)
+    span = np.array(
+        [cloud.stamp_ns, int(cloud.point_stamps_ns.min()), int(cloud.point_stamps_ns.max())], np.int64
+    )
     span = np.array([span.min(), span.max()], np.int64)
     if traj is not None:
         try:
@@ -214,7 +222,7 @@ def measure_sensor(
         pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
         map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
     init = _initialize(setup, traj, planes, odom, cfg, notes)
-    return SensorMeasurements(setup, traj, keys, planes, init, map_points, int(len(cloud_stamps)), notes)
+    return SensorMeasurements(setup, traj, keys, planes, init, map_points, len(cloud_stamps), notes)
 
 
 def _sensor_function(base_at: PoseFunction, X: NDArray[np.float64]) -> PoseFunction:

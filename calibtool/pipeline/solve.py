@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -35,12 +36,16 @@ from calibtool.pipeline.measure import (
 )
 from calibtool.result import (
     CalibrationResult,
+    Observability,
     OdometryEstimate,
     ReportData,
+    ResultStatus,
     SensorEstimate,
     TrajectoryOut,
     build_provenance,
 )
+from calibtool.solver import problem as sp
+from calibtool.solver.results import SolveOutput
 
 Progress = Callable[[float, str], None]
 
@@ -106,13 +111,12 @@ def _pose_stamps(m: LogMeasurements) -> NDArray[np.int64]:
     return stamps[m.odometry.contains(stamps)]
 
 
-def _motions(m: LogMeasurements, stamps: NDArray[np.int64], cfg: CalibConfig, sp: object) -> list:
+def _motions(m: LogMeasurements, stamps: NDArray[np.int64], cfg: CalibConfig) -> list[sp.SensorMotionObs]:
     """Sensor-odometry relative motions between keyframes ~baseline apart, gated against wheels."""
-    SensorMotionObs = sp.SensorMotionObs  # type: ignore[attr-defined]
     mf = cfg.frontend.motion_factors
     index = {int(t): i for i, t in enumerate(stamps)}
     base_at = m.odometry.pose_function()
-    out = []
+    out: list[sp.SensorMotionObs] = []
     for s in m.sensors.values():
         traj = s.trajectory
         if traj is None or len(traj) < 2:
@@ -130,47 +134,59 @@ def _motions(m: LogMeasurements, stamps: NDArray[np.int64], cfg: CalibConfig, sp
         if len(i) == 0:
             continue
         pairs = MotionPairs(
-            relative_motions(Tb[i], Tb[j]), relative_motions(Ts[i], Ts[j]), i, j, np.stack([keys[i], keys[j]], 1)
+            relative_motions(Tb[i], Tb[j]),
+            relative_motions(Ts[i], Ts[j]),
+            i,
+            j,
+            np.stack([keys[i], keys[j]], 1),
         )
         ok = gate_motion_pairs(
             pairs, s.T_base_sensor_start, mf.max_translation_disagreement_m, mf.max_rotation_disagreement_rad
         )
         for a, b, T in zip(i[ok], j[ok], pairs.T_sensor_pairs[ok], strict=True):
-            out.append(SensorMotionObs(m.name, s.setup.name, index[int(keys[a])], index[int(keys[b])], T))
+            out.append(sp.SensorMotionObs(m.name, s.setup.name, index[int(keys[a])], index[int(keys[b])], T))
     return out
 
 
 def _associate(
-    idx: _LogIndex, T_odom_base: NDArray[np.float64], X: dict[str, NDArray[np.float64]],
-    settings: AssociationSettings, cfg: CalibConfig,
+    idx: _LogIndex,
+    T_odom_base: NDArray[np.float64],
+    X: dict[str, NDArray[np.float64]],
+    settings: AssociationSettings,
+    cfg: CalibConfig,
 ) -> PlaneAssociation:
-    T_ws = np.stack([T_odom_base[p] @ X[o.sensor] for o, p in zip(idx.observations, idx.obs_pose, strict=True)])
+    T_ws = np.stack(
+        [T_odom_base[p] @ X[o.sensor] for o, p in zip(idx.observations, idx.obs_pose, strict=True)]
+    )
     return associate_planes(idx.observations, T_ws, settings, cfg.frontend.floor)
 
 
-def _measurements(idx: _LogIndex, assoc: PlaneAssociation, sp: object) -> tuple[list, dict]:
-    PlaneMeasurement, LandmarkInit = sp.PlaneMeasurement, sp.LandmarkInit  # type: ignore[attr-defined]
+def _measurements(
+    idx: _LogIndex, assoc: PlaneAssociation
+) -> tuple[list[sp.PlaneMeasurement], dict[sp.LandmarkKey, sp.LandmarkInit]]:
     planes = [
-        PlaneMeasurement(idx.name, int(p), o.sensor, int(lm), o.coeffs, o.covariance)
+        sp.PlaneMeasurement(idx.name, int(p), o.sensor, int(lm), o.coeffs, o.covariance)
         for o, p, lm in zip(idx.observations, idx.obs_pose, assoc.landmark_ids, strict=True)
         if lm >= 0
     ]
-    landmarks = {}
+    landmarks: dict[sp.LandmarkKey, sp.LandmarkInit] = {}
     for j, q in enumerate(assoc.landmarks_world):
         q = np.asarray(q, float) / np.linalg.norm(q[:3])
-        landmarks[(idx.name, j)] = LandmarkInit(j, q, j == assoc.floor_landmark)
+        landmarks[(idx.name, j)] = sp.LandmarkInit(j, q, j == assoc.floor_landmark)
     return planes, landmarks
 
 
-def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[object, list[_LogIndex]]:
+def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.CalibProblem, list[_LogIndex]]:
     """The solver's :class:`CalibProblem` from the front end's measurements of every log."""
-    from calibtool.solver import problem as sp
-
     first = logs[0]
     sensors = tuple(
         sp.SensorSpec(
-            s.setup.name, s.setup.frame_id, s.setup.type.value, s.T_base_sensor_start,
-            s.setup.prior_sigma_translation_m, s.setup.prior_sigma_rotation_rad,
+            s.setup.name,
+            s.setup.frame_id,
+            s.setup.type.value,
+            s.T_base_sensor_start,
+            s.setup.prior_sigma_translation_m,
+            s.setup.prior_sigma_rotation_rad,
         )
         for s in first.sensors.values()
     )
@@ -182,7 +198,11 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[object
             oc.diff_drive.wheel_radius_m, oc.diff_drive.track_width_m, oc.prior_sigma_geometry_m
         )
     X = {s.name: s.T_base_sensor_init for s in sensors}
-    trajectories, motions, planes, landmarks, indices = [], [], [], {}, []
+    trajectories: list[sp.TrajectoryData] = []
+    motions: list[sp.SensorMotionObs] = []
+    planes: list[sp.PlaneMeasurement] = []
+    landmarks: dict[sp.LandmarkKey, sp.LandmarkInit] = {}
+    indices: list[_LogIndex] = []
     for m in logs:
         stamps = _pose_stamps(m)
         if len(stamps) < 2:
@@ -191,39 +211,44 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[object
                 "(and the clouds overlap the odometry in time)"
             )
         inc = planar_increments if oc.model == "twist_scale" else wheel_increments
-        increments = tuple(inc(m.odometry, int(a), int(b)) for a, b in zip(stamps[:-1], stamps[1:], strict=True))
+        increments = tuple(inc(m.odometry, int(a), int(b)) for a, b in pairwise(stamps))
         T0 = m.odometry.pose_function()(stamps)
         trajectories.append(sp.TrajectoryData(m.name, stamps, T0, increments))
-        motions += _motions(m, stamps, cfg, sp)
+        motions += _motions(m, stamps, cfg)
         pose_of = {int(t): i for i, t in enumerate(stamps)}
         obs = [o for s in m.sensors.values() for o in s.planes if int(o.stamp_ns) in pose_of]
         idx = _LogIndex(m.name, stamps, obs, np.array([pose_of[int(o.stamp_ns)] for o in obs], np.intp))
         indices.append(idx)
         if obs:
-            p, lms = _measurements(idx, _associate(idx, T0, X, cfg.frontend.association, cfg), sp)
+            p, lms = _measurements(idx, _associate(idx, T0, X, cfg.frontend.association, cfg))
             planes += p
             landmarks.update(lms)
     problem = sp.CalibProblem(
-        sensors, odometry, tuple(trajectories), tuple(motions), tuple(planes), landmarks,
-        cfg.frontend.floor.z_base_m, cfg.solver,
+        sensors,
+        odometry,
+        tuple(trajectories),
+        tuple(motions),
+        tuple(planes),
+        landmarks,
+        cfg.frontend.floor.z_base_m,
+        cfg.solver,
     )
     return problem, indices
 
 
-def _reassociate(indices: list[_LogIndex], cfg: CalibConfig) -> Callable[[object], object]:
+def _reassociate(indices: list[_LogIndex], cfg: CalibConfig) -> Callable[[SolveOutput], sp.Association]:
     """The EM E-step: re-associate every plane observation under the current estimates."""
-    from calibtool.solver import problem as sp
-
     settings = cfg.frontend.association.model_copy(update={"match_to": "fused"})
 
-    def estep(out: object) -> object:
-        X = {k: s.T_base_sensor for k, s in out.sensors.items()}  # type: ignore[attr-defined]
-        planes, landmarks = [], {}
+    def estep(out: SolveOutput) -> sp.Association:
+        X = {k: s.T_base_sensor for k, s in out.sensors.items()}
+        planes: list[sp.PlaneMeasurement] = []
+        landmarks: dict[sp.LandmarkKey, sp.LandmarkInit] = {}
         for idx in indices:
             if not idx.observations:
                 continue
-            T = out.trajectories[idx.name].T_odom_base  # type: ignore[attr-defined]
-            p, lms = _measurements(idx, _associate(idx, T, X, settings, cfg), sp)
+            T = out.trajectories[idx.name].T_odom_base
+            p, lms = _measurements(idx, _associate(idx, T, X, settings, cfg))
             planes += p
             landmarks.update(lms)
         return sp.Association(tuple(planes), landmarks)
@@ -243,56 +268,89 @@ def _maps(logs: list[LogMeasurements], X: dict[str, NDArray], poses: dict[str, t
         for name, s in m.sensors.items():
             for t, P in s.map_points.items():
                 if t in at:
-                    out.setdefault(name, []).append(transform_points(T[at[t]] @ X[name], P).astype(np.float32))
+                    out.setdefault(name, []).append(
+                        transform_points(T[at[t]] @ X[name], P).astype(np.float32)
+                    )
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
 def _result(
-    logs: list[LogMeasurements], cfg: CalibConfig, out: object, timing: dict[str, float], provenance: dict
+    logs: list[LogMeasurements],
+    cfg: CalibConfig,
+    out: SolveOutput,
+    timing: dict[str, float],
+    provenance: dict,
 ) -> CalibrationResult:
     setup: LogSetup = logs[0].setup
     sensors = {}
-    for name, est in out.sensors.items():  # type: ignore[attr-defined]
+    for name, est in out.sensors.items():
         s = logs[0].sensors[name].setup
         sensors[name] = SensorEstimate(
-            name, s.frame_id, setup.base_frame, s.topic, SensorType(s.type), est.T_base_sensor,
-            est.covariance, dict(est.observability), s.T_base_sensor_init,
+            name,
+            s.frame_id,
+            setup.base_frame,
+            s.topic,
+            SensorType(s.type),
+            est.T_base_sensor,
+            est.covariance,
+            {k: Observability(v) for k, v in est.observability.items()},
+            s.T_base_sensor_init,
         )
-    o = out.odometry  # type: ignore[attr-defined]
-    odometry = OdometryEstimate(o.model, dict(o.params), o.covariance, tuple(o.params), dict(o.observability))
+    o = out.odometry
+    odometry = OdometryEstimate(
+        o.model,
+        dict(o.params),
+        o.covariance,
+        tuple(o.params),
+        {k: Observability(v) for k, v in o.observability.items()},
+    )
     trajs, before, after = [], {}, {}
     for m in logs:
-        t = out.trajectories[m.name]  # type: ignore[attr-defined]
+        t = out.trajectories[m.name]
         wheel = m.odometry.pose_function()(t.stamps_ns)
-        trajs += [TrajectoryOut(m.name, t.stamps_ns, t.T_odom_base, "optimized"),
-                  TrajectoryOut(m.name, t.stamps_ns, wheel, "wheel_odometry")]
+        trajs += [
+            TrajectoryOut(m.name, t.stamps_ns, t.T_odom_base, "optimized"),
+            TrajectoryOut(m.name, t.stamps_ns, wheel, "wheel_odometry"),
+        ]
         before[m.name], after[m.name] = (t.stamps_ns, wheel), (t.stamps_ns, t.T_odom_base)
     X0 = {n: s.setup.T_base_sensor_init for n, s in logs[0].sensors.items()}
-    X1 = {n: e.T_base_sensor for n, e in out.sensors.items()}  # type: ignore[attr-defined]
+    X1 = {n: e.T_base_sensor for n, e in out.sensors.items()}
     tol = cfg.solver.observability.tolerances
     report = ReportData(
-        residuals={k: np.linalg.norm(b.whitened, axis=1) for k, b in out.residuals.items() if len(b.whitened)},  # type: ignore[attr-defined]
+        residuals={
+            k: np.linalg.norm(b.whitened, axis=1) for k, b in out.residuals.items() if len(b.whitened)
+        },
         residual_units={},
         map_before=_maps(logs, X0, before),
         map_after=_maps(logs, X1, after),
-        tolerances={"translation_m": tol.translation_m, "rotation_rad": tol.rotation_rad,
-                    "linear_scale": tol.odometry_scale, "angular_scale": tol.odometry_scale,
-                    "left_wheel_radius_m": tol.odometry_geometry_m, "right_wheel_radius_m": tol.odometry_geometry_m,
-                    "track_width_m": tol.odometry_geometry_m},
+        tolerances={
+            "translation_m": tol.translation_m,
+            "rotation_rad": tol.rotation_rad,
+            "linear_scale": tol.odometry_scale,
+            "angular_scale": tol.odometry_scale,
+            "left_wheel_radius_m": tol.odometry_geometry_m,
+            "right_wheel_radius_m": tol.odometry_geometry_m,
+            "track_width_m": tol.odometry_geometry_m,
+        },
     )
     notes = [n for m in logs for s in m.sensors.values() for n in s.notes]
-    message = [out.message] if out.message else []  # type: ignore[attr-defined]
+    message = [out.message] if out.message else []
     return CalibrationResult(
-        status=out.status,  # type: ignore[attr-defined]
+        status=ResultStatus(out.status),
         base_frame=setup.base_frame,
         sensors=sensors,
         odometry=odometry,
-        unobservable_directions=tuple(out.unobservable_directions) + tuple(message) + tuple(notes),  # type: ignore[attr-defined]
+        unobservable_directions=tuple(out.unobservable_directions) + tuple(message) + tuple(notes),
         timing_s=timing,
         convergence=tuple(
-            {"iteration": c.iteration, "cost": c.cost, "param_change": c.param_change, "kind": c.kind,
-             "association_changes": c.association_changes}
-            for c in out.convergence  # type: ignore[attr-defined]
+            {
+                "iteration": c.iteration,
+                "cost": c.cost,
+                "param_change": c.param_change,
+                "kind": c.kind,
+                "association_changes": c.association_changes,
+            }
+            for c in out.convergence
         ),
         provenance=provenance,
         effective_config=cfg.model_dump(mode="json"),

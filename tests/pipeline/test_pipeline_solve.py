@@ -70,8 +70,14 @@ def test_solve_improves_on_the_hand_measured_guess(fig8_run):
 def test_run_directory_has_every_output(fig8_run):
     _, out = fig8_run
     names = {p.name for p in out.iterdir()}
-    assert {"result.json", "calibration.yaml", "sensors.urdf.xacro", "static_transforms.launch.py",
-            "config.yaml", "report.html"} <= names
+    assert {
+        "result.json",
+        "calibration.yaml",
+        "sensors.urdf.xacro",
+        "static_transforms.launch.py",
+        "config.yaml",
+        "report.html",
+    } <= names
     assert any(n.endswith("_optimized.tum") for n in names)
 
 
@@ -79,7 +85,9 @@ def test_straight_line_is_degenerate_and_never_confidently_wrong():
     result = solve_logs([STRAIGHT], config_from_dict({}))
     assert result.status.value == "degenerate"
     truth = load_calibration(f"{STRAIGHT}.truth.yaml")
-    flagged = [(n, k) for n, s in result.sensors.items() for k, v in s.observable.items() if v.value != "observable"]
+    flagged = [
+        (n, k) for n, s in result.sensors.items() for k, v in s.observable.items() if v.value != "observable"
+    ]
     assert any(k in ("x", "y") for _, k in flagged)
     for name, s in result.sensors.items():
         err = vec6_from_T(s.T_base_sensor) - vec6_from_T(truth.sensors[name].T_base_sensor)
@@ -103,10 +111,19 @@ def _perturbed_config(seed: int, dt_m: float, dr_rad: float) -> dict:
         T[:3, 3] += dt_m * u / np.linalg.norm(u)
         T[:3, :3] = Rotation.from_rotvec(dr_rad * w / np.linalg.norm(w)).as_matrix() @ T[:3, :3]
         v = vec6_from_T(T)
-        sensors.append({
-            "name": name, "topic": topic, "type": kind, "frame_id": ex.frame_id,
-            "initial_guess": {"source": "given", "translation_m": v[:3].tolist(), "rotation_rpy_rad": v[3:].tolist()},
-        })
+        sensors.append(
+            {
+                "name": name,
+                "topic": topic,
+                "type": kind,
+                "frame_id": ex.frame_id,
+                "initial_guess": {
+                    "source": "given",
+                    "translation_m": v[:3].tolist(),
+                    "rotation_rpy_rad": v[3:].tolist(),
+                },
+            }
+        )
     return {"sensors": sensors}
 
 
@@ -150,7 +167,9 @@ def test_sensor_names_and_type_guess():
     rng = np.random.default_rng(0)
     az = rng.uniform(-np.pi, np.pi, 2000)
     ring = np.stack([np.cos(az), np.sin(az), 0.1 * rng.normal(size=2000)], 1).astype(np.float32) * 5
-    cone = np.stack([rng.uniform(-0.6, 0.6, 2000), rng.uniform(-0.5, 0.5, 2000), np.ones(2000)], 1).astype(np.float32)
+    cone = np.stack([rng.uniform(-0.6, 0.6, 2000), rng.uniform(-0.5, 0.5, 2000), np.ones(2000)], 1).astype(
+        np.float32
+    )
     for pts, kind in ((ring, "lidar"), (cone * 2, "rgbd")):
         cloud = PointCloud("/p", "f", 0, pts, None, None, 1, len(pts), len(pts))
         assert guess_sensor_type(cloud).value == kind
