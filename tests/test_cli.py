@@ -108,3 +108,30 @@ def test_inspect_reports_what_a_calibration_lacks():
 
     missing = " ".join(json.loads(res.output)["missing"])
     assert "PointCloud2" in missing
+
+
+STRAIGHT = ROOT / "sample_logs" / "jeeves_room_straight"
+
+
+def test_solve_and_compare_end_to_end(tmp_path):
+    out = tmp_path / "run"
+    res = runner.invoke(app, ["solve", str(STRAIGHT), "--out", str(out), "--no-html", "-q"])
+    assert res.exit_code == 0, res.output
+    assert "calibration (degenerate)" in res.output and "re05.z" in res.output
+    assert (out / "result.json").is_file() and not (out / "report.html").exists()
+    res = runner.invoke(app, ["solve", str(STRAIGHT), "--out", str(out), "-q"])
+    assert res.exit_code == 5 and "--force" in res.output
+    res = runner.invoke(app, ["compare", "--json", str(out), f"{STRAIGHT}.truth.yaml"])
+    assert res.exit_code == 0, res.output
+    import json
+
+    data = json.loads(res.output)
+    assert {p["parameter"] for p in data["parameters"]} >= {"re05.x", "kinect.yaw", "odometry.linear_scale"}
+
+
+def test_solve_rejects_a_config_typo_before_reading(tmp_path):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("solver:\n  optimiser: {}\n")
+    res = runner.invoke(app, ["solve", str(STRAIGHT), "--config", str(cfg), "--out", str(tmp_path / "r")])
+    assert res.exit_code == 2 and "unknown key 'solver.optimiser'" in res.output
+    assert not (tmp_path / "r").exists()
