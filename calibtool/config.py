@@ -49,6 +49,9 @@ class OdometryConfig(Strict):
     prior_sigma_scale: PositiveFloat = Field(
         default=0.05, description="prior sigma of each scale (1 = 100 %)"
     )
+    prior_sigma_curvature_radpm: PositiveFloat = Field(
+        default=0.05, description="prior sigma of the twist_scale curvature bias, rad per metre"
+    )
     prior_sigma_geometry_m: PositiveFloat = Field(
         default=0.01, description="prior sigma, wheel radii and track"
     )

@@ -24,7 +24,7 @@ odometry:
   params: {left_wheel_radius_m: 0.24250649999999996, right_wheel_radius_m: 0.2405761, track_width_m: 0.543582}
   equivalent:
     model: twist_scale
-    params: {linear_scale: 1.001, angular_scale: 0.991089108910891}
+    params: {linear_scale: 1.001, angular_scale: 0.991089108910891, curvature_radpm: -0.014717190782623193}
 nominal:
   re05:
     frame_id: re05_link

@@ -200,9 +200,11 @@ class MotionFactorSettings(_Frozen):
 
     baseline_s: PositiveFloat = Field(default=1.0, description="time between the two poses of a factor")
     max_translation_disagreement_m: PositiveFloat = Field(
-        default=0.15, description="vs wheel odometry through the current extrinsic"
+        default=0.05,
+        description="vs wheel odometry through the initialized extrinsic; LiDAR odometry that partly "
+        "stalls along a corridor passed a 0.15 m gate and biased the lever arms by 8 mm",
     )
-    max_rotation_disagreement_rad: PositiveFloat = Field(default=0.07, description="about 4 degrees")
+    max_rotation_disagreement_rad: PositiveFloat = Field(default=0.035, description="about 2 degrees")
 
 
 class FrontendConfig(_Frozen):

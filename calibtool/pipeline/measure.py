@@ -149,6 +149,20 @@ _DESKEW_GATE_M = 0.02
 _DESKEW_GATE_RAD = np.radians(1.0)
 
 
+def _agree(own: NDArray[np.float64], wheel: NDArray[np.float64]) -> bool:
+    """Whether two relative sensor motions over a sweep agree in turn angle and travelled distance.
+
+    Both are invariant to the extrinsic's rotation (and nearly to its lever arm over one sweep), so
+    a poor initial guess does not make good sensor odometry look wrong.
+    """
+
+    def angle(T: NDArray[np.float64]) -> float:
+        return float(np.arccos(np.clip((np.trace(T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+
+    d_dist = abs(np.linalg.norm(own[:3, 3]) - np.linalg.norm(wheel[:3, 3]))
+    return d_dist <= _DESKEW_GATE_M and abs(angle(own) - angle(wheel)) <= _DESKEW_GATE_RAD
+
+
 def _deskewed(
     cloud: PointCloud, traj: SensorTrajectory | None, wheel_sensor: PoseFunction
 ) -> NDArray[np.float64]:
@@ -170,9 +184,7 @@ def _deskewed(
             own_at = traj.pose_function()
             own = relative_motions(*own_at(span)[:, None])[0]
             wheel = relative_motions(*wheel_sensor(span)[:, None])[0]
-            diff = relative_motions(own[None], wheel[None])[0]
-            angle = np.arccos(np.clip((np.trace(diff[:3, :3]) - 1.0) / 2.0, -1.0, 1.0))
-            if np.linalg.norm(diff[:3, 3]) <= _DESKEW_GATE_M and angle <= _DESKEW_GATE_RAD:
+            if _agree(own, wheel):
                 return deskew_points(P, cloud.point_stamps_ns, own_at, cloud.stamp_ns)
         except FrontendError:
             pass  # sweep outside the sensor odometry's span (first sweep): use wheel odometry

@@ -192,7 +192,7 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
     )
     oc = cfg.robot.odometry
     if oc.model == "twist_scale":
-        odometry = sp.OdometrySpec.twist_scale(oc.prior_sigma_scale)
+        odometry = sp.OdometrySpec.twist_scale(oc.prior_sigma_scale, oc.prior_sigma_curvature_radpm)
     else:
         odometry = sp.OdometrySpec.diff_drive(
             oc.diff_drive.wheel_radius_m, oc.diff_drive.track_width_m, oc.prior_sigma_geometry_m
@@ -328,6 +328,7 @@ def _result(
             "rotation_rad": tol.rotation_rad,
             "linear_scale": tol.odometry_scale,
             "angular_scale": tol.odometry_scale,
+            "curvature_radpm": tol.odometry_curvature_radpm,
             "left_wheel_radius_m": tol.odometry_geometry_m,
             "right_wheel_radius_m": tol.odometry_geometry_m,
             "track_width_m": tol.odometry_geometry_m,

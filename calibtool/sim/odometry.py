@@ -44,12 +44,19 @@ class WheelGeometry:
         )
 
 
-def twist_scale_equivalent(true: WheelGeometry, nominal: WheelGeometry) -> tuple[float, float]:
-    """(linear_scale, angular_scale) of docs/formats.md for a true geometry (exact when r_L == r_R)."""
+def twist_scale_equivalent(true: WheelGeometry, nominal: WheelGeometry) -> tuple[float, float, float]:
+    """(linear_scale, angular_scale, curvature_radpm) of docs/formats.md for a true geometry.
+
+    From the nominal odometry's v and w: true w = angular_scale * w + curvature * v with
+    angular_scale = mean(r) / r_nom * track_nom / track and curvature = (r_R - r_L) / (r_nom * track);
+    true v = linear_scale * v plus a term w * track_nom * (r_R - r_L) / (4 r_nom) that the model
+    leaves out (about 1 mm/s while spinning at 1 rad/s with radii 0.8 % apart).
+    """
     r_mean = 0.5 * (true.left_radius_m + true.right_radius_m)
     r_nom = 0.5 * (nominal.left_radius_m + nominal.right_radius_m)
     lin = r_mean / r_nom
-    return lin, lin * nominal.track_width_m / true.track_width_m
+    curvature = (true.right_radius_m - true.left_radius_m) / (r_nom * true.track_width_m)
+    return lin, lin * nominal.track_width_m / true.track_width_m, curvature
 
 
 @dataclass(frozen=True)

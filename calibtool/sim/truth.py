@@ -73,7 +73,7 @@ def build_truth(
     ``nominal`` is the ``sensors`` mapping of the /tf_static extrinsics; the nominal wheel geometry
     (what the log's odometry assumed) goes into ``scenario.nominal_odometry``.
     """
-    lin, ang = twist_scale_equivalent(true_geometry, nominal_geometry)
+    lin, ang, curv = twist_scale_equivalent(true_geometry, nominal_geometry)
     scenario_in = scenario
     scenario = {k: v for k, v in scenario.items() if k != "effective"}
     scenario["nominal_odometry"] = {"model": "diff_drive", "params": diff_drive_params(nominal_geometry)}
@@ -88,7 +88,11 @@ def build_truth(
             "params": diff_drive_params(true_geometry),
             "equivalent": {
                 "model": "twist_scale",
-                "params": {"linear_scale": float(lin), "angular_scale": float(ang)},
+                "params": {
+                    "linear_scale": float(lin),
+                    "angular_scale": float(ang),
+                    "curvature_radpm": float(curv),
+                },
             },
         },
         "nominal": {n: extrinsic_entry(f, base_frame, T) for n, (f, T) in nominal_extrinsics.items()},

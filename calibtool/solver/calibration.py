@@ -36,8 +36,11 @@ def calib_params(problem: CalibProblem) -> list[CalibParam]:
                 )
             )
     odo = problem.odometry
-    t_odo = tol.odometry_scale if odo.model == "twist_scale" else tol.odometry_geometry_m
     for name, sig in zip(odo.param_names, odo.prior_sigma_vector(), strict=True):
+        if name == "curvature_radpm":
+            t_odo = tol.odometry_curvature_radpm
+        else:
+            t_odo = tol.odometry_scale if odo.model == "twist_scale" else tol.odometry_geometry_m
         out.append(CalibParam("odometry", name, t_odo, float(sig)))
     return out
 

@@ -40,6 +40,7 @@ _HINTS: dict[str, str] = {
     "left_wheel_radius_m": "drive straight segments with planes in view",
     "right_wheel_radius_m": "drive straight segments with planes in view",
     "angular_scale": "turn in place or drive arcs with planes in view",
+    "curvature_radpm": "drive straight segments with planes in view",
     "track_width_m": "turn in place or drive arcs with planes in view",
 }
 

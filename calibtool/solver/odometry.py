@@ -41,22 +41,38 @@ class PlanarMotion:
 
 
 def corrected_twists(
-    model: str, increments: NDArray[np.float64], omega: NDArray[np.float64]
+    model: str,
+    increments: NDArray[np.float64],
+    omega: NDArray[np.float64],
+    excited: NDArray[np.bool_] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Planar twists (N, 3) ``[vx_m, vy_m, w_rad]`` of raw sub-steps and their Jacobian (N, 3, n).
 
-    ``twist_scale``: increments (N, 3) ``[d_fwd, d_lat, d_theta]``, omega ``[s_lin, s_ang]``.
+    ``twist_scale``: increments (N, 3) ``[d_fwd, d_lat, d_theta]``, omega ``[s_lin, s_ang, c_radpm]``.
     ``diff_drive``: increments (N, 2) ``[dphi_L, dphi_R]``, omega ``[r_L_m, r_R_m, track_m]``.
+    excited: (N, 2) for ``twist_scale``: whether the sub-step's interval moved (column 0) and turned
+    (column 1) clearly beyond the odometry noise; where not, the raw increment is taken unscaled
+    (see :func:`excitation`). None: every sub-step is scaled.
     """
     inc = np.asarray(increments, float)
     n = len(inc)
     if model == "twist_scale":
-        s_lin, s_ang = omega
-        xi = np.column_stack([s_lin * inc[:, 0], s_lin * inc[:, 1], s_ang * inc[:, 2]])
-        J = np.zeros((n, 3, 2))
-        J[:, 0, 0] = inc[:, 0]
-        J[:, 1, 0] = inc[:, 1]
-        J[:, 2, 1] = inc[:, 2]
+        s_lin, s_ang, curv = omega
+        lin = np.ones(n, bool) if excited is None else excited[:, 0]
+        ang = np.ones(n, bool) if excited is None else excited[:, 1]
+        d_fwd = np.where(lin, inc[:, 0], 0.0)  # the curvature bias acts per metre actually driven
+        xi = np.column_stack(
+            [
+                np.where(lin, s_lin, 1.0) * inc[:, 0],
+                np.where(lin, s_lin, 1.0) * inc[:, 1],
+                np.where(ang, s_ang, 1.0) * inc[:, 2] + curv * d_fwd,
+            ]
+        )
+        J = np.zeros((n, 3, 3))
+        J[:, 0, 0] = d_fwd
+        J[:, 1, 0] = np.where(lin, inc[:, 1], 0.0)
+        J[:, 2, 1] = np.where(ang, inc[:, 2], 0.0)
+        J[:, 2, 2] = d_fwd
         return xi, J
     if model == "diff_drive":
         r_l, r_r, track = omega
@@ -98,12 +114,21 @@ def _segment_exclusive_cumsum(x: NDArray[np.float64], starts: NDArray[np.int64])
 class OdometryIntegrator:
     """Integrates all intervals of one log for a given Omega, with d/dOmega, cached per Omega."""
 
-    def __init__(self, model: str, increments: Sequence[NDArray[np.float64]]) -> None:
-        """``increments``: one (K_i, 3) or (K_i, 2) array per interval, K_i >= 1 (see module doc)."""
+    def __init__(
+        self,
+        model: str,
+        increments: Sequence[NDArray[np.float64]],
+        excited: NDArray[np.bool_] | None = None,
+    ) -> None:
+        """``increments``: one (K_i, 3) or (K_i, 2) array per interval, K_i >= 1 (see module doc).
+
+        excited: (I, 2) per interval, see :func:`excitation` (None: every interval is scaled).
+        """
         self.model = model
         lengths = np.array([len(a) for a in increments], dtype=np.int64)
         self._starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
         self._flat = np.concatenate([np.asarray(a, float) for a in increments], axis=0)
+        self._excited = None if excited is None else np.repeat(np.asarray(excited, bool), lengths, axis=0)
         self._cache: OrderedDict[bytes, PlanarMotion] = OrderedDict()
 
     @property
@@ -125,7 +150,7 @@ class OdometryIntegrator:
         return out
 
     def _integrate(self, omega: NDArray[np.float64]) -> PlanarMotion:
-        xi, J = corrected_twists(self.model, self._flat, omega)
+        xi, J = corrected_twists(self.model, self._flat, omega, self._excited)
         v, w = xi[:, :2], xi[:, 2]
         dv, dw = J[:, :2, :], J[:, 2, :]
         a, b, da, db = _se2_v_coeffs(w)
@@ -158,6 +183,29 @@ class OdometryIntegrator:
         )
 
 
+def excitation(
+    model: str,
+    increments: Sequence[NDArray[np.float64]],
+    omega: NDArray[np.float64],
+    noise: OdometryNoise,
+    n_sigma: float = 3.0,
+) -> NDArray[np.bool_] | None:
+    """(I, 2) which intervals moved (column 0) and turned (column 1) by more than ``n_sigma`` sigmas.
+
+    A scale fitted to increments that are mostly noise is biased towards 0 (errors in the
+    regressor: on a straight drive the reported heading changes are noise, and shrinking them fits
+    best), so for ``twist_scale`` the scales act only on intervals with real motion. None for
+    ``diff_drive``, whose radii act on both the distance and the heading of every interval.
+    """
+    if model != "twist_scale":
+        return None
+    motion = OdometryIntegrator(model, increments).integrate(np.asarray(omega, float))
+    sig = interval_sigmas(motion, noise)
+    moved = np.linalg.norm(motion.t, axis=1) > n_sigma * sig[:, 0]
+    turned = np.abs(motion.theta) > n_sigma * sig[:, 2]
+    return np.column_stack([moved, turned])
+
+
 def planar_motion_matrix(theta_rad: float, t_xy_m: NDArray[np.float64]) -> NDArray[np.float64]:
     """(4, 4) SE(3) lift of a planar motion: rotation about z by theta, translation (x, y, 0)."""
     c, s = np.cos(theta_rad), np.sin(theta_rad)
@@ -170,7 +218,8 @@ def planar_motion_matrix(theta_rad: float, t_xy_m: NDArray[np.float64]) -> NDArr
 def interval_sigmas(motion: PlanarMotion, noise: OdometryNoise) -> NDArray[np.float64]:
     """(I, 3) default ``[forward_m, lateral_m, yaw_rad]`` sigmas of each interval's planar motion.
 
-    sigma_trans = floor + fraction * |t|; sigma_yaw = floor + fraction * |theta| + per_metre * |t|.
+    sigma_forward = floor + fraction * |t|; sigma_yaw = floor + fraction * |theta| + per_metre * |t|;
+    sigma_lateral = lateral_floor + lateral_fraction * |t| + |t| * sigma_yaw / 2.
     """
     dist = np.linalg.norm(motion.t, axis=1)
     s_t = noise.translation_floor_m + noise.translation_fraction * dist
@@ -179,4 +228,5 @@ def interval_sigmas(motion: PlanarMotion, noise: OdometryNoise) -> NDArray[np.fl
         + noise.rotation_fraction * np.abs(motion.theta)
         + noise.rotation_per_metre_rad * dist
     )
-    return np.column_stack([s_t, s_t, s_r])
+    s_lat = noise.lateral_floor_m + noise.lateral_fraction * dist + 0.5 * dist * s_r
+    return np.column_stack([s_t, s_lat, s_r])

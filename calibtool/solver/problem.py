@@ -10,7 +10,9 @@ Odometry increments (one array per keyframe interval ``i-1 -> i``, sub-steps in 
 
 - ``twist_scale``: (K, 3) ``[d_forward_m, d_lateral_m, d_theta_rad]``, the planar twist of each
   sub-step times its duration in the base frame (equivalently the SE(2) logarithm of the relative
-  odometry pose between consecutive samples). Corrected: ``[s_lin*d_fwd, s_lin*d_lat, s_ang*d_theta]``.
+  odometry pose between consecutive samples). Corrected:
+  ``[s_lin*d_fwd, s_lin*d_lat, s_ang*d_theta + c*d_fwd]`` with the curvature bias ``c`` (rad/m: the
+  heading drift per metre of unequal wheel radii).
 - ``diff_drive``: (K, 2) ``[dphi_left_rad, dphi_right_rad]`` wheel angle increments. Corrected:
   forward ``(r_L dphi_L + r_R dphi_R) / 2``, heading ``(r_R dphi_R - r_L dphi_L) / track``.
 
@@ -31,7 +33,7 @@ from numpy.typing import NDArray
 from calibtool.solver.settings import SolverConfig
 
 OdometryModel = Literal["twist_scale", "diff_drive"]
-TWIST_SCALE_PARAMS: tuple[str, ...] = ("linear_scale", "angular_scale")
+TWIST_SCALE_PARAMS: tuple[str, ...] = ("linear_scale", "angular_scale", "curvature_radpm")
 DIFF_DRIVE_PARAMS: tuple[str, ...] = ("left_wheel_radius_m", "right_wheel_radius_m", "track_width_m")
 ODOMETRY_PARAMS: dict[str, tuple[str, ...]] = {
     "twist_scale": TWIST_SCALE_PARAMS,
@@ -83,13 +85,14 @@ class OdometrySpec:
         return np.array([float(self.prior_sigmas[n]) for n in self.param_names])
 
     @staticmethod
-    def twist_scale(prior_sigma_scale: float = 0.05) -> OdometrySpec:
-        """Scales start at 1 (perfect odometry) with prior sigma ``prior_sigma_scale``."""
-        return OdometrySpec(
-            "twist_scale",
-            {n: 1.0 for n in TWIST_SCALE_PARAMS},
-            {n: prior_sigma_scale for n in TWIST_SCALE_PARAMS},
-        )
+    def twist_scale(
+        prior_sigma_scale: float = 0.05, prior_sigma_curvature_radpm: float = 0.05
+    ) -> OdometrySpec:
+        """Scales start at 1 (perfect odometry), the curvature bias at 0 rad/m."""
+        init = {"linear_scale": 1.0, "angular_scale": 1.0, "curvature_radpm": 0.0}
+        sig = {"linear_scale": prior_sigma_scale, "angular_scale": prior_sigma_scale}
+        sig["curvature_radpm"] = prior_sigma_curvature_radpm
+        return OdometrySpec("twist_scale", init, sig)
 
     @staticmethod
     def diff_drive(wheel_radius_m: float, track_width_m: float, prior_sigma_m: float = 0.01) -> OdometrySpec:

@@ -84,15 +84,28 @@ class MotionFactors(_Strict):
 class OdometryNoise(_Strict):
     """Noise of the wheel-odometry motion between consecutive keyframes, when the problem gives none.
 
-    Planar sigmas grow with the interval's motion: sigma = floor + fraction * |motion|. The
-    out-of-plane components (z, roll, pitch of the relative motion) model floor unevenness.
+    Planar sigmas grow with the interval's motion: sigma = floor + fraction * |motion|; the sideways
+    sigma adds half the heading sigma times the distance (a heading error within the interval) to
+    its own small slip term. The sideways sigma is what ties each sensor's yaw to the direction the
+    wheels drive. The out-of-plane components (z, roll, pitch of the relative motion) model floor
+    unevenness.
     """
 
-    translation_fraction: PositiveFloat = Field(default=0.01, description="sigma per metre travelled")
-    translation_floor_m: PositiveFloat = 0.002
+    translation_fraction: PositiveFloat = Field(default=0.01, description="forward sigma per metre travelled")
+    translation_floor_m: PositiveFloat = Field(
+        default=0.0005,
+        description="per interval; keyframes of several sensors make short intervals, so a large floor "
+        "(2 mm) would swamp the distance-proportional term and hide the wheel scale",
+    )
+    lateral_fraction: PositiveFloat = Field(
+        default=0.002,
+        description="sideways sigma per metre travelled, beyond what the heading error explains: a "
+        "differential drive does not move sideways (nonholonomic), so slip is all that adds",
+    )
+    lateral_floor_m: PositiveFloat = 0.0005
     rotation_fraction: PositiveFloat = Field(default=0.01, description="sigma per radian turned")
     rotation_per_metre_rad: PositiveFloat = Field(default=0.002, description="heading sigma per metre")
-    rotation_floor_rad: PositiveFloat = Field(default=math.radians(0.1))
+    rotation_floor_rad: PositiveFloat = Field(default=math.radians(0.02), description="per interval")
     out_of_plane_sigma_m: PositiveFloat = Field(default=0.005, description="z of each relative motion")
     out_of_plane_sigma_rad: PositiveFloat = Field(
         default=math.radians(0.3), description="roll / pitch of each relative motion"
@@ -148,6 +161,9 @@ class Tolerances(_Strict):
     translation_m: PositiveFloat = 0.005
     rotation_rad: PositiveFloat = Field(default=math.radians(0.1))
     odometry_scale: PositiveFloat = Field(default=0.001, description="linear / angular scale (1 = 100 %)")
+    odometry_curvature_radpm: PositiveFloat = Field(
+        default=0.001, description="curvature bias, rad of heading per metre driven (0.06 deg/m)"
+    )
     odometry_geometry_m: PositiveFloat = Field(default=0.0005, description="wheel radii and track width")
 
 

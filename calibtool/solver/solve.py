@@ -27,7 +27,7 @@ from calibtool.solver.calibration import (
 from calibtool.solver.graph import GraphIndex, StartValues, build_graph, orient_landmarks
 from calibtool.solver.lm import LMOutcome, levenberg_marquardt
 from calibtool.solver.observability import CalibParam, ObservabilityResult, analyse_observability
-from calibtool.solver.odometry import OdometryIntegrator
+from calibtool.solver.odometry import OdometryIntegrator, excitation
 from calibtool.solver.problem import Association, CalibProblem, PlaneMeasurement
 from calibtool.solver.results import ConvergenceStep, SolveOutput, Status
 from calibtool.solver.settings import EMSettings
@@ -64,8 +64,12 @@ def _solve_from(problem: CalibProblem, start: StartValues) -> SolveOutput:
     """Build, optimize and analyse, starting at ``start`` (priors stay those of the problem)."""
     t0 = time.perf_counter()
     start = replace(start, landmarks=orient_landmarks(problem, start))
+    odo, noise = problem.odometry, problem.settings.odometry_noise
     integrators = {
-        t.name: OdometryIntegrator(problem.odometry.model, t.increments) for t in problem.trajectories
+        t.name: OdometryIntegrator(
+            odo.model, t.increments, excitation(odo.model, t.increments, odo.initial_vector(), noise)
+        )
+        for t in problem.trajectories
     }
     graph, values, index = build_graph(problem, start, integrators)
     t1 = time.perf_counter()

@@ -91,7 +91,14 @@ def _check_odometry(odo: OdometrySpec) -> None:
         )
     names = set(odo.param_names)
     for label, values in (("initial_params", odo.initial_params), ("prior_sigmas", odo.prior_sigmas)):
-        if set(values) != names or not all(finite_positive(float(v)) for v in values.values()):
+        # every value is positive but the initial curvature bias, which may be 0 or negative
+        ok = [
+            np.isfinite(float(v))
+            if (label, k) == ("initial_params", "curvature_radpm")
+            else finite_positive(float(v))
+            for k, v in values.items()
+        ]
+        if set(values) != names or not all(ok):
             raise _fail(
                 f"odometry {label}",
                 f"positive values for exactly {sorted(names)}",

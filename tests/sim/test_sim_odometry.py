@@ -55,9 +55,10 @@ def test_spin_heading_ratio_matches_track_and_radius(limits: dict[str, float]) -
     od = simulate_odometry(tr, drive, stream_rng(2, "drive"))
     true = WheelGeometry.true(drive)
     nom = WheelGeometry.nominal(drive)
-    lin, ang = twist_scale_equivalent(true, nom)
+    lin, ang, curvature = twist_scale_equivalent(true, nom)
     assert lin == pytest.approx(1.01)
     assert ang == pytest.approx(1.01 / 1.03)
+    assert curvature == 0.0  # equal radii do not curve a straight drive
     # dtheta_true = angular_scale * dtheta_odom (exact for equal radii)
     assert angle / od.yaw_rad[-1] == pytest.approx(ang, abs=5e-4)
     assert abs(od.yaw_rad[-1] - angle) > 0.1
@@ -107,3 +108,21 @@ def test_increment_noise_accumulates(limits: dict[str, float]) -> None:
         finals.append(od.x_m[-1])
     spread = np.std(finals)
     assert 1e-4 < spread < 0.05
+
+
+def test_unequal_radii_curve_a_straight_drive_as_the_curvature_bias_says():
+    """Odometry of a truly straight drive turns by curvature_radpm per metre it reports."""
+    drive = _drive(0.005, -0.003, 0.0, noise=0.0, ticks=1 << 20)
+    motion = load_motion(
+        {
+            "limits": {"v_max_mps": 0.5, "w_max_radps": 1.0, "a_max_mps2": 0.5, "alpha_max_radps2": 1.0},
+            "primitives": [{"straight": {"distance_m": 4.0}}],
+        }
+    )
+    tr = plan_trajectory(motion, 50.0)
+    od = simulate_odometry(tr, drive, stream_rng(3, "drive"))
+    lin, ang, curvature = twist_scale_equivalent(WheelGeometry.true(drive), WheelGeometry.nominal(drive))
+    # true heading change is 0 = ang * yaw_odom + curvature * distance_odom
+    dist_odom = 4.0 / lin
+    assert ang * od.yaw_rad[-1] + curvature * dist_odom == pytest.approx(0.0, abs=2e-5)
+    assert abs(od.yaw_rad[-1]) > 0.03

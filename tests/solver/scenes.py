@@ -29,7 +29,7 @@ from calibtool.solver.settings import SolverConfig
 R_BODY_OPTICAL = Rotation.from_euler("xyz", [-np.pi / 2, 0.0, -np.pi / 2]).as_matrix()
 KEYFRAME_DT_S = 0.5
 SUBSTEP_DT_S = 0.05
-TRUE_TWIST_SCALE = np.array([1.015, 0.985])
+TRUE_TWIST_SCALE = np.array([1.015, 0.985, 0.003])  # scales and curvature bias rad/m
 TRUE_DIFF_DRIVE = np.array([0.1012, 0.0991, 0.4060])
 NOMINAL_RADIUS_M, NOMINAL_TRACK_M = 0.1, 0.4
 PLANE_SIGMA = {"lidar": (math.radians(0.02), 0.0007), "rgbd": (math.radians(0.1), 0.002)}
@@ -177,8 +177,9 @@ def odometry_increments(model: str, tw: NDArray[np.float64], rng) -> tuple[list,
         s_fwd = np.sqrt(np.sum(s_ds**2))
         sig.append([s_fwd, s_fwd + 0.5 * dist * s_yaw, s_yaw])
         if model == "twist_scale":
-            s_lin, s_ang = TRUE_TWIST_SCALE
-            out.append(np.column_stack([ds / s_lin, np.zeros(len(ds)), dth / s_ang]))
+            s_lin, s_ang, curv = TRUE_TWIST_SCALE
+            d_odom = ds / s_lin
+            out.append(np.column_stack([d_odom, np.zeros(len(ds)), (dth - curv * d_odom) / s_ang]))
         else:
             r_l, r_r, b = TRUE_DIFF_DRIVE
             out.append(np.column_stack([(ds - dth * b / 2) / r_l, (ds + dth * b / 2) / r_r]))
@@ -283,7 +284,9 @@ def make_log(
     T_true, tw = drive(program, start)
     inc, odom_sigmas = odometry_increments(model, tw, rng)
     spec_omega = (
-        np.ones(2) if model == "twist_scale" else np.array([NOMINAL_RADIUS_M] * 2 + [NOMINAL_TRACK_M])
+        np.array([1.0, 1.0, 0.0])
+        if model == "twist_scale"
+        else np.array([NOMINAL_RADIUS_M] * 2 + [NOMINAL_TRACK_M])
     )
     T_init = dead_reckoning(model, inc, spec_omega, T_true[0])
     M = len(T_true)

@@ -27,7 +27,7 @@ def _values(rng: np.random.Generator) -> gtsam.Values:
     for k in range(3):
         v.insert(k, _random_pose(rng))
     v.insert(3, _random_plane(rng))
-    v.insert(4, np.array([1.0, 1.0]) + 0.05 * rng.normal(size=2))
+    v.insert(4, np.array([1.0, 1.0, 0.0]) + np.array([0.05, 0.05, 0.01]) * rng.normal(size=3))
     v.insert(5, np.array([0.1, 0.1, 0.4]) + 0.01 * rng.normal(size=3))
     return v
 

@@ -15,10 +15,10 @@ def _one(model: str, steps: list[list[float]], omega: list[float]) -> tuple[floa
 
 
 def test_twist_scale_scales_translation_and_heading_separately() -> None:
-    theta, t = _one("twist_scale", [[0.1, 0.0, 0.0]] * 5, [1.02, 0.5])
+    theta, t = _one("twist_scale", [[0.1, 0.0, 0.0]] * 5, [1.02, 0.5, 0.0])
     assert theta == 0.0
     assert np.allclose(t, [0.51, 0.0])
-    theta, t = _one("twist_scale", [[0.0, 0.0, 0.1]] * 5, [3.0, 0.9])
+    theta, t = _one("twist_scale", [[0.0, 0.0, 0.1]] * 5, [3.0, 0.9, 0.0])
     assert theta == pytest.approx(0.45)
     assert np.allclose(t, 0.0)
 
@@ -42,7 +42,9 @@ def test_diff_drive_forward_and_heading_follow_the_wheel_formulas() -> None:
 @pytest.mark.parametrize("model", ["twist_scale", "diff_drive"])
 def test_integration_equals_composition_of_se2_exponentials(model: str) -> None:
     rng = np.random.default_rng(7)
-    n_in, omega = (3, np.array([1.03, 0.96])) if model == "twist_scale" else (2, np.array([0.1, 0.104, 0.41]))
+    n_in, omega = (
+        (3, np.array([1.03, 0.96, 0.01])) if model == "twist_scale" else (2, np.array([0.1, 0.104, 0.41]))
+    )
     increments = [rng.normal(size=(int(rng.integers(1, 30)), n_in)) * 0.2 for _ in range(6)]
     pm = OdometryIntegrator(model, increments).integrate(omega)
     for k, inc in enumerate(increments):
@@ -59,7 +61,9 @@ def test_integration_equals_composition_of_se2_exponentials(model: str) -> None:
 @pytest.mark.parametrize("model", ["twist_scale", "diff_drive"])
 def test_bias_jacobian_matches_central_differences(model: str) -> None:
     rng = np.random.default_rng(8)
-    n_in, omega = (3, np.array([1.03, 0.96])) if model == "twist_scale" else (2, np.array([0.1, 0.104, 0.41]))
+    n_in, omega = (
+        (3, np.array([1.03, 0.96, 0.01])) if model == "twist_scale" else (2, np.array([0.1, 0.104, 0.41]))
+    )
     increments = [rng.normal(size=(int(rng.integers(1, 30)), n_in)) * 0.3 for _ in range(5)]
     increments[0][:, -1] = 0.0  # straight sub-steps exercise the small-angle series
     integ = OdometryIntegrator(model, increments)
@@ -75,7 +79,7 @@ def test_bias_jacobian_matches_central_differences(model: str) -> None:
 
 def test_integration_is_cached_per_bias_value() -> None:
     integ = OdometryIntegrator("twist_scale", [np.array([[0.1, 0.0, 0.1]])])
-    a = integ.integrate(np.array([1.0, 1.0]))
-    assert integ.integrate(np.array([1.0, 1.0])) is a
-    b = integ.integrate(np.array([1.1, 1.0]))
+    a = integ.integrate(np.array([1.0, 1.0, 0.0]))
+    assert integ.integrate(np.array([1.0, 1.0, 0.0])) is a
+    b = integ.integrate(np.array([1.1, 1.0, 0.0]))
     assert b is not a and b.t[0, 0] > a.t[0, 0]

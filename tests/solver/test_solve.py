@@ -66,7 +66,8 @@ def test_figure_eight_recovers_every_extrinsic_within_tolerance(
 def test_figure_eight_recovers_odometry_scales(figure_eight: tuple[CalibProblem, Truth, SolveOutput]) -> None:
     _, truth, out = figure_eight
     scales = np.array([out.odometry.params["linear_scale"], out.odometry.params["angular_scale"]])
-    assert np.all(np.abs(scales / truth.omega - 1) < 0.002), scales
+    assert np.all(np.abs(scales / truth.omega[:2] - 1) < 0.002), scales
+    assert abs(out.odometry.params["curvature_radpm"] - truth.omega[2]) < 0.0005
     assert set(out.odometry.observability.values()) == {"observable"}
     assert out.unobservable_directions == ()
 
@@ -122,8 +123,9 @@ def test_two_degenerate_logs_together_calibrate_the_shared_parameters() -> None:
     for name in truth.T_base_sensor:
         e = _extrinsic_errors(out, truth, name)
         assert np.all(np.abs(e[:3]) < TOL_T_M) and np.all(np.abs(e[3:]) < TOL_R_RAD), (name, e)
-    scales = np.array(list(out.odometry.params.values()))
-    assert np.all(np.abs(scales / truth.omega - 1) < 0.002)
+    est = np.array(list(out.odometry.params.values()))
+    assert np.all(np.abs(est[:2] / truth.omega[:2] - 1) < 0.002)
+    assert abs(est[2] - truth.omega[2]) < 0.001
     _assert_truth_within_3_sigma(out, truth)
     spin_only, _ = scenes.make_problem({"spin": SPIN}, seed=2)
     alone = solve(spin_only)
