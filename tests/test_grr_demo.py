@@ -74,7 +74,7 @@ def test_summary_lists_every_parameter_progress_and_run_time(quick_runs):
     for name in (f"{s}.{leaf}" for s in SENSORS for leaf in LEAVES):
         assert name in stdout
     assert "total run time" in stdout
-    assert "4/4 solved" in stderr
+    assert "4/4 solved mount_" in stderr
 
 
 def test_existing_out_is_refused_without_force(tmp_path):

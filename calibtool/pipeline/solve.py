@@ -387,9 +387,7 @@ def solve_logs(
         "read": sum(m.timing_s["read"] for m in logs),
         "frontend": sum(m.timing_s["frontend"] for m in logs),
         "solve": t2 - t1,
-        "total": 0.0,
+        "total": t2 - t0,
     }
-    result = _result(logs, cfg, out, timing, provenance)
-    timing["total"] = time.perf_counter() - t0
     progress(1.0, "done")
-    return result
+    return _result(logs, cfg, out, timing, provenance)
