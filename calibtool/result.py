@@ -331,9 +331,12 @@ def _sigma_dict(cov: NDArray[np.float64] | None, names: Sequence[str]) -> dict[s
 
 
 def param_unit(name: str) -> str:
-    """SI unit of a parameter by name: ``m`` for x y z and ``*_m``, ``rad`` for angles, else ``''``."""
+    """SI unit of a parameter by name: ``m`` for x y z and ``*_m``, ``rad`` for angles, ``rad/m`` for
+    ``*_radpm`` (a curvature), else ``''``."""
     if name in ("x", "y", "z") or name.endswith("_m"):
         return "m"
+    if name.endswith("_radpm"):
+        return "rad/m"
     return "rad" if name in ANGLE_PARAMS or name.endswith("_rad") else ""
 
 
@@ -343,6 +346,8 @@ def display_value(value: float, unit: str) -> tuple[float, str]:
         return value * 1e3, "mm"
     if unit == "rad":
         return math.degrees(value), "deg"
+    if unit == "rad/m":
+        return math.degrees(value), "deg/m"
     return value, ""
 
 
