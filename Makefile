@@ -18,7 +18,7 @@ help:
 	@echo "make typecheck   mypy on calibtool/"
 	@echo "make bench       benchmarks under bench/ (figures into bench/results/)"
 	@echo "make sample-logs regenerate sample_logs/ from configs/sim/scenarios/"
-	@echo "make grr-demo    simulate a small Gauge R&R study, solve it (JOBS=$(JOBS)), report it"
+	@echo "make grr-demo    simulate a small Gauge R&R study, solve it (JOBS=$(JOBS)), report it (FORCE=1 to redo)"
 
 # Detect missing system libraries; install them when root with apt, else say exactly what to run.
 system-deps:
@@ -77,7 +77,7 @@ sample-logs: venv
 	$(BIN)/python sample_logs/make_samples.py
 
 grr-demo: venv
-	$(BIN)/python bench/grr_demo.py --jobs $(JOBS) --out runs/grr_demo
+	$(BIN)/python bench/grr_demo.py --jobs $(JOBS) --out runs/grr_demo $(if $(FORCE),--force)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build *.egg-info runs

@@ -335,8 +335,13 @@ def solve_cmd(
         Path | None, typer.Option("--config", "-c", help="YAML config (default: from the log).")
     ] = None,
     em: Annotated[
-        bool, typer.Option("--em", help="EM refinement: re-associate planes and re-solve until stable.")
-    ] = False,
+        bool,
+        typer.Option(
+            "--em/--no-em",
+            help="EM refinement: re-associate the planes under the solution and re-solve until stable "
+            "(on by default: without it a wrong association can hold a lever arm centimetres off).",
+        ),
+    ] = True,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing run directory.")] = False,
     no_html: Annotated[bool, typer.Option("--no-html", help="Skip report.html (faster).")] = False,
     as_json: JsonOpt = False,

@@ -223,6 +223,8 @@ def parameter_unit(name: str) -> tuple[str, float]:
         return "deg", RAD_TO_DEG
     if leaf.endswith("_m"):
         return "m", 1.0
+    if leaf.endswith("_radpm"):
+        return "rad/m", 1.0
     return ("rad", 1.0) if leaf.endswith("_rad") else ("1", 1.0)
 
 

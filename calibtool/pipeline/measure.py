@@ -160,7 +160,7 @@ def _agree(own: NDArray[np.float64], wheel: NDArray[np.float64]) -> bool:
         return float(np.arccos(np.clip((np.trace(T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
 
     d_dist = abs(np.linalg.norm(own[:3, 3]) - np.linalg.norm(wheel[:3, 3]))
-    return d_dist <= _DESKEW_GATE_M and abs(angle(own) - angle(wheel)) <= _DESKEW_GATE_RAD
+    return bool(d_dist <= _DESKEW_GATE_M and abs(angle(own) - angle(wheel)) <= _DESKEW_GATE_RAD)
 
 
 def _deskewed(

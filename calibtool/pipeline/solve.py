@@ -364,7 +364,7 @@ def solve_logs(
     paths: Sequence[Path | str],
     cfg: CalibConfig,
     *,
-    em: bool = False,
+    em: bool = True,
     command: str | Sequence[str] = "calibtool solve",
     progress: Progress = _noop,
 ) -> CalibrationResult:
