@@ -14,7 +14,8 @@ of that trial start from its hand measurement (the log's /tf_static), as on a re
 on ``--jobs`` worker processes, one KISS-ICP thread each, so results do not depend on ``--jobs``.
 
 Usage: ``.venv/bin/python bench/grr_demo.py --jobs 2 --out runs/grr_demo`` (``make grr-demo``);
-``--no-em`` solves without EM plane re-association (on by default, as in ``calibtool solve``), ``--methods`` picks the operators, ``--quick`` is the
+``--no-em`` solves without EM plane re-association (on by default, as in ``calibtool solve``),
+``--methods`` picks the operators, ``--quick`` is the
 small study of tests/test_grr_demo.py (2 parts, figure8 and manual, 2 trials, ~15 s logs, tiny sensors).
 Writes under ``--out``: logs/ (simulated logs and their truth), runs/ (one calibtool run directory
 per trial), manual/, study.yaml and report/ (``calibtool grr report``), and prints a summary.
