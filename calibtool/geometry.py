@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 PARAM_NAMES_6DOF: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
 
@@ -99,20 +99,23 @@ def interpolate_T(
 ) -> NDArray[np.float64]:
     """Interpolate (M, 4, 4) poses at sorted ``stamps_ns`` (M,) to ``query_ns`` (K,).
 
-    Translation is linear, rotation is slerp. Queries must lie within the stamps' span (the
-    caller checks and reports); returns (K, 4, 4).
+    Translation is linear, rotation is slerp between the two bracketing poses. Queries outside the
+    stamps' span take the end pose (the caller checks the span and reports); returns (K, 4, 4).
+    Cost is O(K log M): only the bracketing poses of each query are touched.
     """
     stamps_ns = np.asarray(stamps_ns, np.int64)
     q = np.atleast_1d(np.asarray(query_ns, np.int64))
     Ts = np.asarray(Ts, float)
     if len(stamps_ns) == 1:
         return np.repeat(Ts[:1], len(q), axis=0)
-    t0 = stamps_ns[0]
-    ts = (stamps_ns - t0).astype(float) * 1e-9
-    qs = (q - t0).astype(float) * 1e-9
-    slerp = Slerp(ts, Rotation.from_matrix(Ts[:, :3, :3]))
+    hi = np.clip(np.searchsorted(stamps_ns, q, side="right"), 1, len(stamps_ns) - 1)
+    lo = hi - 1
+    span = (stamps_ns[hi] - stamps_ns[lo]).astype(float)
+    alpha = np.clip((q - stamps_ns[lo]).astype(float) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    R0 = Rotation.from_matrix(Ts[lo, :3, :3])
+    R1 = Rotation.from_matrix(Ts[hi, :3, :3])
+    delta = (R0.inv() * R1).as_rotvec()
     out = np.repeat(np.eye(4)[None], len(q), axis=0)
-    out[:, :3, :3] = slerp(qs).as_matrix()
-    for k in range(3):
-        out[:, k, 3] = np.interp(qs, ts, Ts[:, k, 3])
+    out[:, :3, :3] = (R0 * Rotation.from_rotvec(delta * alpha[:, None])).as_matrix()
+    out[:, :3, 3] = Ts[lo, :3, 3] + alpha[:, None] * (Ts[hi, :3, 3] - Ts[lo, :3, 3])
     return out

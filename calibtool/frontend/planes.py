@@ -115,30 +115,45 @@ def _voxel_down(points_xyz: NDArray, voxel_size_m: float) -> NDArray[np.float64]
     return np.asarray(pcd.voxel_down_sample(voxel_size_m).points)
 
 
+_RANSAC_SCORE_POINTS = 2000  # hypotheses are scored on at most this many points (the refit uses all)
+_RANSAC_BATCH = 25
+_RANSAC_CONFIDENCE = 0.999
+
+
 def _ransac_plane(points_xyz: NDArray, settings: PlaneSettings) -> NDArray[np.float64]:
     """RANSAC model (4,) of the largest plane in (N, 3) points; deterministic for ``settings.seed``.
 
-    Vectorized numpy: all ``ransac_iterations`` 3-point hypotheses at once, scored by inlier count
-    (ties: the first). open3d's ``segment_plane`` runs its hypotheses on several threads and returns
-    run-to-run different planes even with a fixed seed, which breaks "same inputs, same results".
+    Vectorized numpy, hypotheses in batches scored by inlier count (ties: the first) on a fixed
+    subsample, stopping once the best inlier fraction w makes ``ransac_iterations`` more than needed
+    for 99.9 % confidence (log(0.001) / log(1 - w^3)). open3d's ``segment_plane`` runs its
+    hypotheses on several threads and returns run-to-run different planes even with a fixed seed,
+    which breaks "same inputs, same results".
     """
     P = np.asarray(points_xyz, float)
     rng = np.random.default_rng(settings.seed)
-    idx = rng.integers(0, len(P), size=(settings.ransac_iterations, 3))
-    a, b, c = P[idx[:, 0]], P[idx[:, 1]], P[idx[:, 2]]
-    n = np.cross(b - a, c - a)
-    norm = np.linalg.norm(n, axis=1)
-    ok = norm > 1e-12
-    if not ok.any():
-        return np.array([0.0, 0.0, 1.0, 0.0])
-    n, a = n[ok] / norm[ok, None], a[ok]
-    d = -np.einsum("ij,ij->i", n, a)
-    counts = np.zeros(len(n), np.int64)
-    for start in range(0, len(P), 8192):  # bounded memory: (hypotheses x 8192) distances at a time
-        chunk = P[start : start + 8192]
-        counts += (np.abs(chunk @ n.T + d) < settings.distance_threshold_m).sum(axis=0)
-    best = int(np.argmax(counts))
-    return np.r_[n[best], d[best]]
+    S = P[rng.choice(len(P), _RANSAC_SCORE_POINTS, replace=False)] if len(P) > _RANSAC_SCORE_POINTS else P
+    best_count, best = -1, np.array([0.0, 0.0, 1.0, 0.0])
+    done = 0
+    while done < settings.ransac_iterations:
+        k = min(_RANSAC_BATCH, settings.ransac_iterations - done)
+        idx = rng.integers(0, len(P), size=(k, 3))
+        done += k
+        a, b, c = P[idx[:, 0]], P[idx[:, 1]], P[idx[:, 2]]
+        n = np.cross(b - a, c - a)
+        norm = np.linalg.norm(n, axis=1)
+        ok = norm > 1e-12
+        if not ok.any():
+            continue
+        n, a = n[ok] / norm[ok, None], a[ok]
+        d = -np.einsum("ij,ij->i", n, a)
+        counts = (np.abs(S @ n.T + d) < settings.distance_threshold_m).sum(axis=0)
+        j = int(np.argmax(counts))
+        if counts[j] > best_count:
+            best_count, best = int(counts[j]), np.r_[n[j], d[j]]
+        w = best_count / len(S)
+        if w >= 1.0 or done >= np.log(1.0 - _RANSAC_CONFIDENCE) / np.log(max(1.0 - w**3, 1e-12)):
+            break
+    return best
 
 
 def _refit(points_xyz: NDArray, model: NDArray, settings: PlaneSettings) -> tuple[NDArray, PlaneFit | None]:
