@@ -187,6 +187,7 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
             s.T_base_sensor_start,
             s.setup.prior_sigma_translation_m,
             s.setup.prior_sigma_rotation_rad,
+            s.setup.T_base_sensor_init,  # the prior stays on the user's guess; the start is the init
         )
         for s in first.sensors.values()
     )

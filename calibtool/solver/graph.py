@@ -134,7 +134,7 @@ def _add_calibration_priors(
         noise = isotropic_pose_noise(
             translation_m=s.prior_sigma_translation_m, rotation_rad=s.prior_sigma_rotation_rad
         )
-        prior = gtsam.PriorFactorPose3(index.extrinsic_keys[s.name], gtsam.Pose3(s.T_base_sensor_init), noise)
+        prior = gtsam.PriorFactorPose3(index.extrinsic_keys[s.name], gtsam.Pose3(s.prior_mean), noise)
         index.calib_priors.append(index.add(graph, "calibration_prior", prior))
     odo = problem.odometry
     noise = gtsam.noiseModel.Diagonal.Sigmas(odo.prior_sigma_vector())

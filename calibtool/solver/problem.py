@@ -46,7 +46,8 @@ SENSOR_TYPES: tuple[str, ...] = ("lidar", "rgbd")
 class SensorSpec:
     """One sensor whose extrinsic ``T_base_sensor`` (4, 4) is estimated.
 
-    ``T_base_sensor_init`` is both the starting value and the mean of the prior, whose isotropic
+    ``T_base_sensor_init`` is the starting value and, unless ``T_base_sensor_prior`` is given, the
+    mean of the prior, whose isotropic
     sigmas are ``prior_sigma_translation_m`` (m) and ``prior_sigma_rotation_rad`` (rad).
     ``type`` is ``'lidar'`` or ``'rgbd'`` (selects the motion-factor noise and use).
     """
@@ -57,6 +58,18 @@ class SensorSpec:
     T_base_sensor_init: NDArray[np.float64]
     prior_sigma_translation_m: float = 0.2
     prior_sigma_rotation_rad: float = 0.2
+    T_base_sensor_prior: NDArray[np.float64] | None = None
+
+    @property
+    def prior_mean(self) -> NDArray[np.float64]:
+        """(4, 4) mean of the extrinsic prior: ``T_base_sensor_prior``, or the start when None.
+
+        Give the user's guess (hand measurement, ``/tf_static``) here when the start comes from a
+        data-driven initialization, so that the data are not counted twice.
+        """
+        return np.asarray(
+            self.T_base_sensor_init if self.T_base_sensor_prior is None else self.T_base_sensor_prior
+        )
 
 
 @dataclass(frozen=True, eq=False)

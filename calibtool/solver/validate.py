@@ -68,7 +68,7 @@ def _check_sensors(sensors: tuple[SensorSpec, ...]) -> None:
     for s in sensors:
         if s.type not in SENSOR_TYPES:
             raise _fail(f"sensor {s.name}", f"type in {SENSOR_TYPES}", repr(s.type), "use 'lidar' or 'rgbd'")
-        if not is_rigid(s.T_base_sensor_init, 1e-5):
+        if not (is_rigid(s.T_base_sensor_init, 1e-5) and is_rigid(s.prior_mean, 1e-5)):
             raise _fail(
                 f"sensor {s.name} T_base_sensor_init",
                 "a (4, 4) rigid transform",
