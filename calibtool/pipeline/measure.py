@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,9 +19,15 @@ from calibtool.frontend.floor import find_floor_in_sensor
 from calibtool.frontend.handeye import HandEyeInit, ParamStatus, init_extrinsic
 from calibtool.frontend.keyframes import select_keyframes
 from calibtool.frontend.kiss import SensorTrajectory, run_sensor_odometry, wheel_motion_predictor
-from calibtool.frontend.motion import PoseFunction, make_motion_pairs, pose_interpolator, relative_motions
+from calibtool.frontend.motion import (
+    PoseFunction,
+    make_motion_pairs,
+    pose_interpolator,
+    relative_motions,
+    sensor_pose_function,
+)
 from calibtool.frontend.planes import deskew_points, extract_planes
-from calibtool.geometry import PARAM_NAMES_6DOF, T_from_vec6, T_from_xyz_quat, vec6_from_T
+from calibtool.geometry import PARAM_NAMES_6DOF, T_from_vec6, T_from_xyz_quat, rotation_angle_rad, vec6_from_T
 from calibtool.io import Log, load_joint_states, load_odometry
 from calibtool.model import PlaneObs, PointCloud
 from calibtool.pipeline.discover import LogSetup, SensorSetup
@@ -39,6 +46,11 @@ class WheelOdometry:
     wheel_angles_rad: NDArray[np.float64] | None
 
     def pose_function(self) -> PoseFunction:
+        """``T_odom_base`` as a function of time (built once: every keyframe interval uses it)."""
+        return self._pose_at
+
+    @cached_property
+    def _pose_at(self) -> PoseFunction:
         return pose_interpolator(self.stamps_ns, self.T_odom_base, "wheel odometry")
 
     def contains(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.bool_]:
@@ -156,15 +168,13 @@ def _agree(own: NDArray[np.float64], wheel: NDArray[np.float64]) -> bool:
     a poor initial guess does not make good sensor odometry look wrong.
     """
 
-    def angle(T: NDArray[np.float64]) -> float:
-        return float(np.arccos(np.clip((np.trace(T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
-
     d_dist = abs(np.linalg.norm(own[:3, 3]) - np.linalg.norm(wheel[:3, 3]))
-    return bool(d_dist <= _DESKEW_GATE_M and abs(angle(own) - angle(wheel)) <= _DESKEW_GATE_RAD)
+    d_angle = abs(rotation_angle_rad(own[:3, :3]) - rotation_angle_rad(wheel[:3, :3]))
+    return bool(d_dist <= _DESKEW_GATE_M and d_angle <= _DESKEW_GATE_RAD)
 
 
 def _deskewed(
-    cloud: PointCloud, traj: SensorTrajectory | None, wheel_sensor: PoseFunction
+    cloud: PointCloud, own_at: PoseFunction | None, wheel_sensor: PoseFunction
 ) -> NDArray[np.float64]:
     """The cloud's points in the sensor frame at its header stamp (motion during the sweep undone).
 
@@ -179,9 +189,8 @@ def _deskewed(
         [cloud.stamp_ns, int(cloud.point_stamps_ns.min()), int(cloud.point_stamps_ns.max())], np.int64
     )
     span = np.array([span.min(), span.max()], np.int64)
-    if traj is not None:
+    if own_at is not None:
         try:
-            own_at = traj.pose_function()
             own = relative_motions(*own_at(span)[:, None])[0]
             wheel = relative_motions(*wheel_sensor(span)[:, None])[0]
             if _agree(own, wheel):
@@ -223,25 +232,19 @@ def measure_sensor(
     key_set = set(int(k) for k in keys)
     planes: list[PlaneObs] = []
     map_points: dict[int, NDArray[np.float32]] = {}
-    wheel_sensor = _sensor_function(base_at, X0)
+    wheel_sensor = sensor_pose_function(base_at, X0)
+    own_at = traj.pose_function() if traj is not None else None
     plane_settings = fe.planes.rgbd if setup.type.value == "rgbd" else fe.planes.lidar
     for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}):
         if cloud.stamp_ns not in key_set:
             continue
         key_set.discard(cloud.stamp_ns)
-        P = _deskewed(cloud, traj, wheel_sensor)
+        P = _deskewed(cloud, own_at, wheel_sensor)
         planes.extend(extract_planes(P, setup.name, cloud.stamp_ns, plane_settings))
         pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
         map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
     init = _initialize(setup, traj, planes, odom, cfg, notes)
     return SensorMeasurements(setup, traj, keys, planes, init, map_points, len(cloud_stamps), notes)
-
-
-def _sensor_function(base_at: PoseFunction, X: NDArray[np.float64]) -> PoseFunction:
-    def at(q: object) -> NDArray[np.float64]:
-        return base_at(q) @ X  # type: ignore[arg-type]
-
-    return at
 
 
 def _initialize(
