@@ -278,10 +278,13 @@ def _maps(logs: list[LogMeasurements], X: dict[str, NDArray], poses: dict[str, t
 def _result(
     logs: list[LogMeasurements],
     cfg: CalibConfig,
+    problem: sp.CalibProblem,
     out: SolveOutput,
     timing: dict[str, float],
     provenance: dict,
 ) -> CalibrationResult:
+    from calibtool.solver.calibration import calib_params  # imports gtsam
+
     setup: LogSetup = logs[0].setup
     sensors = {}
     for name, est in out.sensors.items():
@@ -316,7 +319,6 @@ def _result(
         before[m.name], after[m.name] = (t.stamps_ns, wheel), (t.stamps_ns, t.T_odom_base)
     X0 = {n: s.setup.T_base_sensor_init for n, s in logs[0].sensors.items()}
     X1 = {n: e.T_base_sensor for n, e in out.sensors.items()}
-    tol = cfg.solver.observability.tolerances
     report = ReportData(
         residuals={
             k: np.linalg.norm(b.whitened, axis=1) for k, b in out.residuals.items() if len(b.whitened)
@@ -324,16 +326,7 @@ def _result(
         residual_units={},
         map_before=_maps(logs, X0, before),
         map_after=_maps(logs, X1, after),
-        tolerances={
-            "translation_m": tol.translation_m,
-            "rotation_rad": tol.rotation_rad,
-            "linear_scale": tol.odometry_scale,
-            "angular_scale": tol.odometry_scale,
-            "curvature_radpm": tol.odometry_curvature_radpm,
-            "left_wheel_radius_m": tol.odometry_geometry_m,
-            "right_wheel_radius_m": tol.odometry_geometry_m,
-            "track_width_m": tol.odometry_geometry_m,
-        },
+        tolerances={p.label: p.tolerance for p in calib_params(problem)},  # the solver's own
     )
     notes = [n for m in logs for s in m.sensors.values() for n in s.notes]
     message = [out.message] if out.message else []
@@ -391,4 +384,4 @@ def solve_logs(
         "total": t2 - t0,
     }
     progress(1.0, "done")
-    return _result(logs, cfg, out, timing, provenance)
+    return _result(logs, cfg, problem, out, timing, provenance)
