@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,6 +68,11 @@ def _require(log: Log, topic: str, msgtype: str) -> None:
         raise LogError(f"expected {msgtype} on {topic}, but {found}; {msgtype} topics in the log: {there}")
 
 
+def _stack(recs: list[Any], attr: str, width: int, order: NDArray[np.intp]) -> NDArray[np.float64]:
+    """(N, width) float64 of one vector attribute of every record, in ``order``."""
+    return np.array([getattr(r, attr) for r in recs], dtype=np.float64).reshape(-1, width)[order]
+
+
 def _order(stamps: list[int]) -> NDArray[np.intp]:
     return np.argsort(np.asarray(stamps, dtype=np.int64), kind="stable")
 
@@ -77,18 +83,15 @@ def load_odometry(log: Log, topic: str) -> OdometryTrack:
     recs = [r for r in log.messages(topics=[topic]) if isinstance(r, Odometry)]
     order = _order([r.stamp_ns for r in recs])
 
-    def stack(attr: str, width: int) -> NDArray[np.float64]:
-        return np.array([getattr(r, attr) for r in recs], dtype=np.float64).reshape(-1, width)[order]
-
     return OdometryTrack(
         topic=topic,
         frame_id=recs[0].frame_id if recs else "",
         child_frame_id=recs[0].child_frame_id if recs else "",
         stamps_ns=np.array([r.stamp_ns for r in recs], dtype=np.int64)[order],
-        positions_xyz=stack("position_xyz", 3),
-        quats_xyzw=stack("quat_xyzw", 4),
-        linear_xyz=stack("linear_xyz", 3),
-        angular_xyz=stack("angular_xyz", 3),
+        positions_xyz=_stack(recs, "position_xyz", 3, order),
+        quats_xyzw=_stack(recs, "quat_xyzw", 4, order),
+        linear_xyz=_stack(recs, "linear_xyz", 3, order),
+        angular_xyz=_stack(recs, "angular_xyz", 3, order),
     )
 
 
@@ -124,14 +127,11 @@ def load_imu(log: Log, topic: str) -> ImuTrack:
     recs = [r for r in log.messages(topics=[topic]) if isinstance(r, Imu)]
     order = _order([r.stamp_ns for r in recs])
 
-    def stack(attr: str, width: int) -> NDArray[np.float64]:
-        return np.array([getattr(r, attr) for r in recs], dtype=np.float64).reshape(-1, width)[order]
-
     return ImuTrack(
         topic=topic,
         frame_id=recs[0].frame_id if recs else "",
         stamps_ns=np.array([r.stamp_ns for r in recs], dtype=np.int64)[order],
-        quats_xyzw=stack("quat_xyzw", 4),
-        angular_velocity_xyz=stack("angular_velocity_xyz", 3),
-        linear_acceleration_xyz=stack("linear_acceleration_xyz", 3),
+        quats_xyzw=_stack(recs, "quat_xyzw", 4, order),
+        angular_velocity_xyz=_stack(recs, "angular_velocity_xyz", 3, order),
+        linear_acceleration_xyz=_stack(recs, "linear_acceleration_xyz", 3, order),
     )
