@@ -94,14 +94,41 @@ def pose_error(T_est: ArrayLike, T_ref: ArrayLike) -> tuple[float, float]:
     return float(np.linalg.norm(E[:3, 3])), rotation_angle_rad(E[:3, :3])
 
 
+def quats_wxyz_from_Ts(Ts: ArrayLike) -> NDArray[np.float64]:
+    """(M, 4) unit quaternions, **wxyz** order, of (M, 4, 4) transforms (input of :func:`interpolate_T`)."""
+    q_xyzw = Rotation.from_matrix(np.asarray(Ts, float).reshape(-1, 4, 4)[:, :3, :3]).as_quat()
+    return q_xyzw[:, [3, 0, 1, 2]]
+
+
+def _matrices_from_quats_wxyz(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, 3, 3) rotation matrices of (K, 4) unit quaternions in wxyz order."""
+    w, x, y, z = q.T
+    R = np.empty((len(q), 3, 3))
+    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    R[:, 0, 1] = 2 * (x * y - w * z)
+    R[:, 0, 2] = 2 * (x * z + w * y)
+    R[:, 1, 0] = 2 * (x * y + w * z)
+    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    R[:, 1, 2] = 2 * (y * z - w * x)
+    R[:, 2, 0] = 2 * (x * z - w * y)
+    R[:, 2, 1] = 2 * (y * z + w * x)
+    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
 def interpolate_T(
-    stamps_ns: NDArray[np.int64], Ts: NDArray[np.float64], query_ns: ArrayLike
+    stamps_ns: NDArray[np.int64],
+    Ts: NDArray[np.float64],
+    query_ns: ArrayLike,
+    quats_wxyz: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """Interpolate (M, 4, 4) poses at sorted ``stamps_ns`` (M,) to ``query_ns`` (K,).
 
-    Translation is linear, rotation is slerp between the two bracketing poses. Queries outside the
-    stamps' span take the end pose (the caller checks the span and reports); returns (K, 4, 4).
-    Cost is O(K log M): only the bracketing poses of each query are touched.
+    Translation is linear, rotation is slerp (shortest arc) between the two bracketing poses.
+    Queries outside the stamps' span take the end pose (the caller checks the span and reports);
+    returns (K, 4, 4). Cost is O(K log M): only the bracketing poses of each query are touched.
+    quats_wxyz: the poses' rotations from :func:`quats_wxyz_from_Ts`, for callers that query the
+    same poses many times (computed here otherwise).
     """
     stamps_ns = np.asarray(stamps_ns, np.int64)
     q = np.atleast_1d(np.asarray(query_ns, np.int64))
@@ -112,10 +139,25 @@ def interpolate_T(
     lo = hi - 1
     span = (stamps_ns[hi] - stamps_ns[lo]).astype(float)
     alpha = np.clip((q - stamps_ns[lo]).astype(float) / np.where(span > 0, span, 1.0), 0.0, 1.0)
-    R0 = Rotation.from_matrix(Ts[lo, :3, :3])
-    R1 = Rotation.from_matrix(Ts[hi, :3, :3])
-    delta = (R0.inv() * R1).as_rotvec()
-    out = np.repeat(np.eye(4)[None], len(q), axis=0)
-    out[:, :3, :3] = (R0 * Rotation.from_rotvec(delta * alpha[:, None])).as_matrix()
+    if quats_wxyz is None:
+        ends = np.unique(np.concatenate([lo, hi]))
+        Q = np.zeros((len(Ts), 4))
+        Q[ends] = quats_wxyz_from_Ts(Ts[ends])
+    else:
+        Q = np.asarray(quats_wxyz, float)
+    q0, q1 = Q[lo], Q[hi]
+    dot = np.einsum("ij,ij->i", q0, q1)
+    q1 = np.where(dot[:, None] < 0.0, -q1, q1)
+    theta = np.arccos(np.clip(np.abs(dot), 0.0, 1.0))
+    sin_theta = np.sin(theta)
+    small = sin_theta < 1e-9
+    safe = np.where(small, 1.0, sin_theta)
+    w0 = np.where(small, 1.0 - alpha, np.sin((1.0 - alpha) * theta) / safe)
+    w1 = np.where(small, alpha, np.sin(alpha * theta) / safe)
+    qi = w0[:, None] * q0 + w1[:, None] * q1
+    qi /= np.linalg.norm(qi, axis=1, keepdims=True)
+    out = np.zeros((len(q), 4, 4))
+    out[:, 3, 3] = 1.0
+    out[:, :3, :3] = _matrices_from_quats_wxyz(qi)
     out[:, :3, 3] = Ts[lo, :3, 3] + alpha[:, None] * (Ts[hi, :3, 3] - Ts[lo, :3, 3])
     return out

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from calibtool.errors import FrontendError
-from calibtool.geometry import interpolate_T
+from calibtool.geometry import interpolate_T, quats_wxyz_from_Ts
 
 PoseFunction = Callable[[ArrayLike], NDArray[np.float64]]
 """Maps query stamps (K,) int64 ns to (K, 4, 4) poses."""
@@ -32,6 +32,7 @@ def pose_interpolator(stamps_ns: ArrayLike, T_world_x: ArrayLike, name: str = "t
         raise FrontendError(f"{name}: need as many stamps as poses (>= 1), got {len(stamps)} and {len(Ts)}")
     if np.any(np.diff(stamps) <= 0):
         raise FrontendError(f"{name}: stamps must be strictly increasing; sort and deduplicate them first")
+    quats = quats_wxyz_from_Ts(Ts)
 
     def at(query_ns: ArrayLike) -> NDArray[np.float64]:
         q = np.atleast_1d(np.asarray(query_ns, np.int64))
@@ -40,7 +41,7 @@ def pose_interpolator(stamps_ns: ArrayLike, T_world_x: ArrayLike, name: str = "t
                 f"{name}: query times [{q.min()}, {q.max()}] ns outside its span "
                 f"[{stamps[0]}, {stamps[-1]}] ns; crop the clouds to the odometry's time range"
             )
-        return interpolate_T(stamps, Ts, q)
+        return interpolate_T(stamps, Ts, q, quats)
 
     return at
 
