@@ -115,43 +115,49 @@ def _voxel_down(points_xyz: NDArray, voxel_size_m: float) -> NDArray[np.float64]
     return np.asarray(pcd.voxel_down_sample(voxel_size_m).points)
 
 
-_RANSAC_SCORE_POINTS = 2000  # hypotheses are scored on at most this many points (the refit uses all)
-_RANSAC_BATCH = 25
+_RANSAC_SCORE_POINTS = 1000  # hypotheses are scored on at most this many points (the refit uses all)
+_RANSAC_BATCH = 50
 _RANSAC_CONFIDENCE = 0.999
 
 
 def _ransac_plane(points_xyz: NDArray, settings: PlaneSettings) -> NDArray[np.float64]:
     """RANSAC model (4,) of the largest plane in (N, 3) points; deterministic for ``settings.seed``.
 
-    Vectorized numpy, hypotheses in batches scored by inlier count (ties: the first) on a fixed
-    subsample, stopping once the best inlier fraction w makes ``ransac_iterations`` more than needed
-    for 99.9 % confidence (log(0.001) / log(1 - w^3)). open3d's ``segment_plane`` runs its
-    hypotheses on several threads and returns run-to-run different planes even with a fixed seed,
-    which breaks "same inputs, same results".
+    Vectorized numpy: all ``ransac_iterations`` hypotheses are drawn at once, then scored in
+    batches by inlier count (ties: the first) on a fixed subsample, stopping once the best inlier
+    fraction w makes the hypotheses scored so far enough for 99.9 % confidence
+    (log(0.001) / log(1 - w^3)). open3d's ``segment_plane`` runs its hypotheses on several threads
+    and returns run-to-run different planes even with a fixed seed, which breaks "same inputs,
+    same results".
     """
     P = np.asarray(points_xyz, float)
     rng = np.random.default_rng(settings.seed)
     S = P[rng.choice(len(P), _RANSAC_SCORE_POINTS, replace=False)] if len(P) > _RANSAC_SCORE_POINTS else P
+    idx = rng.integers(0, len(P), size=(settings.ransac_iterations, 3))
+    a, u, v = P[idx[:, 0]], P[idx[:, 1]] - P[idx[:, 0]], P[idx[:, 2]] - P[idx[:, 0]]
+    n = np.stack(
+        [u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2], u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]],
+        axis=1,
+    )
+    norm = np.sqrt(np.einsum("ij,ij->i", n, n))
+    ok = norm > 1e-12
+    drawn = np.cumsum(np.ones(len(n), np.intp))[ok]  # hypotheses drawn up to each usable one
+    n, a = n[ok] / norm[ok, None], a[ok]
+    d = -np.einsum("ij,ij->i", n, a)
+    # scoring in float32 (half the memory traffic); the point-to-plane distances of indoor
+    # clouds (< 100 m) keep ~1e-5 m precision there, far below any inlier threshold
+    S32, n32, d32 = S.astype(np.float32), n.astype(np.float32), d.astype(np.float32)
+    threshold = np.float32(settings.distance_threshold_m)
     best_count, best = -1, np.array([0.0, 0.0, 1.0, 0.0])
-    done = 0
-    while done < settings.ransac_iterations:
-        k = min(_RANSAC_BATCH, settings.ransac_iterations - done)
-        idx = rng.integers(0, len(P), size=(k, 3))
-        done += k
-        a, b, c = P[idx[:, 0]], P[idx[:, 1]], P[idx[:, 2]]
-        n = np.cross(b - a, c - a)
-        norm = np.linalg.norm(n, axis=1)
-        ok = norm > 1e-12
-        if not ok.any():
-            continue
-        n, a = n[ok] / norm[ok, None], a[ok]
-        d = -np.einsum("ij,ij->i", n, a)
-        counts = (np.abs(S @ n.T + d) < settings.distance_threshold_m).sum(axis=0)
+    needed_log = np.log(1.0 - _RANSAC_CONFIDENCE)
+    for lo in range(0, len(n), _RANSAC_BATCH):
+        hi = min(lo + _RANSAC_BATCH, len(n))
+        counts = np.count_nonzero(np.abs(S32 @ n32[lo:hi].T + d32[lo:hi]) < threshold, axis=0)
         j = int(np.argmax(counts))
         if counts[j] > best_count:
-            best_count, best = int(counts[j]), np.r_[n[j], d[j]]
+            best_count, best = int(counts[j]), np.r_[n[lo + j], d[lo + j]]
         w = best_count / len(S)
-        if w >= 1.0 or done >= np.log(1.0 - _RANSAC_CONFIDENCE) / np.log(max(1.0 - w**3, 1e-12)):
+        if w >= 1.0 or drawn[hi - 1] >= needed_log / np.log(max(1.0 - w**3, 1e-12)):
             break
     return best
 
