@@ -53,8 +53,7 @@ def validate_problem(problem: CalibProblem) -> None:
                 f"id {lm.id}, coeffs {np.asarray(lm.coeffs_world).tolist()}",
                 "key landmarks by (log name, id) and normalize their coefficients",
             )
-    for k, p in enumerate(problem.planes):
-        _check_plane(k, p, poses, sensors, problem)
+    _check_planes(problem.planes, poses, sensors, problem)
     if not np.isfinite(problem.floor_height_m):
         raise _fail("floor_height_m", "a finite number", f"{problem.floor_height_m}", "pass metres")
 
@@ -164,18 +163,45 @@ def _check_motion(m: SensorMotionObs, poses: dict[str, int], sensors: set[str]) 
         )
 
 
-def _check_plane(
-    k: int, p: PlaneMeasurement, poses: dict[str, int], sensors: set[str], problem: CalibProblem
+def _check_planes(
+    planes: tuple[PlaneMeasurement, ...], poses: dict[str, int], sensors: set[str], problem: CalibProblem
 ) -> None:
-    where = f"plane measurement {k} ({p.sensor}, {p.log}, pose {p.pose_index}, landmark {p.landmark})"
-    if p.log not in poses or p.sensor not in sensors or not 0 <= p.pose_index < poses[p.log]:
-        raise _fail(where, "a known log, sensor and pose index", "unknown ones", "fix the association")
-    if (p.log, p.landmark) not in problem.landmarks:
-        raise _fail(where, "a landmark initialized in problem.landmarks", "none", "add its LandmarkInit")
-    cov = np.asarray(p.covariance, float)
-    if not is_plane(p.coeffs, 1e-3):
-        raise _fail(where, "unit-normal coeffs (4,)", f"{np.asarray(p.coeffs).tolist()}", "normalize the fit")
-    if cov.shape != (4, 4) or not np.all(np.isfinite(cov)) or not np.allclose(cov, cov.T, atol=1e-12):
-        raise _fail(where, "a symmetric (4, 4) covariance", f"shape {cov.shape}", "pass the fit covariance")
-    if np.linalg.eigvalsh(cov).min() < -1e-12 * max(1.0, float(np.abs(cov).max())):
-        raise _fail(where, "a positive semi-definite covariance", "negative eigenvalues", "recompute it")
+    """Every plane measurement refers to known things and has a unit normal and a PSD covariance.
+
+    The numeric checks run on all measurements at once (EM re-validates thousands per round); the
+    first failing measurement is reported.
+    """
+
+    def where(k: int) -> str:
+        p = planes[k]
+        return f"plane measurement {k} ({p.sensor}, {p.log}, pose {p.pose_index}, landmark {p.landmark})"
+
+    for k, p in enumerate(planes):
+        if p.log not in poses or p.sensor not in sensors or not 0 <= p.pose_index < poses[p.log]:
+            raise _fail(where(k), "a known log, sensor and pose index", "unknown ones", "fix the association")
+        if (p.log, p.landmark) not in problem.landmarks:
+            raise _fail(where(k), "a landmark initialized in problem.landmarks", "none", "add its LandmarkInit")
+    if not planes:
+        return
+    coeffs = [np.asarray(p.coeffs, float) for p in planes]
+    covs = [np.asarray(p.covariance, float) for p in planes]
+    for k, (c, cov) in enumerate(zip(coeffs, covs, strict=True)):
+        if c.shape != (4,):
+            raise _fail(where(k), "unit-normal coeffs (4,)", f"{c.tolist()}", "normalize the fit")
+        if cov.shape != (4, 4):
+            raise _fail(where(k), "a symmetric (4, 4) covariance", f"shape {cov.shape}", "pass the fit covariance")
+    C, S = np.stack(coeffs), np.stack(covs)
+    bad_coeffs = ~(np.all(np.isfinite(C), axis=1) & (np.abs(np.linalg.norm(C[:, :3], axis=1) - 1.0) < 1e-3))
+    symmetric = np.all(np.isfinite(S), axis=(1, 2)) & np.all(
+        np.abs(S - S.transpose(0, 2, 1)) <= 1e-12 + 1e-5 * np.abs(S.transpose(0, 2, 1)), axis=(1, 2)
+    )
+    psd = np.zeros(len(S), bool)
+    if symmetric.any():
+        scale = np.maximum(1.0, np.abs(S[symmetric]).max(axis=(1, 2)))
+        psd[symmetric] = np.linalg.eigvalsh(S[symmetric]).min(axis=1) >= -1e-12 * scale
+    for k in np.flatnonzero(bad_coeffs | ~symmetric | ~psd):
+        if bad_coeffs[k]:
+            raise _fail(where(k), "unit-normal coeffs (4,)", f"{C[k].tolist()}", "normalize the fit")
+        if not symmetric[k]:
+            raise _fail(where(k), "a symmetric (4, 4) covariance", "shape (4, 4)", "pass the fit covariance")
+        raise _fail(where(k), "a positive semi-definite covariance", "negative eigenvalues", "recompute it")
