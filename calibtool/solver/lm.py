@@ -34,7 +34,8 @@ class LMOutcome:
     message: str
 
 
-StepHook = Callable[[int, float, gtsam.Values], None]
+StepHook = Callable[[int, float, gtsam.Values], bool]
+"""Sees every accepted step (iteration, cost, values); returning True stops LM as converged."""
 
 
 def _damped(
@@ -61,7 +62,8 @@ def levenberg_marquardt(
 
     Converged when an accepted step lowers the cost by less than ``absolute_error_tol`` or
     ``relative_error_tol * cost``, or when no damping up to ``lambda_upper_bound`` lowers it (a
-    minimum within numerical precision). ``on_step(iteration, cost, values)`` sees every accepted step.
+    minimum within numerical precision), or when ``on_step(iteration, cost, values)``, which sees
+    every accepted step, returns True.
     Raises ``RuntimeError`` on a non-finite cost.
     """
     ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
@@ -83,8 +85,8 @@ def levenberg_marquardt(
         lam = max(lam / LAMBDA_FACTOR, LAMBDA_LOWER_BOUND)
         decrease = cost - new_cost
         values, cost = candidate, new_cost
-        if on_step is not None:
-            on_step(it, cost, values)
+        if on_step is not None and on_step(it, cost, values):
+            return LMOutcome(values, True, it, "step below the caller's tolerance")
         if decrease <= opt.absolute_error_tol or decrease <= opt.relative_error_tol * cost:
             return LMOutcome(values, True, it, "cost decrease below tolerance")
     n = opt.max_iterations

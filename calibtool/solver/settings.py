@@ -27,10 +27,15 @@ class OptimizerSettings(_Strict):
 
     max_iterations: PositiveInt = Field(default=100, description="LM iterations per solve")
     relative_error_tol: PositiveFloat = Field(
-        default=1e-6, description="stop when the cost decreases by less than this fraction"
+        default=1e-5, description="stop when the cost decreases by less than this fraction"
     )
     absolute_error_tol: PositiveFloat = Field(
         default=1e-8, description="stop when the cost decreases by less than this (cost units)"
+    )
+    calibration_change_tol: PositiveFloat = Field(
+        default=0.01,
+        description="also stop when a step moves every calibration parameter by less than this many "
+        "tolerances (robust reweighting makes the last steps shrink only geometrically)",
     )
     lambda_initial: PositiveFloat = Field(default=1e-5, description="initial LM damping")
     lambda_upper_bound: PositiveFloat = Field(default=1e7, description="LM gives up past this damping")

@@ -50,10 +50,15 @@ def _optimize(
     trace = [ConvergenceStep(0, graph.error(values), 0.0)]
     last = [calib_vector(values, problem, index)]
 
-    def record(it: int, cost: float, vals: gtsam.Values) -> None:
+    tol = problem.settings.optimizer.calibration_change_tol
+
+    def record(it: int, cost: float, vals: gtsam.Values) -> bool:
         calib = calib_vector(vals, problem, index)
-        trace.append(ConvergenceStep(it, cost, normalized_change(last[0], calib, params)))
+        change = normalized_change(last[0], calib, params)
+        decrease = trace[-1].cost - cost
+        trace.append(ConvergenceStep(it, cost, change))
         last[0] = calib
+        return it >= 2 and change < tol and decrease <= 1e-4 * cost
 
     key_dims = index.key_dims(len(problem.odometry.param_names))
     outcome = levenberg_marquardt(graph, values, key_dims, problem.settings.optimizer, record)
@@ -156,8 +161,9 @@ def solve_em(
     E-step: ``reassociate(current output)`` re-associates the plane observations under the current
     calibration (the output carries poses, landmarks, extrinsics and the per-measurement robust
     weights in ``residuals['plane:<sensor>'].weights``) and returns planes plus landmark inits.
-    Stops when at most ``max_association_changes`` observations changed landmark and every
-    calibration parameter moved by less than ``param_change_tol`` tolerances; the trace has one
+    Stops when no observation changed landmark (the M-step would repeat the last one), or when at
+    most ``max_association_changes`` changed and every calibration parameter moved by less than
+    ``param_change_tol`` tolerances in the M-step that followed; the trace has one
     'em' entry per round. Not converging within ``max_iterations`` rounds gives status 'failed'.
     """
     validate_problem(problem)
@@ -173,6 +179,9 @@ def solve_em(
         nxt = replace(current, planes=tuple(assoc.planes), landmarks=dict(assoc.landmarks))
         validate_problem(nxt)
         changes = count_association_changes(current.planes, nxt.planes)
+        if changes == 0:  # the same problem again: the M-step would return the same optimum
+            trace.append(ConvergenceStep(it, out.final_cost, 0.0, "em", 0))
+            return replace(out, convergence=tuple(trace))
         new = _solve_from(nxt, _start_from(out, nxt))
         change = normalized_change(_user_vector(out), _user_vector(new), params)
         trace.append(ConvergenceStep(it, new.final_cost, change, "em", changes))
