@@ -32,7 +32,7 @@ def test_lm_reaches_the_minimum_and_reports_each_step() -> None:
     v = gtsam.Values()
     v.insert(0, np.array([3.0, 0.1]))
     steps: list[tuple[int, float]] = []
-    out = levenberg_marquardt(g, v, [(0, 2)], OptimizerSettings(), lambda i, c, _: steps.append((i, c)))
+    out = levenberg_marquardt(g, v, [(0, 2)], OptimizerSettings(), lambda i, c, _: steps.append((i, c)) is not None)
     assert out.converged
     x = out.values.atVector(0)
     assert abs(np.linalg.norm(x) - 2.0) < 1e-4
@@ -46,3 +46,17 @@ def test_lm_stops_at_the_iteration_budget() -> None:
     v.insert(0, np.array([30.0, 0.1]))
     out = levenberg_marquardt(_graph(), v, [(0, 2)], OptimizerSettings(max_iterations=1))
     assert not out.converged and out.iterations == 1 and "did not converge" in out.message
+
+
+def test_lm_stops_when_the_step_hook_says_so() -> None:
+    v = gtsam.Values()
+    v.insert(0, np.array([30.0, 0.1]))
+    seen: list[int] = []
+
+    def hook(i: int, c: float, _: gtsam.Values) -> bool:
+        seen.append(i)
+        return i == 2
+
+    out = levenberg_marquardt(_graph(), v, [(0, 2)], OptimizerSettings(), hook)
+    assert out.converged and out.iterations == 2 and seen == [1, 2]
+    assert "caller" in out.message
