@@ -32,6 +32,22 @@ def T_from_xyz_quat(translation_m: ArrayLike, quat_xyzw: ArrayLike) -> NDArray[n
     return make_T(Rotation.from_quat(q / n), translation_m)
 
 
+def Ts_from_xyz_quat(translations_m: ArrayLike, quats_xyzw: ArrayLike) -> NDArray[np.float64]:
+    """(N, 4, 4) transforms from (N, 3) translations and (N, 4) xyzw quaternions (normalized here)."""
+    t = np.asarray(translations_m, float).reshape(-1, 3)
+    q = np.asarray(quats_xyzw, float).reshape(-1, 4)
+    n = np.linalg.norm(q, axis=1)
+    bad = ~np.isfinite(n) | (n < 1e-9)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"quaternion {k} must be finite and non-zero, got {q[k].tolist()}")
+    T = np.zeros((len(q), 4, 4))
+    T[:, :3, :3] = Rotation.from_quat(q / n[:, None]).as_matrix()
+    T[:, :3, 3] = t
+    T[:, 3, 3] = 1.0
+    return T
+
+
 def T_from_xyz_rpy(translation_m: ArrayLike, rpy_rad: ArrayLike) -> NDArray[np.float64]:
     """4x4 transform from a translation (3,) and ROS roll-pitch-yaw (3,) in radians."""
     return make_T(Rotation.from_euler("xyz", np.asarray(rpy_rad, float).reshape(3)), translation_m)

@@ -53,3 +53,30 @@ def test_pose_error_and_interpolation():
 def test_bad_quaternion_is_refused():
     with pytest.raises(ValueError, match="non-zero"):
         g.T_from_xyz_quat([0, 0, 0], [0, 0, 0, 0])
+
+
+def test_batch_transforms_from_quaternions_match_the_single_ones() -> None:
+    rng = np.random.default_rng(3)
+    t, q = rng.normal(size=(20, 3)), rng.normal(size=(20, 4)) * 3.0
+    expected = np.stack([g.T_from_xyz_quat(a, b) for a, b in zip(t, q, strict=True)])
+    np.testing.assert_allclose(g.Ts_from_xyz_quat(t, q), expected, atol=1e-12)
+    q[7] = 0.0
+    with pytest.raises(ValueError, match="quaternion 7 must be finite and non-zero"):
+        g.Ts_from_xyz_quat(t, q)
+
+
+def test_slerp_with_precomputed_quaternions_matches_rotvec_interpolation() -> None:
+    rng = np.random.default_rng(4)
+    stamps = np.arange(50, dtype=np.int64) * 1000
+    R = Rotation.from_rotvec(rng.normal(size=(50, 3)))
+    Ts = np.repeat(np.eye(4)[None], 50, axis=0)
+    Ts[:, :3, :3], Ts[:, :3, 3] = R.as_matrix(), rng.normal(size=(50, 3))
+    q = np.sort(rng.integers(0, 49_000, 200))
+    lo = q // 1000
+    alpha = (q - stamps[lo]) / 1000.0
+    R0, R1 = R[lo], R[lo + 1]
+    expected = (R0 * Rotation.from_rotvec((R0.inv() * R1).as_rotvec() * alpha[:, None])).as_matrix()
+    for quats in (None, g.quats_wxyz_from_Ts(Ts)):
+        out = g.interpolate_T(stamps, Ts, q, quats)
+        np.testing.assert_allclose(out[:, :3, :3], expected, atol=1e-12)
+        np.testing.assert_allclose(out[:, :3, 3], Ts[lo, :3, 3] + alpha[:, None] * (Ts[lo + 1, :3, 3] - Ts[lo, :3, 3]))

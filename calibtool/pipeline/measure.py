@@ -27,7 +27,7 @@ from calibtool.frontend.motion import (
     sensor_pose_function,
 )
 from calibtool.frontend.planes import deskew_points, extract_planes
-from calibtool.geometry import PARAM_NAMES_6DOF, T_from_vec6, T_from_xyz_quat, rotation_angle_rad, vec6_from_T
+from calibtool.geometry import PARAM_NAMES_6DOF, T_from_vec6, Ts_from_xyz_quat, rotation_angle_rad, vec6_from_T
 from calibtool.io import Log, load_joint_states, load_odometry
 from calibtool.model import PlaneObs, PointCloud
 from calibtool.pipeline.discover import LogSetup, SensorSetup
@@ -109,10 +109,11 @@ def load_wheel_odometry(log: Log, setup: LogSetup, cfg: CalibConfig) -> WheelOdo
         )
     pos, quat = track.positions_xyz[idx], track.quats_xyzw[idx]
     bad = ~(np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(quat), axis=1))
+    bad |= np.linalg.norm(np.where(np.isfinite(quat), quat, 0.0), axis=1) < 1e-9
     if bad.all():
         raise LogError(f"odometry topic {setup.odom_topic} in {where} has no finite pose")
     stamps, pos, quat = stamps[~bad], pos[~bad], quat[~bad]
-    T = np.stack([T_from_xyz_quat(p, q) for p, q in zip(pos, quat, strict=True)])
+    T = Ts_from_xyz_quat(pos, quat)
     wheels = None
     if cfg.robot.odometry.model == "diff_drive":
         wheels = _wheel_angles(log, setup, cfg, stamps)
