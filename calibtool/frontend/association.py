@@ -106,10 +106,12 @@ class _Landmarks:
         return np.r_[n, -n @ c, c, spread.max(), var_n, var_d]
 
 
-def _gate_scores(lms: _Landmarks, i: int) -> NDArray[np.float64]:
-    """(L,) squared Mahalanobis distance of observation i to each landmark; inf where a gate fails."""
+def _gate_scores(lms: _Landmarks, R: NDArray[np.float64], i: int) -> NDArray[np.float64]:
+    """(L,) squared Mahalanobis distance of observation i to each landmark; inf where a gate fails.
+
+    R: (L, 10) the landmarks' reference rows (``np.stack(lms.ref)``).
+    """
     s, wp = lms.settings, lms.wp
-    R = np.stack(lms.ref)
     n_o, c_o = wp.coeffs[i, :3], wp.centroid_xyz[i]
     cos = np.clip(R[:, :3] @ n_o, -1.0, 1.0)
     angle = np.arccos(cos)
@@ -134,7 +136,8 @@ def _gate_scores(lms: _Landmarks, i: int) -> NDArray[np.float64]:
 def _assign_cloud(lms: _Landmarks, cloud: list[int]) -> None:
     """Assign one cloud's observations: best pairs first, each landmark at most once per cloud."""
     if lms.ref:
-        scores = np.stack([_gate_scores(lms, i) for i in cloud])  # (m, L)
+        R = np.stack(lms.ref)
+        scores = np.stack([_gate_scores(lms, R, i) for i in cloud])  # (m, L)
         pairs = np.argwhere(np.isfinite(scores))
         order = np.lexsort((pairs[:, 1], pairs[:, 0], scores[pairs[:, 0], pairs[:, 1]]))
         used_obs: set[int] = set()
