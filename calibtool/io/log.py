@@ -25,6 +25,7 @@ from calibtool.errors import LogError
 from calibtool.io.decode import (
     DECODED_TYPES,
     LEGACY_TF_MESSAGE,
+    POINTCLOUD2,
     STAMPED_DECODERS,
     TF_MESSAGE,
     TF_TYPES,
@@ -35,6 +36,7 @@ from calibtool.io.decode import (
 )
 from calibtool.io.detect import LogKind, detect
 from calibtool.io.mcap_source import McapSource
+from calibtool.io.pointcloud2_cdr import has_standard_pointcloud2, parse_pointcloud2_cdr
 from calibtool.io.ros1 import Ros1BagSource
 from calibtool.io.rosbag2_dir import Rosbag2DirSource
 from calibtool.io.source import CDR, LOGGER, Channel, Source, describe, normalize_frame
@@ -60,6 +62,8 @@ class _Route:
     topic: str
     msgtype: str
     deserialize: Callable[[Any, str], Any]
+    #: A faster parse of the messages calibtool decodes; None means "let ``deserialize`` decide".
+    parse: Callable[[Any], Any | None] | None = None
 
 
 def open_log(paths: PathLike | Sequence[PathLike]) -> Log:
@@ -111,11 +115,14 @@ class Log:
             self._static_warnings.extend(support.warnings)
             index = len(self._sources) - 1
             store = support.typestore
+            direct_pointcloud2 = has_standard_pointcloud2(store)
             for ch in source.channels:
                 msgtype = support.msgtypes.get(ch.key)
                 if msgtype is not None:
                     fn = store.deserialize_cdr if ch.encoding == CDR else store.deserialize_ros1
-                    self._routes[(index, ch.key)] = _Route(ch.topic, msgtype, fn)
+                    direct = ch.encoding == CDR and msgtype == POINTCLOUD2 and direct_pointcloud2
+                    parse = parse_pointcloud2_cdr if direct else None
+                    self._routes[(index, ch.key)] = _Route(ch.topic, msgtype, fn, parse)
 
     def _channels(self) -> Iterator[tuple[int, Channel, _Route]]:
         for i, source in enumerate(self._sources):
@@ -219,7 +226,9 @@ class Log:
                 iters.append(_tagged(source.messages(keys, start_ns, stop_ns), i))
         for stamp, i, key, data in heapq.merge(*iters, key=lambda m: m[0]):
             route = routes[(i, key)]
-            msg = self._deserialize(route, data)
+            msg = route.parse(data) if route.parse is not None else None
+            if msg is None:
+                msg = self._deserialize(route, data)
             if msg is not None:
                 yield self._record(route, msg, stamp)
 

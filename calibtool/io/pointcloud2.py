@@ -38,6 +38,10 @@ RELATIVE_MAX_S = 10.0
 _NS = 1_000_000_000
 _NATIVE = "<" if sys.byteorder == "little" else ">"
 _XYZ_VOID = np.dtype("V12")
+_ROUND_MAGIC = 1.5 * 2.0**52
+_ROUND_MAGIC_BITS = 0x4338000000000000  # the bits of _ROUND_MAGIC as int64
+#: Bytes of message copied per block (well inside a core's L2 cache).
+BLOCK_BYTES = 1 << 18
 
 
 @dataclass(frozen=True)
@@ -144,23 +148,25 @@ def decode_pointcloud2(
     """Decode one PointCloud2 buffer (raises LogError for an inconsistent layout or size).
 
     Returns points_xyz (N, 3) float32 in metres in ``frame_id``, point_stamps_ns (N,) int64
-    absolute or None, intensity (N,) float32 or None, N = number of finite points.
+    absolute or None, intensity (N,) float32 or None, N = number of finite points. The record owns
+    its arrays: nothing in it refers to ``data``.
     """
-    layout = compile_layout(tuple(fields), point_step, bool(is_bigendian))
+    fields = tuple(fields)
+    layout = compile_layout(fields, point_step, bool(is_bigendian))
     buf = np.frombuffer(data, dtype=np.uint8)
     n_raw = height * width
     if n_raw == 0:
-        return _empty(topic, frame_id, stamp_ns, height, width, layout, tuple(fields))
+        return _empty(topic, frame_id, stamp_ns, height, width, layout, fields)
     points = _view(buf, layout.dtype, height, width, point_step, row_step).reshape(-1)
-    xyz = _xyz(points, layout)
-    intensity = points[INTENSITY_FIELD].astype(np.float32) if layout.has_intensity else None
-    stamps = _point_stamps(points, layout, stamp_ns) if layout.time_fields else None
+    xyz, intensity, times = _gather(points, layout)
+    absolute = _times_are_absolute(times, layout, stamp_ns) if times else False
     if not np.isfinite(xyz).all():
         keep = np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2])
         xyz = xyz.view(_XYZ_VOID).reshape(-1)[keep].view(np.float32).reshape(-1, 3)
         intensity = intensity[keep] if intensity is not None else None
-        stamps = stamps[keep] if stamps is not None else None
-    return PointCloud(topic, frame_id, stamp_ns, xyz, stamps, intensity, height, width, n_raw, tuple(fields))
+        times = [t[keep] for t in times]
+    stamps = _point_stamps(times[0], layout, stamp_ns, absolute) if times else None
+    return PointCloud(topic, frame_id, stamp_ns, xyz, stamps, intensity, height, width, n_raw, fields)
 
 
 def _view(
@@ -180,45 +186,82 @@ def _view(
     )
 
 
-def _xyz(points: NDArray[np.void], layout: _Layout) -> NDArray[np.float32]:
-    """(N, 3) contiguous float32 coordinates (one strided 12-byte copy for native f32 blocks)."""
-    if layout.xyz_block:
-        return points["xyz"].copy().view(np.float32).reshape(-1, 3)
-    out = np.empty((len(points), 3), dtype=np.float32)
-    for k, name in enumerate("xyz"):
-        out[:, k] = points[name]
-    return out
+def _gather(
+    points: NDArray[np.void], layout: _Layout
+) -> tuple[NDArray[np.float32], NDArray[np.float32] | None, list[NDArray[Any]]]:
+    """Contiguous copies of the fields read: (N, 3) float32 xyz, (N,) float32 intensity or None,
+    and the time field(s) in their own type (int64 for a ``time_sec`` + ``time_nsec`` pair).
+
+    Every field is a strided read over the whole message, so the copies go block by block
+    (``BLOCK_BYTES`` of message each): a block is read from memory once, by the first field
+    copied, and the other fields find it in the cache.
+    """
+    n = len(points)
+    xyz = np.empty((n, 3), np.float32)
+    pairs: list[tuple[NDArray[Any], NDArray[Any]]] = (
+        [(xyz.view(_XYZ_VOID).reshape(-1), points["xyz"])]
+        if layout.xyz_block
+        else [(xyz[:, k], points[name]) for k, name in enumerate("xyz")]
+    )
+    intensity = None
+    if layout.has_intensity:
+        intensity = np.empty(n, np.float32)
+        pairs.append((intensity, points[INTENSITY_FIELD]))
+    times = []
+    for name in layout.time_fields:
+        src = points[name]
+        dst = np.empty(n, np.int64 if len(layout.time_fields) == 2 else src.dtype.newbyteorder("="))
+        times.append(dst)
+        pairs.append((dst, src))
+    pairs.reverse()  # the narrow fields first: their size-specialized copy loops stream memory faster
+    block = max(1, BLOCK_BYTES // points.dtype.itemsize)
+    for lo in range(0, n, block):
+        for dst, src in pairs:
+            dst[lo : lo + block] = src[lo : lo + block]
+    return xyz, intensity, times
 
 
-def _point_stamps(points: NDArray[np.void], layout: _Layout, stamp_ns: int) -> NDArray[np.int64]:
-    """(N,) absolute per-point time in ns from the layout's time field(s)."""
-    if len(layout.time_fields) == 2:
-        sec, nsec = (points[n].astype(np.int64) for n in layout.time_fields)
-        return _place(sec * _NS + nsec, stamp_ns)
-    raw = points[layout.time_fields[0]]
+def _times_are_absolute(times: list[NDArray[Any]], layout: _Layout, stamp_ns: int) -> bool:
+    """Whether the cloud's per-point times (all points, valid or not) are absolute.
+
+    Prepares ``times`` in place: a ``time_sec`` + ``time_nsec`` pair becomes one int64 ns array,
+    non-finite float times become 0.
+    """
+    if len(times) == 2:
+        sec, nsec = times
+        sec *= _NS
+        sec += nsec
+        del times[1]
+    raw = times[0]
     if not layout.time_is_float:
-        return _place(raw.astype(np.int64), stamp_ns)
-    seconds = raw.astype(np.float64)
-    hi_s = float(max(seconds.max(), -seconds.min()))
+        hi_s = max(abs(int(raw.max())), abs(int(raw.min()))) / 1e9
+        return _is_absolute(hi_s, stamp_ns)
+    hi_s = float(max(raw.max(), -raw.min()))
     if not np.isfinite(hi_s):
-        seconds = np.where(np.isfinite(seconds), seconds, 0.0)
-        hi_s = float(np.abs(seconds).max())
-    if _is_absolute(hi_s, stamp_ns):
+        raw[~np.isfinite(raw)] = 0.0
+        hi_s = float(np.abs(raw).max())
+    return _is_absolute(hi_s, stamp_ns)
+
+
+def _point_stamps(raw: NDArray[Any], layout: _Layout, stamp_ns: int, absolute: bool) -> NDArray[np.int64]:
+    """(N,) absolute per-point time in ns from time values prepared by ``_times_are_absolute``."""
+    if not layout.time_is_float:
+        out = raw.astype(np.int64, copy=False)
+        if not absolute:
+            out += stamp_ns
+        return out
+    if absolute:
+        seconds = raw.astype(np.float64, copy=False)
         whole = np.floor(seconds)
         return whole.astype(np.int64) * _NS + np.rint((seconds - whole) * 1e9).astype(np.int64)
-    seconds *= 1e9
-    np.rint(seconds, out=seconds)
-    out = seconds.astype(np.int64)
-    out += stamp_ns
+    # rint(seconds * 1e9) + stamp_ns in two passes: adding 1.5 * 2**52 rounds a double of magnitude
+    # below 2**51 to an integer (half to even, as rint), which its bits then hold. Offsets are
+    # below ABSOLUTE_MIN_S (1e15 ns < 2**51) here.
+    scaled = np.multiply(raw, 1e9, dtype=np.float64)
+    scaled += _ROUND_MAGIC
+    out = scaled.view(np.int64)
+    out -= _ROUND_MAGIC_BITS - stamp_ns
     return out
-
-
-def _place(values_ns: NDArray[np.int64], stamp_ns: int) -> NDArray[np.int64]:
-    """Integer ns times as absolute: kept when absolute, offset by the header stamp when relative."""
-    hi_s = max(abs(int(values_ns.max())), abs(int(values_ns.min()))) / 1e9
-    if not _is_absolute(hi_s, stamp_ns):
-        values_ns += stamp_ns
-    return values_ns
 
 
 def _is_absolute(hi_s: float, stamp_ns: int) -> bool:
@@ -246,8 +289,13 @@ def _empty(
 
 
 def pointcloud_from_msg(msg: Any, topic: str, stamp_ns: int, frame_id: str) -> PointCloud:
-    """Decode a deserialized rosbags ``sensor_msgs/msg/PointCloud2`` (raises LogError naming the topic)."""
-    fields = tuple(PointField(f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields)
+    """Decode a deserialized ``sensor_msgs/msg/PointCloud2`` (raises LogError naming the topic).
+
+    ``msg`` is a rosbags message or a ``CdrPointCloud2`` (whose fields are ``PointField``s already).
+    """
+    fields = msg.fields
+    if not (isinstance(fields, tuple) and all(type(f) is PointField for f in fields)):
+        fields = tuple(PointField(f.name, int(f.offset), int(f.datatype), int(f.count)) for f in fields)
     try:
         return decode_pointcloud2(
             msg.data,

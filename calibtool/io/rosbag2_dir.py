@@ -25,6 +25,8 @@ from calibtool.io.sqlite3_source import Sqlite3Source
 
 _KEY_SHIFT = 32
 _EXPECTED = "a rosbag2 directory (metadata.yaml and its .db3/.mcap files)"
+#: The safe loader, in C when PyYAML was built with libyaml (the pure-Python one costs ms per open).
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 class Rosbag2DirSource:
@@ -62,7 +64,7 @@ class Rosbag2DirSource:
         """The ``rosbag2_bagfile_information`` mapping, or {} (with a warning) when unreadable."""
         meta_path = self.path / "metadata.yaml"
         try:
-            doc = yaml.safe_load(meta_path.read_text())
+            doc = yaml.load(meta_path.read_text(), Loader=_SAFE_LOADER)
             info = doc["rosbag2_bagfile_information"]
             if not isinstance(info, dict):
                 raise TypeError("rosbag2_bagfile_information is not a mapping")

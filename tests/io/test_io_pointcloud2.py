@@ -250,3 +250,147 @@ def test_all_points_invalid() -> None:
     cloud = decode(pts.tobytes(), fields(*XYZ, ("t", 12, U32)), 3, 16)
     assert cloud.points_xyz.shape == (0, 3) and cloud.n_raw == 3
     assert cloud.point_stamps_ns is not None and cloud.point_stamps_ns.shape == (0,)
+
+
+# -- the block-wise gather and the fast stamp conversion, against a field-at-a-time reference ----
+
+CODES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+TIME_NAMES = ("t", "time", "timestamp", "offset_time")
+
+
+def reference_decode(
+    pts: np.ndarray, stamp_ns: int
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """points_xyz, point_stamps_ns, intensity of a structured array, one field at a time, as the
+    module docstring specifies them."""
+    flat = pts.reshape(-1)
+    names = flat.dtype.names or ()
+    xyz = np.stack([flat[a].astype(np.float32) for a in "xyz"], -1).reshape(-1, 3)
+    valid = np.isfinite(xyz).all(-1)
+    intensity = flat["intensity"].astype(np.float32)[valid] if "intensity" in names else None
+    name = next((n for n in TIME_NAMES if n in names), None)
+    if name is None and not {"time_sec", "time_nsec"} <= set(names):
+        return xyz[valid], None, intensity
+    if name is None:
+        values = flat["time_sec"].astype(np.int64) * 10**9 + flat["time_nsec"].astype(np.int64)
+        is_float = False
+    else:
+        is_float = flat[name].dtype.kind == "f"
+        values = flat[name].astype(np.float64 if is_float else np.int64)
+    if is_float:
+        values = np.where(np.isfinite(values), values, 0.0)
+    hi_s = float(np.abs(values).max()) / (1.0 if is_float else 1e9)
+    stamp_s = stamp_ns / 1e9
+    absolute = hi_s >= 1e6 or (hi_s > 10 and stamp_s > 0 and abs(hi_s - stamp_s) <= 10)
+    if not is_float:
+        stamps = values + (0 if absolute else stamp_ns)
+    elif absolute:
+        whole = np.floor(values)
+        stamps = whole.astype(np.int64) * 10**9 + np.rint((values - whole) * 1e9).astype(np.int64)
+    else:
+        stamps = stamp_ns + np.rint(values * 1e9).astype(np.int64)
+    return xyz[valid], stamps[valid], intensity
+
+
+def random_cloud(rng: np.random.Generator) -> tuple[np.ndarray, list[PointField], int, bool]:
+    """A random layout (types, order, gaps, endianness, time convention) filled with random points."""
+    extras = [
+        [],
+        ["intensity"],
+        ["intensity", "t"],
+        ["time"],
+        ["timestamp", "intensity"],
+        ["time_sec", "time_nsec"],
+    ]
+    names = ["x", "y", "z", *extras[rng.integers(len(extras))]]
+    types = {n: 7 if n in "xyz" else int(rng.choice([2, 4, 7, 8])) for n in names}
+    if rng.random() < 0.3:
+        types.update({n: 8 for n in "xyz"})
+    types.update({n: int(rng.choice([5, 6, 7, 8])) for n in names if n in TIME_NAMES})
+    types.update({n: 6 for n in names if n.startswith("time_")})
+    offsets, pos = {}, 0
+    for k in rng.permutation(len(names)) if rng.random() < 0.3 else range(len(names)):
+        pos += int(rng.integers(0, 3)) if rng.random() < 0.3 else 0
+        offsets[names[k]] = pos
+        pos += np.dtype(CODES[types[names[k]]]).itemsize
+    big = bool(rng.random() < 0.2)
+    order = ">" if big else "<"
+    dt = np.dtype(
+        {
+            "names": names,
+            "formats": [order + CODES[types[n]] for n in names],
+            "offsets": [offsets[n] for n in names],
+            "itemsize": pos + int(rng.integers(0, 4)),
+        }
+    )
+    n = int(rng.integers(1, 400))
+    pts = np.zeros(n, dt)
+    for a in "xyz":
+        pts[a] = rng.uniform(-50, 50, n)
+        pts[a][rng.random(n) < rng.choice([0.0, 0.02, 0.5])] = rng.choice([np.nan, np.inf, -np.inf])
+    stamp = int(rng.choice([STAMP, 40_000_000_000, 0]))
+    for name in set(names) & set(TIME_NAMES):
+        if types[name] in (7, 8):
+            kind = rng.integers(3)
+            pts[name] = [
+                rng.uniform(0, 0.1, n),
+                stamp / 1e9 + rng.uniform(0, 0.1, n),
+                rng.uniform(-5, 20, n),
+            ][kind]
+            pts[name][rng.random(n) < 0.05] = np.nan
+        else:
+            pts[name] = rng.integers(-(10**8) if types[name] == 5 else 0, 10**8, n)
+    if "time_sec" in names:
+        pts["time_sec"], pts["time_nsec"] = STAMP // 10**9, rng.integers(0, 10**9, n)
+    if "intensity" in names:
+        pts["intensity"] = rng.integers(0, 200, n)
+    flds = [PointField(nm, offsets[nm], types[nm], 1) for nm in names]
+    return pts, flds, stamp, big
+
+
+@pytest.mark.parametrize("block_bytes", [1, 100, 1 << 18])
+def test_random_layouts_match_reference(block_bytes: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr("calibtool.io.pointcloud2.BLOCK_BYTES", block_bytes)
+    rng = np.random.default_rng(2024)
+    for _ in range(150):
+        pts, flds, stamp, big = random_cloud(rng)
+        cloud = decode(pts.tobytes(), flds, len(pts), pts.dtype.itemsize, stamp_ns=stamp, is_bigendian=big)
+        xyz, stamps, intensity = reference_decode(pts, stamp)
+        assert cloud.points_xyz.flags.c_contiguous and cloud.points_xyz.dtype == np.float32
+        np.testing.assert_array_equal(cloud.points_xyz, xyz)
+        for got, want in ((cloud.point_stamps_ns, stamps), (cloud.intensity, intensity)):
+            assert (got is None) == (want is None)
+            if want is not None:
+                assert got is not None and got.dtype == want.dtype
+                np.testing.assert_array_equal(got, want)
+
+
+def test_relative_float_times_round_half_to_even() -> None:
+    """Offsets whose ns value is exactly halfway between integers round as np.rint does."""
+    dt = np.dtype({"names": ["x", "y", "z", "time"], "formats": ["<f4"] * 3 + ["<f8"], "itemsize": 20})
+    seconds = np.array([0.5e-9, 1.5e-9, 2.5e-9, -0.5e-9, -1.5e-9, 0.0, -0.0, 9.999999, 123.4567e-9])
+    pts = np.zeros(len(seconds), dt)
+    pts["time"] = seconds
+    cloud = decode(pts.tobytes(), fields(*XYZ, ("time", 12, F64)), len(pts), 20)
+    np.testing.assert_array_equal(cloud.point_stamps_ns, STAMP + np.rint(seconds * 1e9).astype(np.int64))
+
+
+def test_record_owns_its_arrays() -> None:
+    """Decoding copies: the record neither shares memory with nor changes with the message buffer."""
+    dt = np.dtype(
+        {"names": ["x", "y", "z", "intensity", "t"], "formats": ["<f4"] * 4 + ["<u4"], "itemsize": 20}
+    )
+    for nan in (False, True):
+        pts = np.zeros(6, dt)
+        pts["x"], pts["intensity"], pts["t"] = np.arange(6), 7, 10
+        if nan:
+            pts["y"][2] = np.nan
+        buf = bytearray(pts.tobytes())
+        cloud = decode(memoryview(buf), fields(*XYZ, ("intensity", 12, F32), ("t", 16, U32)), 6, 20)
+        before = [a.copy() for a in (cloud.points_xyz, cloud.intensity, cloud.point_stamps_ns)]
+        arr = np.frombuffer(buf, np.uint8)
+        for a in (cloud.points_xyz, cloud.intensity, cloud.point_stamps_ns):
+            assert not np.shares_memory(a, arr)
+        buf[:] = bytes(len(buf))
+        for a, b in zip((cloud.points_xyz, cloud.intensity, cloud.point_stamps_ns), before, strict=True):
+            np.testing.assert_array_equal(a, b)
