@@ -193,7 +193,9 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
     )
     oc = cfg.robot.odometry
     if oc.model == "twist_scale":
-        odometry = sp.OdometrySpec.twist_scale(oc.prior_sigma_scale, oc.prior_sigma_curvature_radpm)
+        odometry = sp.OdometrySpec.twist_scale(
+            oc.prior_sigma_scale, oc.prior_sigma_curvature_radpm, oc.diff_drive.track_width_m
+        )
     else:
         odometry = sp.OdometrySpec.diff_drive(
             oc.diff_drive.wheel_radius_m, oc.diff_drive.track_width_m, oc.prior_sigma_geometry_m

@@ -45,6 +45,7 @@ def corrected_twists(
     increments: NDArray[np.float64],
     omega: NDArray[np.float64],
     excited: NDArray[np.bool_] | None = None,
+    track_width_m: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Planar twists (N, 3) ``[vx_m, vy_m, w_rad]`` of raw sub-steps and their Jacobian (N, 3, n).
 
@@ -53,6 +54,9 @@ def corrected_twists(
     excited: (N, 2) for ``twist_scale``: whether the sub-step's interval moved (column 0) and turned
     (column 1) clearly beyond the odometry noise; where not, the raw increment is taken unscaled
     (see :func:`excitation`). None: every sub-step is scaled.
+    track_width_m: ``twist_scale`` only; when given, the unequal wheel radii behind the curvature
+    bias also move the base forward by ``c_radpm * track_width_m**2 / 4`` metres per radian turned
+    (docs/formats.md). None: no such term.
     """
     inc = np.asarray(increments, float)
     n = len(inc)
@@ -61,15 +65,17 @@ def corrected_twists(
         lin = np.ones(n, bool) if excited is None else excited[:, 0]
         ang = np.ones(n, bool) if excited is None else excited[:, 1]
         d_fwd = np.where(lin, inc[:, 0], 0.0)  # the curvature bias acts per metre actually driven
+        drift_m = 0.0 if track_width_m is None else 0.25 * track_width_m**2 * inc[:, 2]
         xi = np.column_stack(
             [
-                np.where(lin, s_lin, 1.0) * inc[:, 0],
+                np.where(lin, s_lin, 1.0) * inc[:, 0] + curv * drift_m,
                 np.where(lin, s_lin, 1.0) * inc[:, 1],
                 np.where(ang, s_ang, 1.0) * inc[:, 2] + curv * d_fwd,
             ]
         )
         J = np.zeros((n, 3, 3))
         J[:, 0, 0] = d_fwd
+        J[:, 0, 2] = drift_m
         J[:, 1, 0] = np.where(lin, inc[:, 1], 0.0)
         J[:, 2, 1] = np.where(ang, inc[:, 2], 0.0)
         J[:, 2, 2] = d_fwd
@@ -119,12 +125,15 @@ class OdometryIntegrator:
         model: str,
         increments: Sequence[NDArray[np.float64]],
         excited: NDArray[np.bool_] | None = None,
+        track_width_m: float | None = None,
     ) -> None:
         """``increments``: one (K_i, 3) or (K_i, 2) array per interval, K_i >= 1 (see module doc).
 
         excited: (I, 2) per interval, see :func:`excitation` (None: every interval is scaled).
+        track_width_m: ``twist_scale``'s turn drift, see :func:`corrected_twists`.
         """
         self.model = model
+        self.track_width_m = track_width_m
         lengths = np.array([len(a) for a in increments], dtype=np.int64)
         self._starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
         self._flat = np.concatenate([np.asarray(a, float) for a in increments], axis=0)
@@ -150,7 +159,7 @@ class OdometryIntegrator:
         return out
 
     def _integrate(self, omega: NDArray[np.float64]) -> PlanarMotion:
-        xi, J = corrected_twists(self.model, self._flat, omega, self._excited)
+        xi, J = corrected_twists(self.model, self._flat, omega, self._excited, self.track_width_m)
         v, w = xi[:, :2], xi[:, 2]
         dv, dw = J[:, :2, :], J[:, 2, :]
         a, b, da, db = _se2_v_coeffs(w)

@@ -83,6 +83,9 @@ class OdometrySpec:
     model: OdometryModel
     initial_params: Mapping[str, float]
     prior_sigmas: Mapping[str, float]
+    track_width_m: float | None = None
+    """``twist_scale`` only: nominal track width tying the forward drift while turning to the
+    curvature bias (both come from unequal wheel radii, docs/formats.md); None leaves it out."""
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -99,13 +102,15 @@ class OdometrySpec:
 
     @staticmethod
     def twist_scale(
-        prior_sigma_scale: float = 0.05, prior_sigma_curvature_radpm: float = 0.05
+        prior_sigma_scale: float = 0.05,
+        prior_sigma_curvature_radpm: float = 0.05,
+        track_width_m: float | None = None,
     ) -> OdometrySpec:
         """Scales start at 1 (perfect odometry), the curvature bias at 0 rad/m."""
         init = {"linear_scale": 1.0, "angular_scale": 1.0, "curvature_radpm": 0.0}
         sig = {"linear_scale": prior_sigma_scale, "angular_scale": prior_sigma_scale}
         sig["curvature_radpm"] = prior_sigma_curvature_radpm
-        return OdometrySpec("twist_scale", init, sig)
+        return OdometrySpec("twist_scale", init, sig, track_width_m)
 
     @staticmethod
     def diff_drive(wheel_radius_m: float, track_width_m: float, prior_sigma_m: float = 0.01) -> OdometrySpec:

@@ -72,7 +72,10 @@ def _solve_from(problem: CalibProblem, start: StartValues) -> SolveOutput:
     odo, noise = problem.odometry, problem.settings.odometry_noise
     integrators = {
         t.name: OdometryIntegrator(
-            odo.model, t.increments, excitation(odo.model, t.increments, odo.initial_vector(), noise)
+            odo.model,
+            t.increments,
+            excitation(odo.model, t.increments, odo.initial_vector(), noise),
+            odo.track_width_m,
         )
         for t in problem.trajectories
     }

@@ -104,6 +104,10 @@ def _check_odometry(odo: OdometrySpec) -> None:
                 f"{dict(values)}",
                 f"give every {odo.model} parameter once",
             )
+    if odo.track_width_m is not None and not finite_positive(float(odo.track_width_m)):
+        raise _fail(
+            "odometry track_width_m", "a positive width in metres or None", f"{odo.track_width_m}", "pass metres"
+        )
 
 
 def _check_trajectory(traj: TrajectoryData, n_in: int, model: str) -> None:

@@ -57,7 +57,8 @@ def test_odometry_factor_jacobians_twist_scale(seed: int) -> None:
     rng = np.random.default_rng(seed)
     v = _values(rng)
     inc = [rng.normal(size=(int(rng.integers(1, 8)), 3)) * [0.1, 0.02, 0.2] for _ in range(4)]
-    fn = partial(fac.odometry_error, OdometryIntegrator("twist_scale", inc), int(rng.integers(0, 4)))
+    integ = OdometryIntegrator("twist_scale", inc, None, 0.5 if seed % 2 else None)  # odd: with turn drift
+    fn = partial(fac.odometry_error, integ, int(rng.integers(0, 4)))
     assert_jacobians_match(gtsam.CustomFactor(UNIT6, [0, 1, 4], fn), fn, v)
 
 

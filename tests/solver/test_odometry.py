@@ -83,3 +83,40 @@ def test_integration_is_cached_per_bias_value() -> None:
     assert integ.integrate(np.array([1.0, 1.0, 0.0])) is a
     b = integ.integrate(np.array([1.1, 1.0, 0.0]))
     assert b is not a and b.t[0, 0] > a.t[0, 0]
+
+
+def test_twist_scale_with_track_width_reproduces_a_differential_drive_with_unequal_wheels() -> None:
+    """Nominal odometry of a drive whose wheels differ: the twist_scale equivalent (docs/formats.md)
+    with the turn drift gives the same motion as the true diff_drive, spins included."""
+    r0, b0 = 0.24, 0.54
+    r_l, r_r, b = 0.2425, 0.2406, 0.5436
+    rng = np.random.default_rng(9)
+    wheel = rng.normal(size=(40, 2)) * 0.05
+    wheel[:10] = np.array([-0.05, 0.05])  # a spin in place
+    fwd_nom = r0 * wheel.sum(axis=1) / 2
+    dth_nom = r0 * (wheel[:, 1] - wheel[:, 0]) / b0
+    nominal = np.column_stack([fwd_nom, np.zeros(len(wheel)), dth_nom])
+    lin = (r_l + r_r) / 2 / r0
+    omega = np.array([lin, lin * b0 / b, (r_r - r_l) / (r0 * b)])
+    exact = OdometryIntegrator("diff_drive", [wheel]).integrate(np.array([r_l, r_r, b]))
+    tied = OdometryIntegrator("twist_scale", [nominal], None, b0).integrate(omega)
+    untied = OdometryIntegrator("twist_scale", [nominal]).integrate(omega)
+    assert tied.theta[0] == pytest.approx(exact.theta[0], abs=1e-12)
+    err_tied = np.linalg.norm(tied.t[0] - exact.t[0])
+    err_untied = np.linalg.norm(untied.t[0] - exact.t[0])
+    assert err_tied < 0.02 * err_untied  # left over: b / b0 = 1.007 in the drift term
+    spin = OdometryIntegrator("twist_scale", [nominal[:10]], None, b0).integrate(omega)
+    spin_exact = OdometryIntegrator("diff_drive", [wheel[:10]]).integrate(np.array([r_l, r_r, b]))
+    assert np.linalg.norm(spin.t[0] - spin_exact.t[0]) < 1e-5 < np.linalg.norm(spin_exact.t[0])
+
+
+def test_turn_drift_jacobian_matches_central_differences() -> None:
+    rng = np.random.default_rng(10)
+    increments = [rng.normal(size=(int(rng.integers(1, 20)), 3)) * 0.3 for _ in range(4)]
+    integ = OdometryIntegrator("twist_scale", increments, None, 0.5)
+    omega = np.array([1.01, 0.97, 0.05])
+    pm, h = integ.integrate(omega), 1e-6
+    d = np.array([0.0, 0.0, h])
+    p, m = integ.integrate(omega + d), integ.integrate(omega - d)
+    assert np.allclose(pm.dt[:, :, 2], (p.t - m.t) / (2 * h), atol=1e-7)
+    assert np.abs(pm.dt[:, 0, 2]).max() > 0.0
