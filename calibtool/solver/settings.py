@@ -50,7 +50,12 @@ class RobustKernel(_Strict):
     factor, 3.55 for a 6-dim motion factor at 0.95).
     """
 
-    kind: Literal["huber", "cauchy", "none"] = "huber"
+    kind: Literal["huber", "cauchy", "none"] = Field(
+        default="cauchy",
+        description="cauchy: a gross outlier (a plane fitted across two surfaces, a wrong association) "
+        "loses its pull; with huber it keeps a constant one, which held RGB-D-only lever arms 4-7 mm "
+        "off, outside 3 sigma, on the simulated figure-eight",
+    )
     width_quantile: Annotated[float, Field(gt=0, lt=1)] = Field(
         default=0.95, description="chi-square quantile of an inlier's squared whitened norm"
     )

@@ -84,7 +84,7 @@ def test_output_carries_poses_landmarks_residuals_and_trace(
     assert np.allclose(floor, [0, 0, 1, 0], atol=2e-3)
     assert out.residuals["plane:kinect"].raw.shape[1] == 3
     assert len(out.residuals["plane:lidar"].rows) == sum(p.sensor == "lidar" for p in problem.planes)
-    assert out.convergence[0].cost > 100 * out.final_cost
+    assert out.convergence[0].cost > 20 * out.final_cost  # the Cauchy kernel compresses the start cost
     assert out.convergence[-1].param_change < 0.1
     cov = out.sensors["kinect"].covariance
     assert cov.shape == (6, 6) and np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
