@@ -3,7 +3,8 @@
 (a) End to end: ``solve_logs`` on the sample figure-eight (``sample_logs/jeeves_room_fig8``)
     against KISS-ICP alone (``calibtool.frontend.kiss.run_sensor_odometry``, no wheel-odometry
     seeding) over the same clouds, read beforehand with ``calibtool.io.open_log`` so that only the
-    registration is timed. Reports the ratio (target <= 1.5x), frames per second and the real-time
+    registration is timed (the solve's time includes reading the log). gtsam, kiss_icp, open3d and
+    scipy.stats are imported before either side is timed. Reports the ratio (target <= 1.5x), frames per second and the real-time
     factor (log duration / wall time), with the solve's own stage times.
 (b) Back-end scaling: ``calibtool.solver.solve.solve`` on synthetic problems of 100, 1 000 and
     5 000 keyframes (``_synthetic.py``: a slalom down a corridor of plane landmarks, 1 LiDAR with
@@ -72,6 +73,11 @@ def end_to_end(log: Path, em: bool) -> dict[str, Any]:
     from calibtool.io import open_log
     from calibtool.model import PointCloud
     from calibtool.pipeline.solve import solve_logs
+
+    import gtsam  # noqa: F401  (libraries loaded before either side is timed)
+    import kiss_icp.kiss_icp  # noqa: F401
+    import open3d  # noqa: F401
+    import scipy.stats  # noqa: F401
 
     cfg = CalibConfig()
     t0 = time.perf_counter()
