@@ -97,7 +97,7 @@ class KeyframeSettings(_Frozen):
     """A cloud becomes a keyframe when the base moved enough since the last one, or time passed."""
 
     min_translation_m: PositiveFloat = 0.15
-    min_rotation_rad: PositiveFloat = Field(default=0.2, description="about 11.5 degrees")
+    min_rotation_rad: PositiveFloat = Field(default=0.3, description="about 17 degrees")
     max_interval_s: PositiveFloat = Field(default=2.0, description="keyframe at least this often")
 
 
