@@ -4,7 +4,8 @@
     against KISS-ICP alone (``calibtool.frontend.kiss.run_sensor_odometry``, no wheel-odometry
     seeding) over the same clouds, read beforehand with ``calibtool.io.open_log`` so that only the
     registration is timed (the solve's time includes reading the log). gtsam, kiss_icp, open3d and
-    scipy.stats are imported before either side is timed. Reports the ratio (target <= 1.5x), frames per second and the real-time
+    scipy.stats are imported before either side is timed. Both sides run ``--rounds`` times (3),
+    alternating; medians are reported, with each round's ratio. Reports the ratio (target <= 1.5x), frames per second and the real-time
     factor (log duration / wall time), with the solve's own stage times.
 (b) Back-end scaling: ``calibtool.solver.solve.solve`` on synthetic problems of 100, 1 000 and
     5 000 keyframes (``_synthetic.py``: a slalom down a corridor of plane landmarks, 1 LiDAR with
@@ -23,7 +24,7 @@
 
 Simulated logs go to a temporary directory that is removed. Prints tables, writes
 ``bench/results/solve.json``. Usage: ``.venv/bin/python bench/bench_solve.py [--sizes 100 1000 5000]
-[--curvature-radpm C] [--no-em] [--skip-e2e] [--skip-scaling] [--skip-memory]``. (a) and (c) solve with
+[--curvature-radpm C] [--no-em] [--rounds N] [--skip-e2e] [--skip-scaling] [--skip-memory]``. (a) and (c) solve with
 EM, as ``calibtool solve`` does by default.
 """
 
@@ -67,7 +68,13 @@ FIG8_MOTION = ROOT / "configs" / "sim" / "motions" / "room_fig8.yaml"
 # -- (a) end to end against KISS-ICP ---------------------------------------------------------
 
 
-def end_to_end(log: Path, em: bool) -> dict[str, Any]:
+def end_to_end(log: Path, em: bool, rounds: int = 3) -> dict[str, Any]:
+    """``rounds`` alternations of (solve, KISS-ICP alone); medians, and the ratio of each round.
+
+    KISS-ICP's multithreaded registration varies by 10-20 % run to run on this machine, so one
+    pair of runs can land on either side of a target; alternating puts both sides under the same
+    conditions and the median ratio is reported with the spread of the per-round ratios.
+    """
     from calibtool.config import CalibConfig
     from calibtool.frontend.kiss import run_sensor_odometry
     from calibtool.io import open_log
@@ -80,48 +87,65 @@ def end_to_end(log: Path, em: bool) -> dict[str, Any]:
     import scipy.stats  # noqa: F401
 
     cfg = CalibConfig()
-    t0 = time.perf_counter()
-    result = solve_logs([log], cfg, em=em)
-    solve_wall = time.perf_counter() - t0
-
-    sensors = {name: (s.topic, s.type.value) for name, s in result.sensors.items()}
-    kiss: dict[str, dict[str, Any]] = {}
+    solve_walls: list[float] = []
+    kiss_walls: list[float] = []
+    per_sensor: list[dict[str, dict[str, Any]]] = []
+    result = None
     stamps: list[int] = []
-    with open_log([log]) as lg:
-        clouds = {
-            name: [r for r in lg.messages(topics=[topic]) if isinstance(r, PointCloud)]
-            for name, (topic, _) in sensors.items()
-        }
-    for name, (_, kind) in sensors.items():
-        cl = clouds[name]
-        stamps += [c.stamp_ns for c in cl]
-        t = time.perf_counter()
-        traj = run_sensor_odometry(cl, kind, cfg.frontend)
-        wall = time.perf_counter() - t
-        kiss[name] = {
-            "type": kind,
-            "clouds": len(cl),
-            "points_per_cloud": float(np.mean([len(c.points_xyz) for c in cl])),
-            "wall_s": wall,
-            "register_frame_s": float(traj.register_time_s.sum()),
-        }
-    del clouds
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        result = solve_logs([log], cfg, em=em)
+        solve_walls.append(time.perf_counter() - t0)
+        sensors = {name: (s.topic, s.type.value) for name, s in result.sensors.items()}
+        with open_log([log]) as lg:
+            clouds = {
+                name: [r for r in lg.messages(topics=[topic]) if isinstance(r, PointCloud)]
+                for name, (topic, _) in sensors.items()
+            }
+        kiss: dict[str, dict[str, Any]] = {}
+        stamps = []
+        for name, (_, kind) in sensors.items():
+            cl = clouds[name]
+            stamps += [c.stamp_ns for c in cl]
+            t = time.perf_counter()
+            traj = run_sensor_odometry(cl, kind, cfg.frontend)
+            wall = time.perf_counter() - t
+            kiss[name] = {
+                "type": kind,
+                "clouds": len(cl),
+                "points_per_cloud": float(np.mean([len(c.points_xyz) for c in cl])),
+                "wall_s": wall,
+                "register_frame_s": float(traj.register_time_s.sum()),
+            }
+        del clouds
+        per_sensor.append(kiss)
+        kiss_walls.append(sum(k["wall_s"] for k in kiss.values()))
+    assert result is not None
+    ratios = [a / b for a, b in zip(solve_walls, kiss_walls, strict=True)]
+    solve_wall, kiss_wall = float(np.median(solve_walls)), float(np.median(kiss_walls))
+    ratio = float(np.median(ratios))
     duration_s = (max(stamps) - min(stamps)) / 1e9
-    n_clouds = sum(k["clouds"] for k in kiss.values())
-    kiss_wall = sum(k["wall_s"] for k in kiss.values())
+    n_clouds = sum(k["clouds"] for k in per_sensor[-1].values())
     return {
         "log": str(log.relative_to(ROOT)),
         "em": em,
+        "rounds": rounds,
         "log_duration_s": duration_s,
         "clouds": n_clouds,
         "status": status_of(result),
         "solve_wall_s": solve_wall,
+        "solve_walls_s": solve_walls,
         "solve_stages_s": {k: v for k, v in result.timing_s.items() if k != "total"},
-        "kiss": kiss,
+        "kiss": {
+            name: {**per_sensor[-1][name], "wall_s": float(np.median([k[name]["wall_s"] for k in per_sensor]))}
+            for name in per_sensor[-1]
+        },
         "kiss_wall_s": kiss_wall,
-        "ratio": solve_wall / kiss_wall,
+        "kiss_walls_s": kiss_walls,
+        "ratios": ratios,
+        "ratio": ratio,
         "ratio_target": TARGET_RATIO,
-        "ratio_target_met": solve_wall / kiss_wall <= TARGET_RATIO,
+        "ratio_target_met": ratio <= TARGET_RATIO,
         "solve_fps": n_clouds / solve_wall,
         "kiss_fps": n_clouds / kiss_wall,
         "solve_realtime_factor": duration_s / solve_wall,
@@ -144,7 +168,8 @@ def print_end_to_end(e: dict[str, Any]) -> None:
         table(
             ["", "wall s", "frames/s", "real-time ×", "ratio"],
             rows,
-            f"\n(a) {e['log']}: {e['clouds']} clouds over {e['log_duration_s']:.1f} s, status {e['status']}",
+            f"\n(a) {e['log']}: {e['clouds']} clouds over {e['log_duration_s']:.1f} s, status {e['status']} "
+            f"(medians of {e['rounds']} rounds)",
         )
     )
     st = e["solve_stages_s"]
@@ -157,7 +182,9 @@ def print_end_to_end(e: dict[str, Any]) -> None:
         )
     )
     print(
-        f"ratio {e['ratio']:.2f}× (target ≤ {TARGET_RATIO}×: {'met' if e['ratio_target_met'] else 'MISSED'})"
+        f"ratio {e['ratio']:.2f}× (median of {e['rounds']} alternating rounds: "
+        + ", ".join(f"{r:.2f}" for r in e["ratios"])
+        + f"; target ≤ {TARGET_RATIO}×: {'met' if e['ratio_target_met'] else 'MISSED'})"
     )
 
 
@@ -414,6 +441,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", nargs="+", type=int, default=list(SIZES))
     ap.add_argument("--curvature-radpm", type=float, default=0.0, help="odometry curvature bias of (b)")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating (solve, KISS-ICP) rounds of (a)")
     ap.add_argument("--skip-e2e", action="store_true")
     ap.add_argument("--skip-scaling", action="store_true")
     ap.add_argument("--skip-memory", action="store_true")
@@ -429,7 +457,7 @@ def main() -> int:
     out: dict[str, Any] = {"machine_before": machine()}
     if not args.skip_e2e:
         print("(a) end to end on the sample figure-eight ...", flush=True)
-        out["end_to_end"] = end_to_end(SAMPLE_LOGS / "jeeves_room_fig8", not args.no_em)
+        out["end_to_end"] = end_to_end(SAMPLE_LOGS / "jeeves_room_fig8", not args.no_em, args.rounds)
         print_end_to_end(out["end_to_end"])
     if not args.skip_scaling:
         print("\n(b) back-end scaling ...", flush=True)
