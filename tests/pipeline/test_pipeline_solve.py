@@ -140,6 +140,19 @@ def test_converges_from_20_cm_and_10_degrees_off():
         assert dt < 0.01 and dr < np.radians(0.3), (name, dt, np.degrees(dr))
 
 
+@pytest.mark.slow
+def test_a_robot_with_rgbd_sensors_only_still_calibrates():
+    """No LiDAR: planes shared by the two depth cameras and the floor carry the calibration."""
+    sensors = [{"name": n, "topic": t, "type": k} for n, (t, k) in TOPICS.items() if k == "rgbd"]
+    result = solve_logs([FIG8], config_from_dict({"sensors": sensors}))
+    assert result.status.value == "ok" and set(result.sensors) == {"kinect", "xtion"}
+    truth = load_calibration(f"{FIG8}.truth.yaml")
+    for name, s in result.sensors.items():
+        dt, dr = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)
+        assert dt < 0.01 and dr < np.radians(0.2), (name, dt, np.degrees(dr))
+        assert {v.value for v in s.observable.values()} == {"observable"}
+
+
 def test_a_wrong_sensor_topic_is_named_with_the_alternatives():
     cfg = config_from_dict({"sensors": [{"name": "velodyne", "topic": "/velodyne_points", "type": "lidar"}]})
     with pytest.raises(LogError, match=r"/velodyne_points not in .*PointCloud2 topics there: .*/re05/points"):
