@@ -26,7 +26,10 @@ class Strict(BaseModel):
 
 
 class DiffDriveNominal(Strict):
-    """Nominal wheel geometry for the ``diff_drive`` odometry model (from JointState)."""
+    """Nominal wheel geometry for the ``diff_drive`` odometry model (from JointState).
+
+    ``track_width_m`` also sizes ``twist_scale``'s forward drift while turning (docs/formats.md).
+    """
 
     left_joint: str = "left_wheel_joint"
     right_joint: str = "right_wheel_joint"

@@ -7,7 +7,7 @@ robot:
     model: twist_scale          # nav_msgs/Odometry on /odom; bias = linear and angular scale
     topic: /odom
     joint_state_topic: /joint_states
-    diff_drive:                 # nominal RMP 200 wheel geometry, used by model: diff_drive
+    diff_drive:                 # nominal RMP 200 wheel geometry (model diff_drive; the track also sizes twist_scale's turn drift)
       left_joint: left_wheel_joint
       right_joint: right_wheel_joint
       wheel_radius_m: 0.2413

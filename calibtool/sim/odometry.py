@@ -49,8 +49,8 @@ def twist_scale_equivalent(true: WheelGeometry, nominal: WheelGeometry) -> tuple
 
     From the nominal odometry's v and w: true w = angular_scale * w + curvature * v with
     angular_scale = mean(r) / r_nom * track_nom / track and curvature = (r_R - r_L) / (r_nom * track);
-    true v = linear_scale * v plus a term w * track_nom * (r_R - r_L) / (4 r_nom) that the model
-    leaves out (about 1 mm/s while spinning at 1 rad/s with radii 0.8 % apart).
+    true v = linear_scale * v plus w * track_nom * (r_R - r_L) / (4 r_nom), which the solver's
+    model writes as curvature * track_nom**2 / 4 * w (equal up to track / track_nom).
     """
     r_mean = 0.5 * (true.left_radius_m + true.right_radius_m)
     r_nom = 0.5 * (nominal.left_radius_m + nominal.right_radius_m)

@@ -74,9 +74,13 @@ def levenberg_marquardt(
     for it in range(1, opt.max_iterations + 1):
         linear = graph.linearize(values)
         while True:
-            delta = _damped(linear, key_dims, lam).optimize(ordering)
-            candidate = values.retract(delta)
-            new_cost = graph.error(candidate)
+            try:
+                delta = _damped(linear, key_dims, lam).optimize(ordering)
+            except RuntimeError:  # indeterminate at this damping (e.g. variables whose factors are
+                new_cost = np.inf  # all down-weighted): more damping, as for a rejected step
+            else:
+                candidate = values.retract(delta)
+                new_cost = graph.error(candidate)
             if np.isfinite(new_cost) and new_cost < cost:
                 break
             lam *= LAMBDA_FACTOR

@@ -6,7 +6,9 @@ from functools import partial
 
 import gtsam
 import numpy as np
+import pytest
 
+from calibtool.solver import lm as lm_module
 from calibtool.solver.lm import levenberg_marquardt
 from calibtool.solver.settings import OptimizerSettings
 
@@ -60,3 +62,25 @@ def test_lm_stops_when_the_step_hook_says_so() -> None:
     out = levenberg_marquardt(_graph(), v, [(0, 2)], OptimizerSettings(), hook)
     assert out.converged and out.iterations == 2 and seen == [1, 2]
     assert "caller" in out.message
+
+
+def test_an_indeterminate_step_is_retried_with_more_damping(monkeypatch: pytest.MonkeyPatch) -> None:
+    """GTSAM raises on a singular damped system (variables whose factors are all down-weighted);
+    LM treats it as a rejected step and damps more instead of failing."""
+    real = lm_module._damped
+    lambdas: list[float] = []
+
+    class Singular:
+        def optimize(self, ordering: gtsam.Ordering) -> gtsam.VectorValues:
+            raise RuntimeError("Indeterminant linear system detected while working near variable 0")
+
+    def damped(linear, key_dims, lam):  # type: ignore[no-untyped-def]
+        lambdas.append(lam)
+        return Singular() if len(lambdas) <= 2 else real(linear, key_dims, lam)
+
+    monkeypatch.setattr(lm_module, "_damped", damped)
+    v = gtsam.Values()
+    v.insert(0, np.array([3.0, 0.1]))
+    out = levenberg_marquardt(_graph(), v, [(0, 2)], OptimizerSettings())
+    assert out.converged and abs(np.linalg.norm(out.values.atVector(0)) - 2.0) < 1e-4
+    assert lambdas[1] == 10 * lambdas[0] and lambdas[2] == 10 * lambdas[1]

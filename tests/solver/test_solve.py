@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from calibtool.geometry import PARAM_NAMES_6DOF, pose_error, vec6_from_T
+from calibtool.geometry import PARAM_NAMES_6DOF, T_from_vec6, pose_error, vec6_from_T
 from calibtool.solver.problem import CalibProblem
 from calibtool.solver.results import SolveOutput
 from calibtool.solver.settings import OptimizerSettings, SolverConfig
@@ -162,3 +162,22 @@ def test_iteration_budget_exhausted_reports_failed() -> None:
     out = solve(problem)
     assert out.status == "failed" and "did not converge" in out.message
     assert len(out.convergence) == 2
+
+
+def test_the_cauchy_kernel_converges_from_30_cm_and_17_degrees_off() -> None:
+    """Far from the solution the redescending kernel gives most plane residuals little weight; the
+    weak remaining pull and the odometry still bring the extrinsics home."""
+    problem, truth = scenes.make_problem({"fig8": scenes.figure_eight_and_spins()}, seed=6)
+    assert problem.settings.robust.kind == "cauchy"
+    far = replace(
+        problem,
+        sensors=tuple(
+            replace(s, T_base_sensor_init=s.T_base_sensor_init @ T_from_vec6([0.3, -0.2, 0.0, 0.0, 0.0, 0.3]))
+            for s in problem.sensors
+        ),
+    )
+    out = solve(far)
+    assert out.status == "ok", out.message
+    for name, s in out.sensors.items():
+        dt, dr = pose_error(s.T_base_sensor, truth.T_base_sensor[name])
+        assert dt < 0.005 and dr < np.radians(0.1), (name, dt, np.degrees(dr))
