@@ -14,7 +14,7 @@ import heapq
 import io
 import mmap
 import struct
-from collections import OrderedDict, defaultdict
+from collections import defaultdict
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,9 +37,6 @@ FIX_MCAP = "rebuild its index with `mcap recover FILE -o fixed.mcap` (mcap CLI),
 _SCHEMA_FORMATS = {"ros2msg": "msg", "ros2idl": "idl", "omgidl": "idl", "ros1msg": "msg"}
 _U64 = struct.Struct("<Q")
 _MSG_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time
-# Decompressed chunks kept for the next pass over the file (a solve reads a log once per topic
-# group): least recently used first out, at most this many uncompressed bytes.
-CHUNK_CACHE_BYTES = 64 << 20
 
 
 @dataclass(frozen=True)
@@ -61,8 +58,6 @@ class McapSource:
         self.warnings: list[str] = []
         self._file: BinaryIO = path.open("rb")
         self._map: mmap.mmap | None = None
-        self._chunk_cache: OrderedDict[int, tuple[int, list[tuple[int, int, memoryview]]]] = OrderedDict()
-        self._chunk_cache_bytes = 0
         try:
             self._map = mmap.mmap(self._file.fileno(), 0, access=mmap.ACCESS_READ)
             if hasattr(self._map, "madvise"):
@@ -234,21 +229,6 @@ class McapSource:
     def _chunk_source(self, ci: ChunkIndex, wanted: set[int], lo: int, hi: int) -> Iterator[RawMessage]:
         """A chunk's messages sorted by log time, loaded only when the merge reaches its start time."""
         yield ci.message_start_time, -1, b""
-        msgs = [
-            (stamp, cid, payload)
-            for cid, stamp, payload in self._chunk_records(ci)
-            if cid in wanted and lo <= stamp < hi
-        ]
-        msgs.sort(key=lambda m: m[0])
-        yield from msgs
-        self._release(ci.chunk_start_offset, ci.chunk_length)
-
-    def _chunk_records(self, ci: ChunkIndex) -> list[tuple[int, int, memoryview]]:
-        """(channel id, log time, data view) of a chunk's messages; compressed chunks are cached."""
-        hit = self._chunk_cache.get(ci.chunk_start_offset)
-        if hit is not None:
-            self._chunk_cache.move_to_end(ci.chunk_start_offset)
-            return hit[1]
         record = self._bytes(ci.chunk_start_offset, ci.chunk_length)
         if len(record) != ci.chunk_length or record[0] != 0x06:
             raise ValueError(f"no chunk record at offset {ci.chunk_start_offset}")
@@ -258,14 +238,14 @@ class McapSource:
         pos += 4 + clen
         (size,) = _U64.unpack_from(record, pos)
         data = _decompress(compression, record[pos + 8 : pos + 8 + size], ci.uncompressed_size)
-        records = _chunk_messages(data, None, None)
-        if compression and len(data) <= CHUNK_CACHE_BYTES:  # uncompressed chunks are views of the file
-            self._chunk_cache[ci.chunk_start_offset] = (len(data), records)
-            self._chunk_cache_bytes += len(data)
-            while self._chunk_cache_bytes > CHUNK_CACHE_BYTES:
-                size_out, _ = self._chunk_cache.popitem(last=False)[1]
-                self._chunk_cache_bytes -= size_out
-        return records
+        msgs = [
+            (stamp, cid, payload)
+            for cid, stamp, payload in _chunk_messages(data, None, None)
+            if cid in wanted and lo <= stamp < hi
+        ]
+        msgs.sort(key=lambda m: m[0])
+        yield from msgs
+        self._release(ci.chunk_start_offset, ci.chunk_length)
 
     def _bytes(self, start: int, length: int) -> memoryview:
         """A zero-copy view of ``length`` bytes at ``start`` (shorter at the end of the file)."""
@@ -283,8 +263,6 @@ class McapSource:
         """Close the file. The mapping itself is released when the last message view into it is gone."""
         self._file.close()
         self._map = None
-        self._chunk_cache.clear()
-        self._chunk_cache_bytes = 0
 
 
 def _decompress(compression: str, data: bytes | memoryview, size: int) -> memoryview:
