@@ -5,8 +5,9 @@
     seeding) over the same clouds, read beforehand with ``calibtool.io.open_log`` so that only the
     registration is timed (the solve's time includes reading the log). gtsam, kiss_icp, open3d and
     scipy.stats are imported before either side is timed. Both sides run ``--rounds`` times (3),
-    alternating; medians are reported, with each round's ratio. Reports the ratio (target <= 1.5x), frames per second and the real-time
-    factor (log duration / wall time), with the solve's own stage times.
+    alternating; medians are reported, with each round's ratio. Reports the ratio (target <= 1.5x),
+    frames per second and the real-time factor (log duration / wall time), with the solve's own
+    stage times.
 (b) Back-end scaling: ``calibtool.solver.solve.solve`` on synthetic problems of 100, 1 000 and
     5 000 keyframes (``_synthetic.py``: a slalom down a corridor of plane landmarks, 1 LiDAR with
     motion factors + 2 RGB-D cameras, planes at every keyframe), with build / optimize / marginals
@@ -24,8 +25,8 @@
 
 Simulated logs go to a temporary directory that is removed. Prints tables, writes
 ``bench/results/solve.json``. Usage: ``.venv/bin/python bench/bench_solve.py [--sizes 100 1000 5000]
-[--curvature-radpm C] [--no-em] [--rounds N] [--skip-e2e] [--skip-scaling] [--skip-memory]``. (a) and (c) solve with
-EM, as ``calibtool solve`` does by default.
+[--curvature-radpm C] [--no-em] [--rounds N] [--skip-e2e] [--skip-scaling] [--skip-memory]``.
+(a) and (c) solve with EM, as ``calibtool solve`` does by default.
 """
 
 from __future__ import annotations
@@ -75,16 +76,16 @@ def end_to_end(log: Path, em: bool, rounds: int = 3) -> dict[str, Any]:
     pair of runs can land on either side of a target; alternating puts both sides under the same
     conditions and the median ratio is reported with the spread of the per-round ratios.
     """
+    import gtsam  # noqa: F401  (libraries loaded before either side is timed)
+    import kiss_icp.kiss_icp  # noqa: F401
+    import open3d  # noqa: F401
+    import scipy.stats  # noqa: F401
+
     from calibtool.config import CalibConfig
     from calibtool.frontend.kiss import run_sensor_odometry
     from calibtool.io import open_log
     from calibtool.model import PointCloud
     from calibtool.pipeline.solve import solve_logs
-
-    import gtsam  # noqa: F401  (libraries loaded before either side is timed)
-    import kiss_icp.kiss_icp  # noqa: F401
-    import open3d  # noqa: F401
-    import scipy.stats  # noqa: F401
 
     cfg = CalibConfig()
     solve_walls: list[float] = []
@@ -137,7 +138,10 @@ def end_to_end(log: Path, em: bool, rounds: int = 3) -> dict[str, Any]:
         "solve_walls_s": solve_walls,
         "solve_stages_s": {k: v for k, v in result.timing_s.items() if k != "total"},
         "kiss": {
-            name: {**per_sensor[-1][name], "wall_s": float(np.median([k[name]["wall_s"] for k in per_sensor]))}
+            name: {
+                **per_sensor[-1][name],
+                "wall_s": float(np.median([k[name]["wall_s"] for k in per_sensor])),
+            }
             for name in per_sensor[-1]
         },
         "kiss_wall_s": kiss_wall,

@@ -79,4 +79,6 @@ def test_slerp_with_precomputed_quaternions_matches_rotvec_interpolation() -> No
     for quats in (None, g.quats_wxyz_from_Ts(Ts)):
         out = g.interpolate_T(stamps, Ts, q, quats)
         np.testing.assert_allclose(out[:, :3, :3], expected, atol=1e-12)
-        np.testing.assert_allclose(out[:, :3, 3], Ts[lo, :3, 3] + alpha[:, None] * (Ts[lo + 1, :3, 3] - Ts[lo, :3, 3]))
+        np.testing.assert_allclose(
+            out[:, :3, 3], Ts[lo, :3, 3] + alpha[:, None] * (Ts[lo + 1, :3, 3] - Ts[lo, :3, 3])
+        )

@@ -136,7 +136,11 @@ def _ransac_plane(points_xyz: NDArray, settings: PlaneSettings) -> NDArray[np.fl
     idx = rng.integers(0, len(P), size=(settings.ransac_iterations, 3))
     a, u, v = P[idx[:, 0]], P[idx[:, 1]] - P[idx[:, 0]], P[idx[:, 2]] - P[idx[:, 0]]
     n = np.stack(
-        [u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2], u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]],
+        [
+            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+        ],
         axis=1,
     )
     norm = np.sqrt(np.einsum("ij,ij->i", n, n))

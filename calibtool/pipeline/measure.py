@@ -27,7 +27,13 @@ from calibtool.frontend.motion import (
     sensor_pose_function,
 )
 from calibtool.frontend.planes import deskew_points, extract_planes
-from calibtool.geometry import PARAM_NAMES_6DOF, T_from_vec6, Ts_from_xyz_quat, rotation_angle_rad, vec6_from_T
+from calibtool.geometry import (
+    PARAM_NAMES_6DOF,
+    T_from_vec6,
+    Ts_from_xyz_quat,
+    rotation_angle_rad,
+    vec6_from_T,
+)
 from calibtool.io import Log, load_joint_states, load_odometry
 from calibtool.model import PlaneObs, PointCloud
 from calibtool.pipeline.discover import LogSetup, SensorSetup

@@ -106,7 +106,10 @@ def _check_odometry(odo: OdometrySpec) -> None:
             )
     if odo.track_width_m is not None and not finite_positive(float(odo.track_width_m)):
         raise _fail(
-            "odometry track_width_m", "a positive width in metres or None", f"{odo.track_width_m}", "pass metres"
+            "odometry track_width_m",
+            "a positive width in metres or None",
+            f"{odo.track_width_m}",
+            "pass metres",
         )
 
 
@@ -184,7 +187,9 @@ def _check_planes(
         if p.log not in poses or p.sensor not in sensors or not 0 <= p.pose_index < poses[p.log]:
             raise _fail(where(k), "a known log, sensor and pose index", "unknown ones", "fix the association")
         if (p.log, p.landmark) not in problem.landmarks:
-            raise _fail(where(k), "a landmark initialized in problem.landmarks", "none", "add its LandmarkInit")
+            raise _fail(
+                where(k), "a landmark initialized in problem.landmarks", "none", "add its LandmarkInit"
+            )
     if not planes:
         return
     coeffs = [np.asarray(p.coeffs, float) for p in planes]
@@ -193,7 +198,9 @@ def _check_planes(
         if c.shape != (4,):
             raise _fail(where(k), "unit-normal coeffs (4,)", f"{c.tolist()}", "normalize the fit")
         if cov.shape != (4, 4):
-            raise _fail(where(k), "a symmetric (4, 4) covariance", f"shape {cov.shape}", "pass the fit covariance")
+            raise _fail(
+                where(k), "a symmetric (4, 4) covariance", f"shape {cov.shape}", "pass the fit covariance"
+            )
     C, S = np.stack(coeffs), np.stack(covs)
     bad_coeffs = ~(np.all(np.isfinite(C), axis=1) & (np.abs(np.linalg.norm(C[:, :3], axis=1) - 1.0) < 1e-3))
     symmetric = np.all(np.isfinite(S), axis=(1, 2)) & np.all(
@@ -203,7 +210,7 @@ def _check_planes(
     if symmetric.any():
         scale = np.maximum(1.0, np.abs(S[symmetric]).max(axis=(1, 2)))
         psd[symmetric] = np.linalg.eigvalsh(S[symmetric]).min(axis=1) >= -1e-12 * scale
-    for k in np.flatnonzero(bad_coeffs | ~symmetric | ~psd):
+    for k in map(int, np.flatnonzero(bad_coeffs | ~symmetric | ~psd)):
         if bad_coeffs[k]:
             raise _fail(where(k), "unit-normal coeffs (4,)", f"{C[k].tolist()}", "normalize the fit")
         if not symmetric[k]:

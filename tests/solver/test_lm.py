@@ -34,7 +34,9 @@ def test_lm_reaches_the_minimum_and_reports_each_step() -> None:
     v = gtsam.Values()
     v.insert(0, np.array([3.0, 0.1]))
     steps: list[tuple[int, float]] = []
-    out = levenberg_marquardt(g, v, [(0, 2)], OptimizerSettings(), lambda i, c, _: steps.append((i, c)) is not None)
+    out = levenberg_marquardt(
+        g, v, [(0, 2)], OptimizerSettings(), lambda i, c, _: steps.append((i, c)) is not None
+    )
     assert out.converged
     x = out.values.atVector(0)
     assert abs(np.linalg.norm(x) - 2.0) < 1e-4
