@@ -82,10 +82,17 @@ def _rgbd_kiss() -> KissSettings:
     )
 
 
+def _lidar_kiss() -> KissSettings:
+    # Not seeded: the prediction goes through the extrinsic guess, and kiss-icp deskews with its
+    # seed; from a guess 20 cm / 10 deg off, the seeded sweeps of the figure-eight sample left the
+    # solved LiDAR roll 0.066 deg off at sigma 0.018 deg, unseeded 0.016 deg (within 3 sigma).
+    return KissSettings(seed_with_wheel_odometry=False)
+
+
 class KissByType(_Frozen):
     """KISS-ICP settings per sensor type."""
 
-    lidar: KissSettings = Field(default_factory=KissSettings)
+    lidar: KissSettings = Field(default_factory=_lidar_kiss)
     rgbd: KissSettings = Field(default_factory=_rgbd_kiss)
 
     def for_type(self, sensor_type: str) -> KissSettings:
