@@ -233,6 +233,20 @@ def is_rigid(T: NDArray[np.float64], tol: float = 1e-6) -> bool:
     )
 
 
+def are_rigid(Ts: NDArray[np.float64], tol: float = 1e-6) -> bool:
+    """True when Ts is an (M, 4, 4) stack of finite rigid transforms (:func:`is_rigid` on each)."""
+    T = np.asarray(Ts, float)
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or not np.all(np.isfinite(T)):
+        return False
+    R = T[:, :3, :3]
+    eye, bottom = np.eye(3), np.array([0.0, 0.0, 0.0, 1.0])
+    return bool(  # the same tests as is_rigid's np.allclose (atol=tol, rtol=1e-5)
+        np.all(np.abs(np.einsum("mji,mjk->mik", R, R) - eye) <= tol + 1e-5 * eye)
+        and np.all(np.abs(np.linalg.det(R) - 1.0) < tol)
+        and np.all(np.abs(T[:, 3] - bottom) <= tol + 1e-5 * bottom)
+    )
+
+
 def is_plane(coeffs: NDArray[np.float64], tol: float = 1e-6) -> bool:
     """True when coeffs is a finite (4,) plane with a unit normal."""
     c = np.asarray(coeffs, float)

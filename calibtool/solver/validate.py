@@ -19,6 +19,7 @@ from calibtool.solver.problem import (
     SensorMotionObs,
     SensorSpec,
     TrajectoryData,
+    are_rigid,
     finite_positive,
     is_plane,
     is_rigid,
@@ -124,7 +125,7 @@ def _check_trajectory(traj: TrajectoryData, n_in: int, model: str) -> None:
             "pass sorted keyframe stamps",
         )
     T = np.asarray(traj.T_odom_base_init)
-    if T.shape != (M, 4, 4) or not all(is_rigid(t, 1e-5) for t in T):
+    if T.shape != (M, 4, 4) or not are_rigid(T, 1e-5):
         raise _fail(
             f"log {traj.name} T_odom_base_init",
             f"({M}, 4, 4) rigid transforms",

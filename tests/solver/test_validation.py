@@ -118,3 +118,12 @@ def test_settings_module_does_not_import_gtsam() -> None:
     code = "import sys, calibtool.solver.settings, calibtool.solver.problem; print('gtsam' in sys.modules)"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "False"
+
+
+def test_non_rigid_initial_base_pose(small: CalibProblem) -> None:
+    traj = small.trajectories[0]
+    T = np.array(traj.T_odom_base_init, float)
+    T[len(T) // 2, 0, 0] += 1e-3
+    bad = replace(small, trajectories=(replace(traj, T_odom_base_init=T), *small.trajectories[1:]))
+    with pytest.raises(SolverError, match=r"T_odom_base_init: expected \(\d+, 4, 4\) rigid transforms"):
+        solve(bad)
