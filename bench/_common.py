@@ -111,13 +111,14 @@ def reuse_front_end() -> Iterator[dict[str, int]]:
     cache: dict[tuple[tuple[str, ...], str], Any] = {}
     counts = {"computed": 0, "reused": 0}
 
-    def cached(paths, cfg, progress=solve_mod._noop):  # type: ignore[no-untyped-def]
-        key = (tuple(str(Path(p).resolve()) for p in paths), cfg.model_dump_json())
+    def cached(paths, cfg, progress=solve_mod._noop, guesses=None):  # type: ignore[no-untyped-def]
+        seeds = tuple(sorted((k, np.asarray(v).tobytes()) for k, v in (guesses or {}).items()))
+        key = (tuple(str(Path(p).resolve()) for p in paths), cfg.model_dump_json(), seeds)
         if key in cache:
             counts["reused"] += 1
         else:
             counts["computed"] += 1
-            cache[key] = original(paths, cfg, progress)
+            cache[key] = original(paths, cfg, progress, guesses)
         return cache[key]
 
     solve_mod.measure_logs = cached

@@ -82,17 +82,10 @@ def _rgbd_kiss() -> KissSettings:
     )
 
 
-def _lidar_kiss() -> KissSettings:
-    # Not seeded: the prediction goes through the extrinsic guess, and kiss-icp deskews with its
-    # seed; from a guess 20 cm / 10 deg off, the seeded sweeps of the figure-eight sample left the
-    # solved LiDAR roll 0.066 deg off at sigma 0.018 deg, unseeded 0.016 deg (within 3 sigma).
-    return KissSettings(seed_with_wheel_odometry=False)
-
-
 class KissByType(_Frozen):
     """KISS-ICP settings per sensor type."""
 
-    lidar: KissSettings = Field(default_factory=_lidar_kiss)
+    lidar: KissSettings = Field(default_factory=KissSettings)
     rgbd: KissSettings = Field(default_factory=_rgbd_kiss)
 
     def for_type(self, sensor_type: str) -> KissSettings:
@@ -214,11 +207,26 @@ class MotionFactorSettings(_Frozen):
     max_rotation_disagreement_rad: PositiveFloat = Field(default=0.035, description="about 2 degrees")
 
 
+class ReseedSettings(_Frozen):
+    """When the front end runs again with the solved extrinsic as its guess.
+
+    The guess shapes the front end: the wheel-odometry prediction that seeds kiss-icp (and with
+    which it deskews a sweep) goes through it, as do the deskew fallback and the floor gate. From
+    a guess 20 cm / 10 deg off, the seeded LiDAR sweeps of the figure-eight sample left the solved
+    roll 0.066 deg off at a sigma of 0.018 deg (3.6 sigma). A sensor whose solution lies farther
+    than this from the guess it was measured with is measured again from the solution, once.
+    """
+
+    translation_m: PositiveFloat = 0.1
+    rotation_rad: PositiveFloat = Field(default=0.087, description="about 5 degrees")
+
+
 class FrontendConfig(_Frozen):
     """Root of the front-end settings."""
 
     kiss: KissByType = Field(default_factory=KissByType)
     keyframes: KeyframeSettings = Field(default_factory=KeyframeSettings)
+    reseed: ReseedSettings = Field(default_factory=ReseedSettings)
     planes: PlanesByType = Field(default_factory=PlanesByType)
     floor: FloorSettings = Field(default_factory=FloorSettings)
     association: AssociationSettings = Field(default_factory=AssociationSettings)

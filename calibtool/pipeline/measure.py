@@ -31,6 +31,7 @@ from calibtool.geometry import (
     PARAM_NAMES_6DOF,
     T_from_vec6,
     Ts_from_xyz_quat,
+    pose_error,
     rotation_angle_rad,
     vec6_from_T,
 )
@@ -75,17 +76,20 @@ class SensorMeasurements:
     map_points: dict[int, NDArray[np.float32]] = field(default_factory=dict)
     n_clouds: int = 0
     notes: list[str] = field(default_factory=list)
+    guess: NDArray[np.float64] | None = None
+    """The extrinsic the front end worked with (None: the setup's ``T_base_sensor_init``)."""
 
     @property
     def T_base_sensor_start(self) -> NDArray[np.float64]:
-        """Where the solve starts: each parameter the initialization determined, the log's guess for the rest.
+        """Where the solve starts: each parameter the initialization determined, the guess for the rest.
 
         A parameter the motion cannot determine (x and y on a straight drive, say) keeps the
         hand-measured value: the closed form's value there is arbitrary.
         """
-        nominal = vec6_from_T(self.setup.T_base_sensor_init)
+        guess = self.setup.T_base_sensor_init if self.guess is None else self.guess
+        nominal = vec6_from_T(guess)
         if self.init is None:
-            return self.setup.T_base_sensor_init
+            return guess
         v = vec6_from_T(self.init.T_base_sensor)
         for k, name in enumerate(PARAM_NAMES_6DOF):
             if self.init.status.get(name) != ParamStatus.OBSERVABLE:
@@ -208,12 +212,21 @@ def _deskewed(
 
 
 def measure_sensor(
-    log: Log, cfg: CalibConfig, setup: SensorSetup, odom: WheelOdometry, rng: np.random.Generator
+    log: Log,
+    cfg: CalibConfig,
+    setup: SensorSetup,
+    odom: WheelOdometry,
+    rng: np.random.Generator,
+    guess: NDArray[np.float64] | None = None,
 ) -> SensorMeasurements:
-    """KISS-ICP, keyframes, planes and the initial extrinsic of one sensor."""
+    """KISS-ICP, keyframes, planes and the initial extrinsic of one sensor.
+
+    guess: the extrinsic the front end works with (wheel-odometry seeding of kiss-icp, deskew
+    fallback, floor gate, initialization); default the setup's. The prior stays on the setup's.
+    """
     fe = cfg.frontend
     base_at = odom.pose_function()
-    X0 = setup.T_base_sensor_init
+    X0 = setup.T_base_sensor_init if guess is None else np.asarray(guess, float)
     stats = {"read": 0, "outside": 0}
     stamps: list[int] = []
 
@@ -250,12 +263,21 @@ def measure_sensor(
         planes.extend(extract_planes(P, setup.name, cloud.stamp_ns, plane_settings))
         pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
         map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
-    init = _initialize(setup, traj, planes, odom, cfg, notes)
-    return SensorMeasurements(setup, traj, keys, planes, init, map_points, len(cloud_stamps), notes)
+    init = _initialize(setup, X0, traj, planes, odom, cfg, notes)
+    reseeded = None
+    if guess is not None:
+        reseeded = X0
+        dt, dr = pose_error(X0, setup.T_base_sensor_init)
+        notes.append(
+            f"{setup.name}: solved {1e3 * dt:.0f} mm / {np.degrees(dr):.1f} deg from the log's guess; "
+            "measured again from the solution (frontend.reseed)"
+        )
+    return SensorMeasurements(setup, traj, keys, planes, init, map_points, len(cloud_stamps), notes, reseeded)
 
 
 def _initialize(
     setup: SensorSetup,
+    X0: NDArray[np.float64],
     traj: SensorTrajectory | None,
     planes: list[PlaneObs],
     odom: WheelOdometry,
@@ -264,7 +286,7 @@ def _initialize(
 ) -> HandEyeInit | None:
     """Planar-aware closed-form initial extrinsic from sensor vs wheel motion and the floor."""
     fe = cfg.frontend
-    floor = find_floor_in_sensor(planes, setup.T_base_sensor_init, fe.floor)
+    floor = find_floor_in_sensor(planes, X0, fe.floor)
     if traj is None or len(traj) < 3:
         if floor is None:
             notes.append(f"{setup.name}: no sensor odometry and no floor: starting from the log's guess")
@@ -276,7 +298,7 @@ def _initialize(
     Tb = odom.pose_function()(stamps) if len(stamps) else np.zeros((0, 4, 4))
     pairs = make_motion_pairs(stamps, Tb, T_first, fe.handeye.pair_baseline_s, fe.handeye.pair_stride_s)
     try:
-        return init_extrinsic(pairs, fe.handeye, floor, fe.floor.z_base_m, setup.T_base_sensor_init)
+        return init_extrinsic(pairs, fe.handeye, floor, fe.floor.z_base_m, X0)
     except FrontendError as err:
         notes.append(f"{setup.name}: initialization failed ({err}); starting from the log's guess")
         return None

@@ -3,13 +3,15 @@
 Per log: discover what to calibrate, read the wheel odometry, run the front end per sensor
 (KISS-ICP, keyframes, planes, initialization), then build one batch problem over every log (shared
 extrinsics and odometry bias, one trajectory and one plane map per log), solve it in GTSAM (with EM
-re-association on request) and assemble the result with its uncertainty and verdicts.
+re-association on request) and assemble the result with its uncertainty and verdicts. A sensor whose
+solution lands far from the guess its front end worked with (``frontend.reseed``) is measured and
+solved again from that solution, once: the guess seeds and deskews its odometry.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
@@ -22,7 +24,7 @@ from calibtool.errors import LogError
 from calibtool.frontend.association import PlaneAssociation, associate_planes
 from calibtool.frontend.motion import MotionPairs, gate_motion_pairs, relative_motions
 from calibtool.frontend.settings import AssociationSettings
-from calibtool.geometry import transform_points
+from calibtool.geometry import pose_error, transform_points
 from calibtool.io import open_log
 from calibtool.model import PlaneObs, SensorType
 from calibtool.pipeline.discover import LogSetup, discover
@@ -67,9 +69,16 @@ def log_names(paths: Sequence[Path]) -> list[str]:
 
 
 def measure_logs(
-    paths: Sequence[Path], cfg: CalibConfig, progress: Progress = _noop
+    paths: Sequence[Path],
+    cfg: CalibConfig,
+    progress: Progress = _noop,
+    guesses: Mapping[str, NDArray[np.float64]] | None = None,
 ) -> list[LogMeasurements]:
-    """Run the front end on every log; the first log decides the sensors when the config has none."""
+    """Run the front end on every log; the first log decides the sensors when the config has none.
+
+    guesses: per sensor name, the extrinsic the front end works with instead of the log's guess
+    (see :func:`calibtool.pipeline.measure.measure_sensor`).
+    """
     rng = np.random.default_rng(cfg.seed)
     out: list[LogMeasurements] = []
     sensors = None
@@ -84,7 +93,7 @@ def measure_logs(
             measured: dict[str, SensorMeasurements] = {}
             for j, s in enumerate(setup.sensors):
                 progress((k + j / max(len(setup.sensors), 1)) / len(paths), f"{name}: {s.name}")
-                measured[s.name] = measure_sensor(log, cfg, s, odom, rng)
+                measured[s.name] = measure_sensor(log, cfg, s, odom, rng, (guesses or {}).get(s.name))
         out.append(
             LogMeasurements(
                 name, setup, odom, measured, {"read": t_read, "frontend": time.perf_counter() - t0 - t_read}
@@ -259,6 +268,29 @@ def _reassociate(indices: list[_LogIndex], cfg: CalibConfig) -> Callable[[SolveO
     return estep
 
 
+def far_from_guess(
+    first: LogMeasurements, out: SolveOutput, cfg: CalibConfig
+) -> dict[str, NDArray[np.float64]]:
+    """Solved extrinsics (by sensor) farther than ``frontend.reseed`` from the guess they were measured with.
+
+    Only sensors the data determine count: a lever arm the motion cannot see drifts within its
+    prior (docs/observability.md) and is no better a guess than the log's.
+    """
+    lim = cfg.frontend.reseed
+    far = {}
+    for name, m in first.sensors.items():
+        est = out.sensors.get(name)
+        if est is None:
+            continue
+        guess = m.setup.T_base_sensor_init if m.guess is None else m.guess
+        if any(v != "observable" for v in est.observability.values()):
+            continue
+        dt, dr = pose_error(est.T_base_sensor, guess)
+        if dt > lim.translation_m or dr > lim.rotation_rad:
+            far[name] = np.asarray(est.T_base_sensor, float)
+    return far
+
+
 # -- the result ----------------------------------------------------------------------------
 
 
@@ -383,7 +415,19 @@ def solve_logs(
         "read": sum(m.timing_s["read"] for m in logs),
         "frontend": sum(m.timing_s["frontend"] for m in logs),
         "solve": t2 - t1,
-        "total": t2 - t0,
     }
+    far = far_from_guess(logs[0], out, cfg) if out.status != "failed" else {}
+    if far:
+        progress(0.5, f"measuring again from the solution: {', '.join(sorted(far))}")
+        logs = measure_logs(log_paths, cfg, progress, far)
+        t3 = time.perf_counter()
+        progress(0.95, "solving again")
+        problem, indices = build_problem(logs, cfg)
+        out = solve_em(problem, _reassociate(indices, cfg)) if em else solve(problem)
+        timing["read"] += sum(m.timing_s["read"] for m in logs)
+        timing["frontend"] += sum(m.timing_s["frontend"] for m in logs)
+        timing["solve"] += time.perf_counter() - t3
+    t2 = time.perf_counter()
+    timing["total"] = t2 - t0
     progress(1.0, "done")
     return _result(logs, cfg, problem, out, timing, provenance)

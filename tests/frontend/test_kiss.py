@@ -104,28 +104,28 @@ def test_seeding_with_wheel_odometry() -> None:
     stamps = np.arange(len(path)) * FRAME_NS
     nominal = T_from_xyz_rpy([0.25, 0.03, 0.75], [0.0, 0.0, 0.05])  # a rough extrinsic is enough
     predict = wheel_motion_predictor(pose_interpolator(stamps, path, "wheel odometry"), nominal)
-    seeded = FrontendConfig(kiss=KissByType(lidar=KissSettings(seed_with_wheel_odometry=True)))
-    traj = run_sensor_odometry(clouds, "lidar", seeded, predict_motion=predict)
+    traj = run_sensor_odometry(clouds, "lidar", FrontendConfig(), predict_motion=predict)
     step, dt, dr, _ = _errors(traj, path)
     assert np.median(step) < 0.008 and dt < 0.03 and np.degrees(dr) < 0.6
 
 
-def test_lidar_odometry_is_not_seeded_by_default() -> None:
-    """The prediction goes through the extrinsic guess: with a badly wrong guess it would smear the
-    deskewed sweeps; by default a LiDAR's odometry ignores it (RGB-D odometry, without deskew, not)."""
+def test_a_badly_wrong_guess_degrades_seeded_lidar_odometry() -> None:
+    """The prediction goes through the extrinsic guess and kiss-icp deskews with it: a guess 10 deg
+    off smears the sweeps of a fast turn. Why ``solve`` measures such a sensor again from its first
+    solution (``frontend.reseed``)."""
     path = _base_path(21, 0.1)
     clouds = _sweeps(path, 3, skewed=True)
     stamps = np.arange(len(path)) * FRAME_NS
     wrong = X_LIDAR @ T_from_xyz_rpy([0.1, -0.1, 0.05], np.radians([10.0, -6.0, 4.0]))
     predict = wheel_motion_predictor(pose_interpolator(stamps, path, "wheel odometry"), wrong)
     cfg = FrontendConfig()
-    assert not cfg.kiss.lidar.seed_with_wheel_odometry and cfg.kiss.rgbd.seed_with_wheel_odometry
-    default = run_sensor_odometry(clouds, "lidar", cfg, predict_motion=predict)
-    seeded_cfg = FrontendConfig(kiss=KissByType(lidar=KissSettings(seed_with_wheel_odometry=True)))
-    seeded = run_sensor_odometry(clouds, "lidar", seeded_cfg, predict_motion=predict)
-    _, _, dr_default, _ = _errors(default, path)
+    assert cfg.kiss.lidar.seed_with_wheel_odometry
+    seeded = run_sensor_odometry(clouds, "lidar", cfg, predict_motion=predict)
+    unseeded_cfg = FrontendConfig(kiss=KissByType(lidar=KissSettings(seed_with_wheel_odometry=False)))
+    unseeded = run_sensor_odometry(clouds, "lidar", unseeded_cfg, predict_motion=predict)
     _, _, dr_seeded, _ = _errors(seeded, path)
-    assert np.degrees(dr_default) < 0.6 < np.degrees(dr_seeded)
+    _, _, dr_unseeded, _ = _errors(unseeded, path)
+    assert np.degrees(dr_unseeded) < 0.6 < np.degrees(dr_seeded)
 
 
 def test_sparse_clouds_are_skipped_and_order_is_checked() -> None:

@@ -1,5 +1,6 @@
 """End-to-end solve on the committed sample logs: accuracy, honest sigmas, degenerate data, bad input."""
 
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -129,7 +130,7 @@ def _perturbed_config(seed: int, dt_m: float, dr_rad: float) -> dict:
 
 @pytest.mark.slow
 def test_converges_from_20_cm_and_10_degrees_off():
-    """From a poor guess the solve still lands within 1 cm / 0.3 deg (its sigma is optimistic there)."""
+    """From a poor guess: measured again from the first solution, then within 5 mm / 0.1 deg and 3 sigma."""
     cfg = config_from_dict(_perturbed_config(7, 0.20, np.radians(10.0)))
     result = solve_logs([FIG8], cfg)
     truth = load_calibration(f"{FIG8}.truth.yaml")
@@ -137,7 +138,15 @@ def test_converges_from_20_cm_and_10_degrees_off():
         start = pose_error(s.T_base_sensor_initial, truth.sensors[name].T_base_sensor)
         assert start[0] > 0.19 and start[1] > np.radians(9.9)
         dt, dr = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)
-        assert dt < 0.01 and dr < np.radians(0.3), (name, dt, np.degrees(dr))
+        assert dt < 0.005 and dr < np.radians(0.1), (name, dt, np.degrees(dr))
+    # every sensor was measured again from the first solution (its guess was > 10 cm / 5 deg off),
+    # after which the sigmas cover the errors again
+    again = [n for n in result.unobservable_directions if "measured again from the solution" in n]
+    assert sorted(n.split(":")[0] for n in again) == sorted(TOPICS)
+    out = Path(tempfile.mkdtemp()) / "run"
+    result.write(out)
+    cmp = compare(out, f"{FIG8}.truth.yaml")
+    assert cmp.summary()["all_within_3sigma"] is True, cmp.pretty_str()
 
 
 @pytest.mark.slow
