@@ -29,6 +29,58 @@ STRING = "std_msgs/msg/String"
 
 NUMPY_TO_DATATYPE = {"i1": 1, "u1": 2, "i2": 3, "u2": 4, "i4": 5, "u4": 6, "f4": 7, "f8": 8}
 
+# PointCloud2 point layouts of real drivers and corner cases, shared by the reader tests
+CLOUD_LAYOUTS: dict[str, np.dtype] = {
+    "velodyne_32b_time_f32": np.dtype(
+        {
+            "names": ["x", "y", "z", "intensity", "ring", "time"],
+            "formats": ["<f4", "<f4", "<f4", "<f4", "<u2", "<f4"],
+            "offsets": [0, 4, 8, 16, 20, 24],
+            "itemsize": 32,
+        }
+    ),
+    "ouster_t_u32_ns": np.dtype(
+        {
+            "names": ["x", "y", "z", "intensity", "t", "reflectivity", "ring", "range"],
+            "formats": ["<f4", "<f4", "<f4", "<f4", "<u4", "<u2", "<u2", "<u4"],
+            "offsets": [0, 4, 8, 16, 20, 24, 26, 32],
+            "itemsize": 48,
+        }
+    ),
+    "sec_nsec_u32_laser_id": np.dtype(
+        {
+            "names": ["x", "y", "z", "intensity", "time_sec", "time_nsec", "laser_id"],
+            "formats": ["<f4", "<f4", "<f4", "u1", "<u4", "<u4", "<u2"],
+            "offsets": [0, 4, 8, 12, 16, 20, 24],
+            "itemsize": 32,
+        }
+    ),
+    "rgb_15b_unaligned": np.dtype(
+        {
+            "names": ["x", "y", "z", "r", "g", "b"],
+            "formats": ["<f4", "<f4", "<f4", "u1", "u1", "u1"],
+            "offsets": [0, 4, 8, 12, 13, 14],
+            "itemsize": 15,
+        }
+    ),
+    "f64_xyz_abs_timestamp_s": np.dtype(
+        {
+            "names": ["x", "y", "z", "timestamp", "intensity"],
+            "formats": ["<f8", "<f8", "<f8", "<f8", "<u2"],
+            "offsets": [0, 8, 16, 24, 32],
+            "itemsize": 40,
+        }
+    ),
+    "bigendian_offset_time": np.dtype(
+        {
+            "names": ["x", "y", "z", "intensity", "offset_time"],
+            "formats": [">f4", ">f4", ">f4", ">f4", ">u4"],
+            "offsets": [0, 4, 8, 12, 16],
+            "itemsize": 20,
+        }
+    ),
+}
+
 
 @dataclass(frozen=True)
 class Msg:

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from io_bagfactory import PC2, Msg, pointcloud2, store, write_rosbag2
+from io_bagfactory import CLOUD_LAYOUTS, PC2, Msg, pointcloud2, store, write_rosbag2
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -22,30 +22,9 @@ STAMP = 1_700_000_000_123_456_789
 TS = store(2)
 
 LAYOUTS: dict[str, np.dtype] = {
-    "xyz_i_ring_time_32b": np.dtype(
-        {
-            "names": ["x", "y", "z", "intensity", "ring", "time"],
-            "formats": ["<f4", "<f4", "<f4", "<f4", "<u2", "<f4"],
-            "offsets": [0, 4, 8, 16, 20, 24],
-            "itemsize": 32,
-        }
-    ),
-    "rgb_15b_unaligned": np.dtype(
-        {
-            "names": ["x", "y", "z", "r", "g", "b"],
-            "formats": ["<f4", "<f4", "<f4", "u1", "u1", "u1"],
-            "offsets": [0, 4, 8, 12, 13, 14],
-            "itemsize": 15,
-        }
-    ),
-    "f64_xyz_abs_timestamp": np.dtype(
-        {
-            "names": ["x", "y", "z", "timestamp", "intensity"],
-            "formats": ["<f8", "<f8", "<f8", "<f8", "<u2"],
-            "offsets": [0, 8, 16, 24, 32],
-            "itemsize": 40,
-        }
-    ),
+    "xyz_i_ring_time_32b": CLOUD_LAYOUTS["velodyne_32b_time_f32"],
+    "rgb_15b_unaligned": CLOUD_LAYOUTS["rgb_15b_unaligned"],
+    "f64_xyz_abs_timestamp": CLOUD_LAYOUTS["f64_xyz_abs_timestamp_s"],
     "bigendian_t_u32": np.dtype(
         {
             "names": ["x", "y", "z", "intensity", "t"],
