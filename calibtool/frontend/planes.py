@@ -145,7 +145,7 @@ def _ransac_plane(points_xyz: NDArray, settings: PlaneSettings) -> NDArray[np.fl
     )
     norm = np.sqrt(np.einsum("ij,ij->i", n, n))
     ok = norm > 1e-12
-    drawn = np.cumsum(np.ones(len(n), np.intp))[ok]  # hypotheses drawn up to each usable one
+    drawn = np.arange(1, len(n) + 1)[ok]  # hypotheses drawn up to each usable one
     n, a = n[ok] / norm[ok, None], a[ok]
     d = -np.einsum("ij,ij->i", n, a)
     # scoring in float32 (half the memory traffic); the point-to-plane distances of indoor

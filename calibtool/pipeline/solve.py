@@ -405,29 +405,26 @@ def solve_logs(
         if not p.exists():
             raise LogError(f"log {p} not found; pass a .bag, .db3, .mcap file or a rosbag2 directory")
     provenance = build_provenance(log_paths, cfg.seed, command)
-    logs = measure_logs(log_paths, cfg, progress)
-    t1 = time.perf_counter()
-    progress(0.9, "solving")
-    problem, indices = build_problem(logs, cfg)
-    out = solve_em(problem, _reassociate(indices, cfg)) if em else solve(problem)
-    t2 = time.perf_counter()
-    timing = {
-        "read": sum(m.timing_s["read"] for m in logs),
-        "frontend": sum(m.timing_s["frontend"] for m in logs),
-        "solve": t2 - t1,
-    }
-    far = far_from_guess(logs[0], out, cfg) if out.status != "failed" else {}
-    if far:
-        progress(0.5, f"measuring again from the solution: {', '.join(sorted(far))}")
-        logs = measure_logs(log_paths, cfg, progress, far)
-        t3 = time.perf_counter()
-        progress(0.95, "solving again")
+    timing = {"read": 0.0, "frontend": 0.0, "solve": 0.0}
+
+    def measure_and_solve(
+        guesses: Mapping[str, NDArray[np.float64]] | None, what: str
+    ) -> tuple[list[LogMeasurements], sp.CalibProblem, SolveOutput]:
+        logs = measure_logs(log_paths, cfg, progress, guesses)
+        t1 = time.perf_counter()
+        progress(0.9, what)
         problem, indices = build_problem(logs, cfg)
         out = solve_em(problem, _reassociate(indices, cfg)) if em else solve(problem)
         timing["read"] += sum(m.timing_s["read"] for m in logs)
         timing["frontend"] += sum(m.timing_s["frontend"] for m in logs)
-        timing["solve"] += time.perf_counter() - t3
-    t2 = time.perf_counter()
-    timing["total"] = t2 - t0
+        timing["solve"] += time.perf_counter() - t1
+        return logs, problem, out
+
+    logs, problem, out = measure_and_solve(None, "solving")
+    far = far_from_guess(logs[0], out, cfg) if out.status != "failed" else {}
+    if far:
+        progress(0.5, f"measuring again from the solution: {', '.join(sorted(far))}")
+        logs, problem, out = measure_and_solve(far, "solving again")
+    timing["total"] = time.perf_counter() - t0
     progress(1.0, "done")
     return _result(logs, cfg, problem, out, timing, provenance)

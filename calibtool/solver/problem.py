@@ -223,24 +223,18 @@ class CalibProblem:
 def is_rigid(T: NDArray[np.float64], tol: float = 1e-6) -> bool:
     """True when T is a finite (4, 4) rigid transform."""
     T = np.asarray(T, float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        return False
-    R = T[:3, :3]
-    return bool(
-        np.allclose(R.T @ R, np.eye(3), atol=tol)
-        and abs(np.linalg.det(R) - 1.0) < tol
-        and np.allclose(T[3], [0, 0, 0, 1], atol=tol)
-    )
+    return T.shape == (4, 4) and are_rigid(T[None], tol)
 
 
 def are_rigid(Ts: NDArray[np.float64], tol: float = 1e-6) -> bool:
-    """True when Ts is an (M, 4, 4) stack of finite rigid transforms (:func:`is_rigid` on each)."""
+    """True when Ts is an (M, 4, 4) stack of finite rigid transforms (R^T R = I and det R = 1 within
+    ``tol``, absolute plus 1e-5 relative as ``np.allclose``; bottom row [0, 0, 0, 1])."""
     T = np.asarray(Ts, float)
     if T.ndim != 3 or T.shape[1:] != (4, 4) or not np.all(np.isfinite(T)):
         return False
     R = T[:, :3, :3]
     eye, bottom = np.eye(3), np.array([0.0, 0.0, 0.0, 1.0])
-    return bool(  # the same tests as is_rigid's np.allclose (atol=tol, rtol=1e-5)
+    return bool(
         np.all(np.abs(np.einsum("mji,mjk->mik", R, R) - eye) <= tol + 1e-5 * eye)
         and np.all(np.abs(np.linalg.det(R) - 1.0) < tol)
         and np.all(np.abs(T[:, 3] - bottom) <= tol + 1e-5 * bottom)
