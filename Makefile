@@ -37,11 +37,15 @@ system-deps:
 	  fi; \
 	fi
 
-$(BIN)/calibtool: pyproject.toml constraints.txt
+$(BIN)/calibtool: pyproject.toml constraints.txt calibtool/io/_pointcloud2.c
 	@$(MAKE) --no-print-directory system-deps
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[dev]'
+	@$(BIN)/python -c 'import calibtool.io._pointcloud2' 2>/dev/null || { \
+	  echo "note: the compiled PointCloud2 decoder was not built (no C compiler or Python headers);"; \
+	  echo "      calibtool works, decoding with numpy. For faster log reading:"; \
+	  echo "      sudo apt-get install -y gcc python3-dev && touch pyproject.toml && make venv"; }
 	@touch $@
 
 venv: $(BIN)/calibtool

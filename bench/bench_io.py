@@ -5,17 +5,25 @@
     layout (x y z f32, intensity f32, ring u16, time f32).
 (b) Whole-log reading, MB/s: ``open_log`` + every PointCloud2 decoded, against reading the same
     file's bytes, on a ~250 MB MCAP of such clouds written to a temporary directory (removed after).
-    For context, rosbags' ``AnyReader`` reading and deserializing (not decoding) the same file.
+    Two raw reads: ``f.read`` of 16 MB chunks (a new buffer each, the usual idiom; the target's
+    reference) and ``readinto`` one reused 16 MB buffer (no allocation: the kernel's copy alone).
+    For context: reading one byte of every 64-byte cache line of the file through a memory map
+    (what any reader that looks at every byte pays at least), and rosbags' ``AnyReader`` reading
+    and deserializing (not decoding) the same file.
 
+The same run also times calibtool's numpy decoder (what an install without a C compiler uses).
 Prints a table and writes ``bench/results/io.json``. Targets: (a) >= 1.5x kiss-icp, (b) >= 50 %.
 """
 
 from __future__ import annotations
 
 import json
+import mmap
 import platform
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -25,12 +33,14 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from calibtool.io import POINTCLOUD2, decode_pointcloud2, open_log
+from calibtool.io import POINTCLOUD2, decode_pointcloud2, open_log, pointcloud2
+from calibtool.io.pointcloud2 import decoder_kind
 from calibtool.model import PointCloud, PointField
 
 N_POINTS = 100_000
 N_DECODE = 20
 N_LOG_MESSAGES = 78
+ROUNDS = 7
 RESULTS = Path(__file__).resolve().parent / "results" / "io.json"
 LAYOUT = np.dtype(
     {
@@ -112,12 +122,28 @@ def bench_decode() -> dict[str, float]:
             read_point_cloud(m)
 
     t_ours, t_kiss = best_of(ours, 5), best_of(kiss, 5)
+    with numpy_decoder():
+        t_numpy = best_of(ours, 5)
     n = N_DECODE * N_POINTS
     return {
+        "decoder": decoder_kind(),
         "ours_Mpts_per_s": n / t_ours / 1e6,
+        "numpy_path_Mpts_per_s": n / t_numpy / 1e6,
         "kiss_icp_Mpts_per_s": n / t_kiss / 1e6,
         "ratio": t_kiss / t_ours,
+        "ratio_numpy_path": t_kiss / t_numpy,
     }
+
+
+@contextmanager
+def numpy_decoder() -> Iterator[None]:
+    """calibtool's numpy decoder (what an install without a C compiler uses), for the same run."""
+    saved = pointcloud2.COMPILED
+    pointcloud2.COMPILED = False
+    try:
+        yield
+    finally:
+        pointcloud2.COMPILED = saved
 
 
 def best_of(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
@@ -165,6 +191,23 @@ def raw_read(path: Path) -> int:
     return total
 
 
+def raw_readinto(path: Path, buffer: bytearray) -> int:
+    total = 0
+    with path.open("rb", buffering=0) as f:
+        while n := f.readinto(buffer):
+            total += n
+    return total
+
+
+def touch_lines(path: Path) -> int:
+    """One byte of every 64-byte line of the file, read through a memory map."""
+    with path.open("rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+        view = np.frombuffer(m, np.uint8)
+        total = int(view[::64].max())
+        del view
+    return total
+
+
 def read_log(path: Path) -> int:
     n = 0
     with open_log(path) as log:
@@ -172,6 +215,11 @@ def read_log(path: Path) -> int:
             assert isinstance(rec, PointCloud)
             n += len(rec.points_xyz)
     return n
+
+
+def numpy_read_log(path: Path) -> int:
+    with numpy_decoder():
+        return read_log(path)
 
 
 def anyreader_read(path: Path) -> int:
@@ -188,18 +236,28 @@ def bench_log() -> dict[str, float]:
         bag = write_log(Path(tmp))
         mcap = next(bag.glob("*.mcap"))
         size_mb = mcap.stat().st_size / 1e6
-        raw_read(mcap)
-        t_raw = t_ours = float("inf")
-        for _ in range(5):  # alternate, best of each: the machine is shared, loads come and go
-            t_raw = min(t_raw, best_of(lambda: raw_read(mcap), 1))
-            t_ours = min(t_ours, best_of(lambda: read_log(bag), 1))
+        buffer = bytearray(1 << 24)
+        runs = {
+            "raw_read": lambda: raw_read(mcap),
+            "raw_readinto": lambda: raw_readinto(mcap, buffer),
+            "touch_lines": lambda: touch_lines(mcap),
+            "calibtool": lambda: read_log(bag),
+            "calibtool_numpy": lambda: numpy_read_log(bag),
+        }
+        best = dict.fromkeys(runs, float("inf"))
+        read_log(bag)
+        for _ in range(ROUNDS):  # alternate, best of each: the machine is shared, loads come and go
+            for name, fn in runs.items():
+                best[name] = min(best[name], best_of(fn, 1))
         t_any = best_of(lambda: anyreader_read(bag), 2)
     return {
         "rosbags_anyreader_deserialize_MB_per_s": size_mb / t_any,
         "file_MB": size_mb,
-        "raw_read_MB_per_s": size_mb / t_raw,
-        "calibtool_MB_per_s": size_mb / t_ours,
-        "ratio": t_raw / t_ours,
+        **{f"{name}_MB_per_s": size_mb / t for name, t in best.items()},
+        "ratio": best["raw_read"] / best["calibtool"],
+        "ratio_readinto": best["raw_readinto"] / best["calibtool"],
+        "ratio_numpy_path": best["raw_read"] / best["calibtool_numpy"],
+        "touch_lines_over_readinto": best["raw_readinto"] / best["touch_lines"],
     }
 
 
@@ -226,16 +284,43 @@ def main() -> None:
         (
             f"log read ({log['file_MB']:.0f} MB MCAP)",
             f"{log['calibtool_MB_per_s']:.0f} MB/s",
-            f"raw read {log['raw_read_MB_per_s']:.0f} MB/s",
+            f"raw f.read {log['raw_read_MB_per_s']:.0f} MB/s",
             f"{100 * log['ratio']:.0f} %",
             ">= 50 %",
         ),
+        (
+            "log read, strict reference",
+            f"{log['calibtool_MB_per_s']:.0f} MB/s",
+            f"raw readinto {log['raw_readinto_MB_per_s']:.0f} MB/s",
+            f"{100 * log['ratio_readinto']:.0f} %",
+            "",
+        ),
+        (
+            "decode, numpy decoder",
+            f"{decode['numpy_path_Mpts_per_s']:.0f} Mpts/s",
+            f"kiss-icp {decode['kiss_icp_Mpts_per_s']:.1f} Mpts/s",
+            f"{decode['ratio_numpy_path']:.1f}x",
+            "",
+        ),
+        (
+            "log read, numpy decoder",
+            f"{log['calibtool_numpy_MB_per_s']:.0f} MB/s",
+            f"raw f.read {log['raw_read_MB_per_s']:.0f} MB/s",
+            f"{100 * log['ratio_numpy_path']:.0f} %",
+            "",
+        ),
     ]
+    print(f"decoder: {decode['decoder']}")
     print(f"{'benchmark':<38} {'calibtool':>14} {'reference':>24} {'ratio':>7} {'target':>8}")
     for r in rows:
         print(f"{r[0]:<38} {r[1]:>14} {r[2]:>24} {r[3]:>7} {r[4]:>8}")
     context = log["rosbags_anyreader_deserialize_MB_per_s"]
     print(f"context: rosbags AnyReader + deserialize only (no decoding), same file: {context:.0f} MB/s")
+    touch = log["touch_lines_MB_per_s"]
+    print(
+        f"context: one byte of every 64-byte line through a memory map: {touch:.0f} MB/s "
+        f"({100 * log['touch_lines_over_readinto']:.0f} % of readinto)"
+    )
     print(f"total {results['total_s']:.1f} s; written {RESULTS}")
 
 

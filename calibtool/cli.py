@@ -154,6 +154,9 @@ def _version_callback(value: bool) -> None:
             lines.append(f"  {module} {ver}")
         except Exception as err:  # report a broken native dependency instead of crashing
             lines.append(f"  {module}: NOT IMPORTABLE ({type(err).__name__}: {one_line(str(err))})")
+    from calibtool.io.pointcloud2 import decoder_kind
+
+    lines.append(f"  PointCloud2 decoder: {decoder_kind()}")
     typer.echo("\n".join(lines))
     raise typer.Exit(1 if any("NOT IMPORTABLE" in ln for ln in lines) else 0)
 

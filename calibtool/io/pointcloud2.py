@@ -12,6 +12,11 @@ fields seconds. A field is taken as absolute time when its largest magnitude exc
 ``ABSOLUTE_MIN_S`` (1e6 s: epoch stamps), or exceeds ``RELATIVE_MAX_S`` (10 s, longer than any
 sweep) while lying within ``RELATIVE_MAX_S`` of the header stamp (simulated clocks); otherwise it
 is an offset from the header stamp. Either way ``point_stamps_ns`` is absolute int64 ns.
+
+Two decoders follow these rules. The compiled one (``_pointcloud2.c``, built at install when a C
+compiler is there) reads each point once: finiteness test, compaction and stamp conversion in one
+pass. The numpy one below reads the layout field by field; it serves installs without the
+compiled decoder and is the reference the tests hold the compiled one to.
 """
 
 from __future__ import annotations
@@ -42,6 +47,19 @@ _ROUND_MAGIC = 1.5 * 2.0**52
 _ROUND_MAGIC_BITS = 0x4338000000000000  # the bits of _ROUND_MAGIC as int64
 #: Bytes of message copied per block (well inside a core's L2 cache).
 BLOCK_BYTES = 1 << 18
+#: Decode with the compiled single pass (``_pointcloud2.c``) when it was built; the numpy path
+#: below is the fallback and the reference the compiled one is tested against.
+COMPILED = True
+#: A cloud keeping fewer than this fraction of its points gets arrays of its own size.
+SHRINK_BELOW = 0.75
+#: Every how many points the time field is sampled to guess whether times are absolute.
+TIME_SAMPLE_STEP = 1024
+_NO_OUTPUT = bytearray()
+
+try:
+    from calibtool.io import _pointcloud2 as _compiled  # type: ignore[attr-defined]
+except ImportError:  # not built (no C compiler at install): numpy alone
+    _compiled = None
 
 
 @dataclass(frozen=True)
@@ -50,9 +68,17 @@ class _Layout:
 
     dtype: np.dtype
     xyz_block: bool
+    compiled: tuple[int, ...]
     has_intensity: bool
     time_fields: tuple[str, ...]
     time_is_float: bool
+
+
+def decoder_kind() -> str:
+    """Which PointCloud2 decoder this install uses, in words (for ``calibtool --version``)."""
+    if _compiled is not None:
+        return "compiled single pass (calibtool.io._pointcloud2)"
+    return "numpy (the compiled one was not built: reinstall with a C compiler for faster log reading)"
 
 
 def describe_fields(fields: Sequence[PointField]) -> str:
@@ -91,7 +117,12 @@ def compile_layout(fields: tuple[PointField, ...], point_step: int, is_bigendian
     time_fields = tuple(n for n in extra if n != INTENSITY_FIELD)
     time_is_float = len(time_fields) == 1 and DATATYPES[by_name[time_fields[0]].datatype].startswith("f")
     dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
-    return _Layout(dtype, block, INTENSITY_FIELD in extra, time_fields, time_is_float)
+    spec = [int(order != _NATIVE)]  # then (offset, datatype) of x, y, z, intensity, time a, time b
+    for name in ("x", "y", "z", INTENSITY_FIELD, *time_fields, "", ""):
+        f = by_name.get(name) if name in ("x", "y", "z") or name in extra else None
+        spec += [f.offset, f.datatype] if f is not None else [0, 0]
+    compiled = tuple(spec[:13])
+    return _Layout(dtype, block, compiled, INTENSITY_FIELD in extra, time_fields, time_is_float)
 
 
 def _validate(fields: tuple[PointField, ...], point_step: int) -> dict[str, PointField]:
@@ -157,8 +188,14 @@ def decode_pointcloud2(
     n_raw = height * width
     if n_raw == 0:
         return _empty(topic, frame_id, stamp_ns, height, width, layout, fields)
-    points = _view(buf, layout.dtype, height, width, point_step, row_step).reshape(-1)
-    xyz, intensity, times = _gather(points, layout)
+    points = _view(buf, layout.dtype, height, width, point_step, row_step)
+    if _compiled is not None and COMPILED:
+        row = width * point_step if len(buf) == n_raw * point_step else row_step
+        xyz, stamps, intensity = _decode_compiled(
+            buf, points, layout, stamp_ns, height, width, point_step, row
+        )
+        return PointCloud(topic, frame_id, stamp_ns, xyz, stamps, intensity, height, width, n_raw, fields)
+    xyz, intensity, times = _gather(points.reshape(-1), layout)
     absolute = _times_are_absolute(times, layout, stamp_ns) if times else False
     if not np.isfinite(xyz).all():
         keep = np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2])
@@ -219,6 +256,64 @@ def _gather(
         for dst, src in pairs:
             dst[lo : lo + block] = src[lo : lo + block]
     return xyz, intensity, times
+
+
+def _decode_compiled(
+    buf: NDArray[np.uint8],
+    points: NDArray[np.void],
+    layout: _Layout,
+    stamp_ns: int,
+    height: int,
+    width: int,
+    point_step: int,
+    row_step: int,
+) -> tuple[NDArray[np.float32], NDArray[np.int64] | None, NDArray[np.float32] | None]:
+    """points_xyz, point_stamps_ns, intensity in one compiled pass over the message.
+
+    Whether times are absolute depends on the largest magnitude over all points: it is guessed
+    from every ``TIME_SAMPLE_STEP``-th point (by the numpy path's rules), the pass converts with the
+    guess and reports the range over all points, and runs again in the rare case it disagrees.
+    """
+    assert _compiled is not None
+    n = height * width
+    xyz = np.empty((n, 3), np.float32)
+    intensity = np.empty(n, np.float32) if layout.has_intensity else None
+    stamps = np.empty(n, np.int64) if layout.time_fields else None
+    spec = layout.compiled
+    absolute = False
+    if layout.time_fields:
+        sample = [points[name].reshape(-1)[::TIME_SAMPLE_STEP] for name in layout.time_fields]
+        prepared = [np.array(t, np.int64 if len(sample) == 2 else t.dtype.newbyteorder("=")) for t in sample]
+        absolute = _times_are_absolute(prepared, layout, stamp_ns)
+
+    def run(absolute: bool) -> tuple[int, float, int, int]:
+        return _compiled.gather(  # type: ignore[no-any-return]
+            buf,
+            height,
+            width,
+            point_step,
+            row_step,
+            *spec,
+            stamp_ns,
+            absolute,
+            xyz,
+            intensity if intensity is not None else _NO_OUTPUT,
+            stamps if stamps is not None else _NO_OUTPUT,
+        )
+
+    kept, hi_s, t_min, t_max = run(absolute)
+    if layout.time_fields:
+        if not layout.time_is_float:
+            hi_s = max(abs(t_min), abs(t_max)) / 1e9
+        actual = _is_absolute(hi_s, stamp_ns)
+        if actual != absolute:
+            kept, *_ = run(actual)
+    out = [xyz, stamps, intensity]
+    if kept < n:  # the first `kept` rows; a copy of their own when the rest would waste memory
+        out = [None if a is None else a[:kept] for a in out]
+        if kept < SHRINK_BELOW * n:
+            out = [None if a is None else a.copy() for a in out]
+    return out[0], out[1], out[2]  # type: ignore[return-value]
 
 
 def _times_are_absolute(times: list[NDArray[Any]], layout: _Layout, stamp_ns: int) -> bool:

@@ -10,6 +10,7 @@ from io_bagfactory import PC2, Msg, pointcloud2, store, write_rosbag2
 
 from calibtool.errors import LogError
 from calibtool.io import decode_pointcloud2, open_log
+from calibtool.io import pointcloud2 as pc2
 from calibtool.model import PointField
 
 STAMP = 1_700_000_000_123_456_789
@@ -21,6 +22,16 @@ def fields(*spec: tuple[str, int, int]) -> list[PointField]:
 
 
 XYZ = (("x", 0, F32), ("y", 4, F32), ("z", 8, F32))
+NOT_BUILT = "the compiled decoder (calibtool/io/_pointcloud2.c) was not built: no C compiler at install"
+
+
+@pytest.fixture(autouse=True, params=["compiled", "numpy"])
+def decoder(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Every test here runs on both decoders: the compiled single pass and the numpy path."""
+    if request.param == "compiled" and pc2._compiled is None:
+        pytest.skip(NOT_BUILT)
+    monkeypatch.setattr(pc2, "COMPILED", request.param == "compiled")
+    return str(request.param)
 
 
 def decode(data: bytes, flds: list[PointField], width: int, point_step: int, **kw: object):  # type: ignore[no-untyped-def]
@@ -394,3 +405,32 @@ def test_record_owns_its_arrays() -> None:
         buf[:] = bytes(len(buf))
         for a, b in zip((cloud.points_xyz, cloud.intensity, cloud.point_stamps_ns), before, strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+def test_absolute_times_found_beyond_the_sample() -> None:
+    """One absolute stamp among offsets, off the sampled points: the whole cloud is absolute, as the
+    numpy rules decide over all points (the compiled pass guesses from a sample, then corrects)."""
+    n = 3000
+    dt = np.dtype({"names": ["x", "y", "z", "t"], "formats": ["<f4"] * 3 + ["<f8"], "itemsize": 20})
+    pts = np.zeros(n, dt)
+    pts["x"] = np.arange(n)
+    pts["t"] = np.linspace(0, 0.1, n)
+    pts["t"][5] = 1.7e9
+    pts["y"][7] = np.nan  # not a finite point: its time still counts
+    assert 5 % pc2.TIME_SAMPLE_STEP != 0
+    cloud = decode(pts.tobytes(), fields(*XYZ, ("t", 12, F64)), n, 20)
+    xyz, stamps, _ = reference_decode(pts, STAMP)
+    np.testing.assert_array_equal(cloud.points_xyz, xyz)
+    np.testing.assert_array_equal(cloud.point_stamps_ns, stamps)
+    assert cloud.point_stamps_ns is not None and cloud.point_stamps_ns[0] == 0
+
+
+def test_sparse_clouds_get_arrays_of_their_own_size() -> None:
+    """A cloud that keeps few of its points does not hold the memory of the dropped ones."""
+    n = 1000
+    dt = np.dtype({"names": ["x", "y", "z"], "formats": ["<f4"] * 3, "itemsize": 12})
+    pts = np.zeros(n, dt)
+    pts["x"][100:] = np.nan
+    cloud = decode(pts.tobytes(), fields(*XYZ), n, 12)
+    assert cloud.points_xyz.shape == (100, 3)
+    assert cloud.points_xyz.base is None or cloud.points_xyz.base.nbytes <= 100 * 12
