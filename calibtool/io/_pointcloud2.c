@@ -32,7 +32,7 @@
 #define bswap16 __builtin_bswap16
 #define bswap32 __builtin_bswap32
 #define bswap64 __builtin_bswap64
-#define prefetch(p) __builtin_prefetch((p), 0, 0)
+#define prefetch(p) __builtin_prefetch((p), 0, 3)
 #define ALWAYS_INLINE inline __attribute__((always_inline))
 #endif
 
