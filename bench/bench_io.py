@@ -9,7 +9,8 @@
     reference) and ``readinto`` one reused 16 MB buffer (no allocation: the kernel's copy alone).
     For context: reading one byte of every 64-byte cache line of the file through a memory map
     (what any reader that looks at every byte pays at least), and rosbags' ``AnyReader`` reading
-    and deserializing (not decoding) the same file.
+    and deserializing (not decoding) the same file; the same clouds read from a ROS 1 bag and from a
+    rosbag2 sqlite3 file, against readinto of those files.
 
 The same run also times calibtool's numpy decoder (what an install without a C compiler uses).
 Prints a table and writes ``bench/results/io.json``. Targets: (a) >= 1.5x kiss-icp, (b) >= 50 %.
@@ -30,6 +31,7 @@ from types import SimpleNamespace
 import numpy as np
 from kiss_icp.tools.point_cloud2 import read_point_cloud
 from rosbags.highlevel import AnyReader
+from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -155,8 +157,10 @@ def best_of(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
     return best
 
 
-def write_log(directory: Path) -> Path:
-    ts = get_typestore(Stores.ROS2_HUMBLE)
+def write_log(directory: Path, storage: str = "mcap") -> Path:
+    """The benchmark log: N_LOG_MESSAGES clouds as a rosbag2 directory ("mcap" or "sqlite3") or,
+    for "ros1", a ROS 1 bag (uncompressed chunks)."""
+    ts = get_typestore(Stores.ROS1_NOETIC if storage == "ros1" else Stores.ROS2_HUMBLE)
     PF, H, T = (
         ts.types["sensor_msgs/msg/PointField"],
         ts.types["std_msgs/msg/Header"],
@@ -164,12 +168,13 @@ def write_log(directory: Path) -> Path:
     )
     pf = [PF(name=f.name, offset=f.offset, datatype=f.datatype, count=1) for f in fields()]
     pts = [make_points(s) for s in range(4)]
-    with Writer(directory / "clouds", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conn = writer.add_connection("/points", POINTCLOUD2, typestore=ts)
+
+    def messages() -> Iterator[tuple[int, bytes]]:
         for k in range(N_LOG_MESSAGES):
             stamp = 1_700_000_000_000_000_000 + k * 100_000_000
+            header = {"stamp": T(sec=stamp // 10**9, nanosec=stamp % 10**9), "frame_id": "lidar"}
             msg = ts.types[POINTCLOUD2](
-                header=H(stamp=T(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id="lidar"),
+                header=H(seq=k, **header) if storage == "ros1" else H(**header),
                 height=1,
                 width=N_POINTS,
                 fields=pf,
@@ -179,8 +184,26 @@ def write_log(directory: Path) -> Path:
                 data=pts[k % 4].view(np.uint8),
                 is_dense=False,
             )
-            writer.write(conn, stamp, ts.serialize_cdr(msg, POINTCLOUD2))
+            serialize = ts.serialize_ros1 if storage == "ros1" else ts.serialize_cdr
+            yield stamp, serialize(msg, POINTCLOUD2)
+
+    if storage == "ros1":
+        with Writer1(directory / "clouds.bag") as writer1:
+            conn = writer1.add_connection("/points", POINTCLOUD2, typestore=ts)
+            for stamp, raw in messages():
+                writer1.write(conn, stamp, raw)
+        return directory / "clouds.bag"
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(directory / "clouds", version=9, storage_plugin=plugin) as writer:
+        conn = writer.add_connection("/points", POINTCLOUD2, typestore=ts)
+        for stamp, raw in messages():
+            writer.write(conn, stamp, raw)
     return directory / "clouds"
+
+
+def log_file(log: Path) -> Path:
+    """The file of a benchmark log (the bag itself, or the one storage file of a directory)."""
+    return log if log.is_file() else next(f for f in log.iterdir() if f.suffix in (".mcap", ".db3"))
 
 
 def raw_read(path: Path) -> int:
@@ -231,10 +254,33 @@ def anyreader_read(path: Path) -> int:
     return n
 
 
+def bench_other_formats() -> dict[str, dict[str, float]]:
+    """Context: the same clouds as a ROS 1 bag and a rosbag2 sqlite3 file, against readinto."""
+    out = {}
+    for storage in ("ros1", "sqlite3"):
+        with tempfile.TemporaryDirectory(prefix="calibtool-bench-") as tmp:
+            log = write_log(Path(tmp), storage)
+            file = log_file(log)
+            buffer = bytearray(1 << 24)
+            read_log(log)
+            t_raw = t_ours = float("inf")
+            for _ in range(3):
+                t_raw = min(t_raw, best_of(lambda: raw_readinto(file, buffer), 1))  # noqa: B023
+                t_ours = min(t_ours, best_of(lambda: read_log(log), 1))  # noqa: B023
+            size_mb = file.stat().st_size / 1e6
+            out[storage] = {
+                "file_MB": size_mb,
+                "calibtool_MB_per_s": size_mb / t_ours,
+                "raw_readinto_MB_per_s": size_mb / t_raw,
+                "ratio_readinto": t_raw / t_ours,
+            }
+    return out
+
+
 def bench_log() -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="calibtool-bench-") as tmp:
         bag = write_log(Path(tmp))
-        mcap = next(bag.glob("*.mcap"))
+        mcap = log_file(bag)
         size_mb = mcap.stat().st_size / 1e6
         buffer = bytearray(1 << 24)
         runs = {
@@ -265,9 +311,11 @@ def main() -> None:
     t0 = time.perf_counter()
     decode = bench_decode()
     log = bench_log()
+    others = bench_other_formats()
     results = {
         "pointcloud2_decode": decode,
         "log_read": log,
+        "log_read_other_formats": others,
         "machine": platform.processor() or platform.machine(),
         "total_s": time.perf_counter() - t0,
     }
@@ -309,6 +357,17 @@ def main() -> None:
             f"{100 * log['ratio_numpy_path']:.0f} %",
             "",
         ),
+    ]
+    names = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3"}
+    rows += [
+        (
+            f"log read, same clouds, {names[k]}",
+            f"{v['calibtool_MB_per_s']:.0f} MB/s",
+            f"raw readinto {v['raw_readinto_MB_per_s']:.0f} MB/s",
+            f"{100 * v['ratio_readinto']:.0f} %",
+            "",
+        )
+        for k, v in others.items()
     ]
     print(f"decoder: {decode['decoder']}")
     print(f"{'benchmark':<38} {'calibtool':>14} {'reference':>24} {'ratio':>7} {'target':>8}")

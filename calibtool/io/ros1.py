@@ -1,17 +1,32 @@
-"""ROS 1 bag (format 2.0) source, on rosbags' own ROS 1 reader.
+"""ROS 1 bag (format 2.0) source: rosbags' ROS 1 reader for the index, messages read here.
 
-rosbags reads uncompressed, bz2 and lz4 chunks, and orders messages of unsorted chunks through
-the per-connection index, one decompressed chunk at a time.
+rosbags reads the bag's index (connections, chunk records, the per-connection message index) and
+knows bz2 and lz4 chunks. Messages are taken from the file here: the file is memory-mapped, so a
+message of an uncompressed chunk is a zero-copy view of the page cache (rosbags copies each chunk
+and each message out of it); a compressed chunk is decompressed once and its messages are views
+of that. Messages of unsorted chunks come in time order through the index; the pages of a chunk
+are released (they stay in the page cache) when the read moves to the next one, so memory stays
+at a chunk or two.
 """
 
 from __future__ import annotations
 
+import heapq
+import mmap
+import struct
 from collections.abc import Collection, Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 from rosbags.rosbag1 import Reader
+from rosbags.rosbag1.reader import Connection, decompressors
 
 from calibtool.io.source import READ_ERRORS, ROS1, Channel, RawMessage, describe, log_error
+
+_U32 = struct.Struct("<I")
+_OP_MSG_DATA = 0x02
+_OP_CONNECTION = 0x07
+_STORED = decompressors["none"]  # rosbags' "decompressor" of an uncompressed chunk
 
 FIX_REINDEX = "run `rosbag reindex` on a copy of it (ROS 1), or re-copy the file if it was cut short"
 
@@ -38,6 +53,13 @@ class Ros1BagSource:
             self._reader.close()
             raise
         self._conns = {c.id: c for c in self._reader.connections}
+        self._file: BinaryIO | None = None
+        self._map: mmap.mmap | None = None
+        try:
+            self._file = path.open("rb")
+            self._map = mmap.mmap(self._file.fileno(), 0, access=mmap.ACCESS_READ)
+        except (OSError, ValueError):  # not mappable (a pipe, an empty file): rosbags reads it
+            self._map = None
 
     def _channels(self) -> list[Channel]:
         out = []
@@ -66,7 +88,11 @@ class Ros1BagSource:
         conns = [self._conns[k] for k in sorted(keys)]
         if not conns:
             return
-        it = self._reader.messages(connections=conns, start=start_ns, stop=stop_ns)
+        it: Iterator[tuple[int, int, bytes | memoryview]] = (
+            self._mapped_messages([c.id for c in conns], start_ns, stop_ns)
+            if self._map is not None
+            else self._rosbags_messages(conns, start_ns, stop_ns)
+        )
         while True:
             try:
                 conn, stamp, data = next(it)
@@ -76,8 +102,102 @@ class Ros1BagSource:
                 raise log_error(
                     self.path, "readable ROS 1 chunks", f"a damaged chunk ({describe(err)})", FIX_REINDEX
                 ) from err
-            yield stamp, conn.id, data
+            yield stamp, conn, data
+
+    def _rosbags_messages(
+        self, conns: list[Connection], start_ns: int | None, stop_ns: int | None
+    ) -> Iterator[tuple[int, int, bytes]]:
+        for conn, stamp, data in self._reader.messages(connections=conns, start=start_ns, stop=stop_ns):
+            yield conn.id, stamp, data
+
+    def _mapped_messages(
+        self, ids: list[int], start_ns: int | None, stop_ns: int | None
+    ) -> Iterator[tuple[int, int, memoryview]]:
+        """(connection id, stamp, data view) in index order, as rosbags' ``Reader.messages``."""
+        current: tuple[int, memoryview] | None = None
+        for entry in heapq.merge(*(self._reader.indexes[i] for i in ids)):
+            if start_ns is not None and entry.time < start_ns:
+                continue
+            if stop_ns is not None and entry.time >= stop_ns:
+                break
+            if current is None or current[0] != entry.chunk_pos:
+                if current is not None:
+                    self._release(current[0])
+                current = (entry.chunk_pos, self._chunk_data(entry.chunk_pos))
+            conn, data = _message_record(current[1], entry.offset)
+            yield conn, entry.time, data
+        if current is not None:
+            self._release(current[0])
+
+    def _chunk_data(self, chunk_pos: int) -> memoryview:
+        """The uncompressed records of the chunk at ``chunk_pos`` (a view of the map if stored plain)."""
+        if self._map is None:
+            raise ValueError(
+                f"{self.path} is closed; read its messages inside the `with open_log(...)` block"
+            )
+        chunk = self._reader.chunks[chunk_pos]
+        if chunk.datapos + chunk.datasize > len(self._map):
+            raise ValueError(f"chunk at offset {chunk_pos} runs past the end of the file")
+        raw = memoryview(self._map)[chunk.datapos : chunk.datapos + chunk.datasize]
+        if chunk.decompressor is _STORED:
+            return raw
+        return memoryview(chunk.decompressor(bytes(raw)))
+
+    def _release(self, chunk_pos: int) -> None:
+        """Unmap a read chunk's pages (they stay in the page cache) so resident memory stays bounded."""
+        chunk = self._reader.chunks.get(chunk_pos)
+        if self._map is None or chunk is None or not hasattr(self._map, "madvise"):
+            return
+        first = chunk.datapos - chunk.datapos % mmap.PAGESIZE
+        self._map.madvise(
+            mmap.MADV_DONTNEED, first, min(chunk.datapos + chunk.datasize, len(self._map)) - first
+        )
 
     def close(self) -> None:
-        """Close the bag file."""
+        """Close the bag file. The mapping itself is released when the last message view into it is gone."""
         self._reader.close()
+        if self._file is not None:
+            self._file.close()
+        self._map = None
+
+
+def _message_record(chunk: memoryview, offset: int) -> tuple[int, memoryview]:
+    """(connection id, data view) of the message record at ``offset`` of an uncompressed chunk.
+
+    Connection records met first are skipped, as rosbags does; anything else raises ValueError.
+    """
+    pos = offset
+    end = len(chunk)
+    while True:
+        if pos + 4 > end:
+            raise ValueError(f"record at chunk offset {pos} runs past its chunk")
+        (header_len,) = _U32.unpack_from(chunk, pos)
+        header_end = pos + 4 + header_len
+        if header_end + 4 > end:
+            raise ValueError(f"record header at chunk offset {pos} runs past its chunk")
+        op, conn = _header_op_conn(chunk[pos + 4 : header_end])
+        (data_len,) = _U32.unpack_from(chunk, header_end)
+        data_start = header_end + 4
+        if data_start + data_len > end:
+            raise ValueError(f"record data at chunk offset {pos} runs past its chunk")
+        if op == _OP_CONNECTION:
+            pos = data_start + data_len
+            continue
+        if op != _OP_MSG_DATA or conn is None:
+            raise ValueError(f"expected message data at chunk offset {offset}, found record op {op}")
+        return conn, chunk[data_start : data_start + data_len]
+
+
+def _header_op_conn(header: memoryview) -> tuple[int | None, int | None]:
+    """The ``op`` and ``conn`` fields of a ROS 1 record header (``len name=value`` fields)."""
+    op = conn = None
+    pos, end = 0, len(header)
+    while pos + 4 <= end:
+        (field_len,) = _U32.unpack_from(header, pos)
+        field = header[pos + 4 : pos + 4 + field_len]
+        pos += 4 + field_len
+        if field_len == 4 and field[:3] == b"op=":
+            op = field[3]
+        elif field_len == 9 and field[:5] == b"conn=":
+            (conn,) = _U32.unpack_from(field, 5)
+    return op, conn
