@@ -87,22 +87,9 @@ static inline double read_double(const unsigned char *p, int type, int swap) {
     }
 }
 
+/* (float)(double)v is v rounded once: every PointField integer type and float32 fit a double exactly */
 static inline float read_float(const unsigned char *p, int type, int swap) {
-    switch (type) {
-    case INT8: return (float)(int8_t)p[0];
-    case UINT8: return (float)p[0];
-    case INT16: return (float)(int16_t)load16(p, swap);
-    case UINT16: return (float)load16(p, swap);
-    case INT32: return (float)(int32_t)load32(p, swap);
-    case UINT32: return (float)load32(p, swap);
-    case FLOAT32: {
-        uint32_t u = load32(p, swap);
-        float f;
-        memcpy(&f, &u, 4);
-        return f;
-    }
-    default: return (float)read_double(p, FLOAT64, swap);
-    }
+    return (float)read_double(p, type, swap);
 }
 
 static inline int64_t read_int(const unsigned char *p, int type, int swap) {
