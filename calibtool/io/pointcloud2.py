@@ -117,11 +117,10 @@ def compile_layout(fields: tuple[PointField, ...], point_step: int, is_bigendian
     time_fields = tuple(n for n in extra if n != INTENSITY_FIELD)
     time_is_float = len(time_fields) == 1 and DATATYPES[by_name[time_fields[0]].datatype].startswith("f")
     dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
-    spec = [int(order != _NATIVE)]  # then (offset, datatype) of x, y, z, intensity, time a, time b
-    for name in ("x", "y", "z", INTENSITY_FIELD, *time_fields, "", ""):
-        f = by_name.get(name) if name in ("x", "y", "z") or name in extra else None
-        spec += [f.offset, f.datatype] if f is not None else [0, 0]
-    compiled = tuple(spec[:13])
+    # for the compiled decoder: byte swap, then (offset, datatype) of x, y, z, intensity, time a, b
+    read = [*xyz, by_name[INTENSITY_FIELD] if INTENSITY_FIELD in extra else None]
+    read += [by_name[n] for n in time_fields] + [None] * (2 - len(time_fields))
+    compiled = (int(order != _NATIVE), *(v for f in read for v in ((f.offset, f.datatype) if f else (0, 0))))
     return _Layout(dtype, block, compiled, INTENSITY_FIELD in extra, time_fields, time_is_float)
 
 
@@ -190,7 +189,7 @@ def decode_pointcloud2(
         return _empty(topic, frame_id, stamp_ns, height, width, layout, fields)
     points = _view(buf, layout.dtype, height, width, point_step, row_step)
     if _compiled is not None and COMPILED:
-        row = width * point_step if len(buf) == n_raw * point_step else row_step
+        row = points.strides[0] if points.ndim == 2 else width * point_step  # as _view found the rows
         xyz, stamps, intensity = _decode_compiled(
             buf, points, layout, stamp_ns, height, width, point_step, row
         )
