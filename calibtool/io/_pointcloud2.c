@@ -100,7 +100,7 @@ static inline int64_t read_int(const unsigned char *p, int type, int swap) {
     case UINT16: return load16(p, swap);
     case INT32: return (int32_t)load32(p, swap);
     case UINT32: return load32(p, swap);
-    default: return (int64_t)load64(p, swap); /* no float here: the caller checks */
+    default: return (int64_t)load64(p, swap); /* not reached: integer time fields are 1 to 6 */
     }
 }
 
@@ -191,8 +191,6 @@ static int field_ok(Field f, Py_ssize_t step, const char *name) {
 }
 
 static int out_ok(Py_buffer *buf, Py_ssize_t need, const char *name) {
-    if (buf->buf == NULL && need == 0)
-        return 1;
     if (buf->len < need) {
         PyErr_Format(PyExc_ValueError, "%s holds %zd bytes; %zd needed", name, buf->len, need);
         return 0;

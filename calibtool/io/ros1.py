@@ -132,9 +132,7 @@ class Ros1BagSource:
     def _chunk_data(self, chunk_pos: int) -> memoryview:
         """The uncompressed records of the chunk at ``chunk_pos`` (a view of the map if stored plain)."""
         if self._map is None:
-            raise ValueError(
-                f"{self.path} is closed; read its messages inside the `with open_log(...)` block"
-            )
+            raise ValueError(f"{self.path} is closed; read its messages inside `with open_log(...)`")
         chunk = self._reader.chunks[chunk_pos]
         if chunk.datapos + chunk.datasize > len(self._map):
             raise ValueError(f"chunk at offset {chunk_pos} runs past the end of the file")
@@ -149,9 +147,8 @@ class Ros1BagSource:
         if self._map is None or chunk is None or not hasattr(self._map, "madvise"):
             return
         first = chunk.datapos - chunk.datapos % mmap.PAGESIZE
-        self._map.madvise(
-            mmap.MADV_DONTNEED, first, min(chunk.datapos + chunk.datasize, len(self._map)) - first
-        )
+        end = min(chunk.datapos + chunk.datasize, len(self._map))
+        self._map.madvise(mmap.MADV_DONTNEED, first, end - first)
 
     def close(self) -> None:
         """Close the bag file. The mapping itself is released when the last message view into it is gone."""
