@@ -21,6 +21,7 @@ from typing import BinaryIO
 from rosbags.rosbag1 import Reader
 from rosbags.rosbag1.reader import Connection, decompressors
 
+from calibtool.errors import LogError
 from calibtool.io.source import READ_ERRORS, ROS1, Channel, RawMessage, describe, log_error
 
 _U32 = struct.Struct("<I")
@@ -55,6 +56,7 @@ class Ros1BagSource:
         self._conns = {c.id: c for c in self._reader.connections}
         self._file: BinaryIO | None = None
         self._map: mmap.mmap | None = None
+        self._closed = False
         try:
             self._file = path.open("rb")
             self._map = mmap.mmap(self._file.fileno(), 0, access=mmap.ACCESS_READ)
@@ -88,6 +90,7 @@ class Ros1BagSource:
         conns = [self._conns[k] for k in sorted(keys)]
         if not conns:
             return
+        self._check_open()
         it: Iterator[tuple[int, int, bytes | memoryview]] = (
             self._mapped_messages([c.id for c in conns], start_ns, stop_ns)
             if self._map is not None
@@ -131,8 +134,8 @@ class Ros1BagSource:
 
     def _chunk_data(self, chunk_pos: int) -> memoryview:
         """The uncompressed records of the chunk at ``chunk_pos`` (a view of the map if stored plain)."""
-        if self._map is None:
-            raise ValueError(f"{self.path} is closed; read its messages inside `with open_log(...)`")
+        self._check_open()
+        assert self._map is not None  # mapped sources only come here
         chunk = self._reader.chunks[chunk_pos]
         if chunk.datapos + chunk.datasize > len(self._map):
             raise ValueError(f"chunk at offset {chunk_pos} runs past the end of the file")
@@ -150,8 +153,13 @@ class Ros1BagSource:
         end = min(chunk.datapos + chunk.datasize, len(self._map))
         self._map.madvise(mmap.MADV_DONTNEED, first, end - first)
 
+    def _check_open(self) -> None:
+        if self._closed:
+            raise LogError(f"{self.path} is closed; read its messages inside the `with open_log(...)` block")
+
     def close(self) -> None:
         """Close the bag file. The mapping itself is released when the last message view into it is gone."""
+        self._closed = True
         self._reader.close()
         if self._file is not None:
             self._file.close()

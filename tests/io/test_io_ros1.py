@@ -76,3 +76,13 @@ def test_damaged_message_record_is_a_one_line_error(tmp_path: Path) -> None:
         pytest.raises(LogError, match=r"damaged chunk .*runs past its chunk.*reindex"),
     ):
         list(log.messages())
+
+
+def test_reading_after_close_says_so(tmp_path: Path) -> None:
+    """A chunk wanted after the ``with`` block: LogError saying where to read (not "damaged")."""
+    path = write_ros1(tmp_path / "odom.bag", mixed_msgs(30), store(1), chunk_threshold=900)
+    with open_log(path) as log:
+        records = log.messages(topics=["/odom"])
+        next(records)
+    with pytest.raises(LogError, match=r"is closed; read its messages inside the `with open_log"):
+        list(records)
