@@ -182,7 +182,7 @@ static ALWAYS_INLINE void run(
 static int field_ok(Field f, Py_ssize_t step, const char *name) {
     if (f.type == 0)
         return 1;
-    if (f.type < 0 || f.type > 8 || f.offset < 0 || f.offset + type_size[f.type] > step) {
+    if (f.type < 0 || f.type > 8 || f.offset < 0 || f.offset > step - type_size[f.type]) {
         PyErr_Format(PyExc_ValueError, "field %s (type %d at offset %zd) does not fit in point_step %zd",
                      name, f.type, f.offset, step);
         return 0;
@@ -218,13 +218,18 @@ static PyObject *gather(PyObject *self, PyObject *args) {
                           &inten, &stamps))
         return NULL;
     PyObject *out = NULL;
-    const Py_ssize_t n = height * width;
+    Py_ssize_t n = 0, need = 0;
     const int xyz_float = (x.type == FLOAT32 || x.type == FLOAT64) && (y.type == FLOAT32 || y.type == FLOAT64) &&
                           (z.type == FLOAT32 || z.type == FLOAT64);
-    if (height < 0 || width < 0 || step <= 0 || (height > 1 && row_step < width * step)) {
+    /* sizes first, so that none of the products below overflows */
+    if (height < 0 || width < 0 || step <= 0 || row_step < 0 ||
+        (width > 0 && (step > PY_SSIZE_T_MAX / width || height > PY_SSIZE_T_MAX / 12 / width)) ||
+        (height > 1 && (row_step < width * step || row_step > (PY_SSIZE_T_MAX - width * step) / (height - 1)))) {
         PyErr_SetString(PyExc_ValueError, "inconsistent height, width, point_step, row_step");
         goto done;
     }
+    n = height * width;
+    need = n > 0 ? (height - 1) * row_step + width * step : 0;
     if (!xyz_float) {
         PyErr_SetString(PyExc_ValueError, "x, y, z must be FLOAT32 or FLOAT64");
         goto done;
@@ -236,15 +241,18 @@ static PyObject *gather(PyObject *self, PyObject *args) {
     if (!field_ok(x, step, "x") || !field_ok(y, step, "y") || !field_ok(z, step, "z") ||
         !field_ok(in, step, "intensity") || !field_ok(ta, step, "time") || !field_ok(tb, step, "time_nsec"))
         goto done;
-    if (n > 0 && data.len < (height - 1) * row_step + width * step) {
-        PyErr_Format(PyExc_ValueError, "data holds %zd bytes; the layout needs %zd", data.len,
-                     (height - 1) * row_step + width * step);
+    if (data.len < need) {
+        PyErr_Format(PyExc_ValueError, "data holds %zd bytes; the layout needs %zd", data.len, need);
         goto done;
     }
     if (!out_ok(&xyz, 12 * n, "xyz_out") || !out_ok(&inten, in.type ? 4 * n : 0, "intensity_out") ||
         !out_ok(&stamps, ta.type ? 8 * n : 0, "stamps_out"))
         goto done;
-    Result res;
+    Result res = {0, 0.0, INT64_MAX, INT64_MIN};
+    if (n == 0) {
+        out = Py_BuildValue("ndLL", res.kept, res.hi_s, (long long)res.t_min, (long long)res.t_max);
+        goto done;
+    }
     const unsigned char *p = (const unsigned char *)data.buf;
     float *o_xyz = (float *)xyz.buf, *o_in = (float *)inten.buf;
     int64_t *o_st = (int64_t *)stamps.buf;

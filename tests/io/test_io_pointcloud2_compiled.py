@@ -57,3 +57,35 @@ def test_refuses_fields_outside_the_point() -> None:
 def test_refuses_read_only_outputs() -> None:
     with pytest.raises(TypeError, match="read-write"):
         gather(bytes(48), xyz=bytes(48))
+
+
+def test_random_arguments_never_reach_outside_the_buffers() -> None:
+    """A valid call with one argument made wrong at random (sizes, offsets, types, buffers): a
+    result within bounds or a ValueError, never a crash (the C code checks everything itself,
+    whatever the Python side validated)."""
+    rng = np.random.default_rng(7)
+    weird = [-(2**62), -9, -1, 0, 1, 3, 9, 13, 31, 33, 2**31, 2**40, 2**62]
+    outcomes = {"ok": 0, "refused": 0}
+    for _ in range(3000):
+        height, width = int(rng.integers(1, 4)), int(rng.integers(0, 8))
+        t_a = int(rng.choice([0, 5, 6, 7, 8]))
+        t_b = 6 if t_a in (5, 6) and rng.random() < 0.5 else 0
+        spec = [int(rng.integers(0, 2)), 0, 7, 4, 7, 8, 7, 16, int(rng.integers(0, 9)), 24, t_a, 28, t_b]
+        args = [height, width, 32, 32 * width, *spec]
+        sizes = [height * width * k for k in (32, 12, 4, 8)]
+        if rng.random() < 0.8:
+            k = int(rng.integers(0, len(args) + len(sizes)))
+            if k < len(args):
+                args[k] = int(rng.choice(weird))
+            else:
+                sizes[k - len(args)] = max(0, sizes[k - len(args)] + int(rng.choice([-9, -1, 1])))
+        data, *outs = (bytes(sizes[0]), *(bytearray(v) for v in sizes[1:]))
+        absolute = bool(rng.integers(0, 2))
+        try:
+            kept, _, _, _ = pc2._compiled.gather(data, *args, 0, absolute, *outs)  # type: ignore[union-attr]
+        except (ValueError, OverflowError):
+            outcomes["refused"] += 1
+            continue
+        assert 0 <= kept <= max(args[0] * args[1], 0)
+        outcomes["ok"] += 1
+    assert outcomes["ok"] > 300 and outcomes["refused"] > 300, outcomes
