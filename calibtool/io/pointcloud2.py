@@ -246,7 +246,7 @@ def _gather(
     times = []
     for name in layout.time_fields:
         src = points[name]
-        dst = np.empty(n, np.int64 if len(layout.time_fields) == 2 else src.dtype.newbyteorder("="))
+        dst = np.empty(n, _time_dtype(src, layout))
         times.append(dst)
         pairs.append((dst, src))
     pairs.reverse()  # the narrow fields first: their size-specialized copy loops stream memory faster
@@ -270,8 +270,9 @@ def _decode_compiled(
     """points_xyz, point_stamps_ns, intensity in one compiled pass over the message.
 
     Whether times are absolute depends on the largest magnitude over all points: it is guessed
-    from every ``TIME_SAMPLE_STEP``-th point (by the numpy path's rules), the pass converts with the
-    guess and reports the range over all points, and runs again in the rare case it disagrees.
+    from every ``TIME_SAMPLE_STEP``-th point of each row (by the numpy path's rules), the pass
+    converts with the guess and reports the range over all points, and runs again in the rare case
+    it disagrees.
     """
     assert _compiled is not None
     n = height * width
@@ -281,8 +282,9 @@ def _decode_compiled(
     spec = layout.compiled
     absolute = False
     if layout.time_fields:
-        sample = [points[name].reshape(-1)[::TIME_SAMPLE_STEP] for name in layout.time_fields]
-        prepared = [np.array(t, np.int64 if len(sample) == 2 else t.dtype.newbyteorder("=")) for t in sample]
+        # every TIME_SAMPLE_STEP-th point of each row: a strided view, no copy of the field
+        sample = [points[name][..., ::TIME_SAMPLE_STEP] for name in layout.time_fields]
+        prepared = [np.array(t, _time_dtype(t, layout)).reshape(-1) for t in sample]
         absolute = _times_are_absolute(prepared, layout, stamp_ns)
 
     def run(absolute: bool) -> tuple[int, float, int, int]:
@@ -313,6 +315,11 @@ def _decode_compiled(
         if kept < SHRINK_BELOW * n:
             out = [None if a is None else a.copy() for a in out]
     return out[0], out[1], out[2]  # type: ignore[return-value]
+
+
+def _time_dtype(src: NDArray[Any], layout: _Layout) -> np.dtype:
+    """The type time values are gathered in: int64 for a seconds + nanoseconds pair, else their own."""
+    return np.dtype(np.int64) if len(layout.time_fields) == 2 else src.dtype.newbyteorder("=")
 
 
 def _times_are_absolute(times: list[NDArray[Any]], layout: _Layout, stamp_ns: int) -> bool:
