@@ -12,6 +12,7 @@ import json
 import math
 import os
 import platform
+import time
 from collections.abc import Iterator, Sequence
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -50,6 +51,15 @@ def write_results(name: str, data: dict[str, Any]) -> Path:
     tmp.write_text(json.dumps(_plain(data), indent=1) + "\n", encoding="utf-8")
     tmp.replace(path)
     return path
+
+
+def finish(name: str, out: dict[str, Any], t_start: float) -> int:
+    """Record the wall time and the load after a benchmark, write its result file, say so; exit 0."""
+    out["wall_s"] = time.perf_counter() - t_start
+    out["machine_after"] = machine()
+    path = write_results(name, out)
+    print(f"\ntotal {out['wall_s']:.0f} s; load {out['machine_after']['loadavg_1_5_15']}; wrote {path}")
+    return 0
 
 
 def _plain(obj: Any) -> Any:

@@ -48,12 +48,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (
     SAMPLE_LOGS,
     compare_with_truth,
+    finish,
     machine,
     pose_errors,
     reuse_front_end,
     status_of,
     table,
-    write_results,
 )
 
 from calibtool.config import CalibConfig, config_from_dict
@@ -499,11 +499,7 @@ def main() -> int:
         )
         outside = ", ".join(st["flagged_outside_3sigma"]) or "none"
         print(f"  weak / unobservable parameters outside 3σ: {outside}")
-    out["wall_s"] = time.perf_counter() - t_start
-    out["machine_after"] = machine()
-    path = write_results("accuracy", out)
-    print(f"\ntotal {out['wall_s']:.0f} s; load {out['machine_after']['loadavg_1_5_15']}; wrote {path}")
-    return 0
+    return finish("accuracy", out, t_start)
 
 
 if __name__ == "__main__":

@@ -49,12 +49,12 @@ from _common import (
     ROOT,
     SAMPLE_LOGS,
     current_rss_mb,
+    finish,
     machine,
     peak_rss_mb,
     pose_errors,
     status_of,
     table,
-    write_results,
 )
 
 TARGET_RATIO = 1.5
@@ -472,11 +472,7 @@ def main() -> int:
         with tempfile.TemporaryDirectory(prefix="bench_solve_") as tmp:
             out["memory"] = memory(Path(tmp), not args.no_em)
         print_memory(out["memory"])
-    out["wall_s"] = time.perf_counter() - t_start
-    out["machine_after"] = machine()
-    path = write_results("solve", out)
-    print(f"\ntotal {out['wall_s']:.0f} s; load {out['machine_after']['loadavg_1_5_15']}; wrote {path}")
-    return 0
+    return finish("solve", out, t_start)
 
 
 if __name__ == "__main__":
