@@ -89,6 +89,18 @@ class PriorSigma(Strict):
     rotation_rad: PositiveFloat = 0.2
 
 
+class TimeOffsetConfig(Strict):
+    """The sensor's clock offset against the odometry: it saw the world at odometry time
+    ``header.stamp + time_offset_s``. Estimated by default, around ``initial_s``."""
+
+    estimate: bool = Field(default=True, description="false holds the offset at initial_s")
+    initial_s: float = Field(default=0.0, description="start and prior mean, seconds")
+    prior_sigma_s: PositiveFloat = Field(default=0.1, description="prior sigma, seconds")
+    range_s: Annotated[float, Field(gt=0, le=2.0)] = Field(
+        default=0.25, description="the offset is searched within initial_s +- range_s"
+    )
+
+
 class SensorConfig(Strict):
     """One 3D sensor giving ``sensor_msgs/PointCloud2``."""
 
@@ -98,6 +110,7 @@ class SensorConfig(Strict):
     frame_id: str | None = Field(default=None, description="None = the clouds' header.frame_id")
     initial_guess: InitialGuess = InitialGuess()
     prior_sigma: PriorSigma = PriorSigma()
+    time_offset: TimeOffsetConfig = TimeOffsetConfig()
 
     @field_validator("name")
     @classmethod

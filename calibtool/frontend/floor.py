@@ -35,7 +35,7 @@ def floor_candidates(
     else:
         with np.errstate(divide="ignore", invalid="ignore"):
             z = np.where(up, -q[:, 3] / q[:, 2], np.inf)
-    return up & (np.abs(z - floor.z_base_m) <= floor.height_gate_m)
+    return up & (np.abs(z - floor.z_m) <= floor.height_gate_m)
 
 
 @dataclass(frozen=True)

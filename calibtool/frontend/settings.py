@@ -139,11 +139,21 @@ class PlanesByType(_Frozen):
 class FloorSettings(_Frozen):
     """How the floor is recognized. The world (odometry) frame has the base moving in its z = 0 plane."""
 
-    z_base_m: float = Field(default=0.0, description="floor height in the base frame (0 for base_footprint)")
+    z_base_m: float | None = Field(
+        default=None,
+        description="floor height in the base frame (-0.12 for a base_link 0.12 m above the floor); "
+        "None: from the log's TF tree (base_footprint -> base_link, or the odometry's child frame), "
+        "else 0 (base_link assumed on the floor, and said so in the result)",
+    )
     angle_gate_rad: PositiveFloat = Field(
         default=0.35, description="floor normal within this of +z (allows a 10 degree wrong nominal)"
     )
     height_gate_m: PositiveFloat = Field(default=0.3, description="floor within this of z_base_m")
+
+    @property
+    def z_m(self) -> float:
+        """The floor height in the base frame, 0 where not resolved (``z_base_m`` None)."""
+        return 0.0 if self.z_base_m is None else float(self.z_base_m)
 
 
 class AssociationSettings(_Frozen):

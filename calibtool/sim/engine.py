@@ -132,6 +132,11 @@ def _quat_z(yaw: float) -> NDArray[np.float64]:
     return np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])
 
 
+def _stamp_error_ns(sim: LidarSim | DepthCameraSim) -> int:
+    """Header stamp minus true acquisition time of a sensor's frames (``stamp_error_s``), ns."""
+    return round(sim.spec.stamp_error_s * 1e9)
+
+
 def _measured_in_order(setup: SimulationSetup, sensor_events: list[tuple[str, int]]) -> Iterator[CloudFrame]:
     """The clouds of ``sensor_events`` (sensor, stamp ns), in order, measured a few frames ahead.
 
@@ -171,6 +176,10 @@ def write_messages(
     for e in setup.extrinsics.values():
         t, q = xyz_quat_from_T(e.T_base_frame_nominal)
         statics.append(TransformStamped(t0, base, e.frame_id, t, q, True))
+    odom_child = robot.footprint_frame or base  # REP-120: odom -> base_footprint -> base_link
+    if robot.footprint_frame:
+        up = np.array([0.0, 0.0, robot.base_link_height_m])
+        statics.append(TransformStamped(t0, robot.footprint_frame, base, up, np.array([0, 0, 0, 1.0]), True))
     writer.write_tf(statics, static=True, log_time_ns=t0)
 
     # events: (log time, priority, stream, index); priority keeps same-time messages in a fixed order
@@ -184,6 +193,7 @@ def write_messages(
         stamps = sim.frame_stamps_ns(setup.duration_ns)
         frame_stamps[name] = stamps
         span = sim.period_ns if isinstance(sim, LidarSim) else 0
+        span += max(_stamp_error_ns(sim), 0)  # received no earlier than stamped
         events.extend((int(s) + span, prio, name, k) for k, s in enumerate(stamps.tolist()))
     events.sort()
 
@@ -205,7 +215,7 @@ def write_messages(
                 drive.odom_topic,
                 st,
                 robot.odom_frame,
-                base,
+                odom_child,
                 pos,
                 q,
                 [od.v_mps[k], 0.0, 0.0],
@@ -214,7 +224,7 @@ def write_messages(
                 twist_cov=twist_cov,
             )
             if drive.publish_tf:
-                writer.write_tf([TransformStamped(st, robot.odom_frame, base, pos, q, False)], static=False)
+                writer.write_tf([TransformStamped(st, robot.odom_frame, odom_child, pos, q, False)], static=False)
             writer.write_joint_state(
                 drive.joint_state_topic,
                 st,
@@ -224,15 +234,16 @@ def write_messages(
             )
         else:
             frame = next(frames)
+            err_ns = _stamp_error_ns(setup.sensors[stream])
             writer.write_pointcloud(
                 frame.topic,
-                t0 + frame.stamp_ns,
+                t0 + frame.stamp_ns + err_ns,
                 frame.frame_id,
                 frame.points_xyz,
                 point_time_offsets_ns=frame.t_offsets_ns,
                 intensity=frame.intensity,
                 organized_hw=frame.organized_hw,
-                log_time_ns=t0 + frame.log_ns,
+                log_time_ns=t0 + frame.log_ns + max(err_ns, 0),
             )
             points[stream] += frame.n_valid
         if progress is not None:

@@ -160,6 +160,11 @@ class _SensorBase(Strict):
     mount: MountSpec
     rate_hz: Annotated[float, Field(gt=0, le=100)]
     time_offset_s: NonNegFloat = Field(default=0.0, description="first frame time after the log start")
+    stamp_error_s: Annotated[float, Field(ge=-1.0, le=1.0)] = Field(
+        default=0.0,
+        description="header stamp minus the true acquisition time on the odometry clock (a late "
+        "driver or a clock offset); the truth's time_offset_s is its negative",
+    )
     range_m: tuple[float, float]
     dropout: Fraction = Field(default=0.01, description="probability a return is lost")
     quantum_m: NonNegFloat = Field(
@@ -273,6 +278,11 @@ class RobotSpec(Strict):
     base_frame: str = "base_link"
     odom_frame: str = "odom"
     base_link_height_m: NonNegFloat = Field(default=0.0, description="base_link origin above the floor")
+    footprint_frame: str | None = Field(
+        default=None,
+        description="REP-120: publish this frame on the floor below base_link (base_footprint -> "
+        "base_link in /tf_static) and give the odometry for it; None: odometry of base_frame",
+    )
     footprint_radius_m: PosFloat = 0.4
     drive: DriveSpec = DriveSpec()
     nominal_error: NominalErrorSpec = NominalErrorSpec()

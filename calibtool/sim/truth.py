@@ -67,8 +67,12 @@ def build_truth(
     trajectory_tum: str,
     scenario: dict[str, Any],
     seed: int,
+    time_offsets_s: Mapping[str, float] | None = None,
 ) -> dict[str, Any]:
     """The truth document. Extrinsic maps: sensor name -> (frame_id, ``T_base_frame`` (4, 4)).
+
+    time_offsets_s: per sensor, the clock offset ``time_offset_s`` (the sensor saw the world at
+    odometry time ``stamp + time_offset_s``), written into its ``sensors`` entry; default 0.
 
     ``nominal`` is the ``sensors`` mapping of the /tf_static extrinsics; the nominal wheel geometry
     (what the log's odometry assumed) goes into ``scenario.nominal_odometry``.
@@ -79,10 +83,13 @@ def build_truth(
     scenario["nominal_odometry"] = {"model": "diff_drive", "params": diff_drive_params(nominal_geometry)}
     if "effective" in scenario_in:
         scenario["effective"] = scenario_in["effective"]
+    sensors = {n: extrinsic_entry(f, base_frame, T) for n, (f, T) in true_extrinsics.items()}
+    for n, entry in sensors.items():
+        entry["time_offset_s"] = float((time_offsets_s or {}).get(n, 0.0))
     return {
         "schema_version": SCHEMA_VERSION,
         "base_frame": base_frame,
-        "sensors": {n: extrinsic_entry(f, base_frame, T) for n, (f, T) in true_extrinsics.items()},
+        "sensors": sensors,
         "odometry": {
             "model": "diff_drive",
             "params": diff_drive_params(true_geometry),

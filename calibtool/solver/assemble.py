@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calibtool.geometry import PARAM_NAMES_6DOF
+from calibtool.solver.calibration import TIME_OFFSET
 from calibtool.solver.graph import BIAS_KEY, GraphIndex
 from calibtool.solver.observability import CalibParam, ObservabilityResult
 from calibtool.solver.problem import CalibProblem
@@ -24,6 +25,17 @@ from calibtool.solver.results import (
 RESIDUAL_GROUPS_SKIPPED = ("calibration_prior", "first_pose")
 
 
+def _param_slices(problem: CalibProblem, index: GraphIndex) -> tuple[dict[str, slice], slice]:
+    """Where each sensor's block (6, or 7 with its clock offset) and the odometry block sit in the
+    user-order calibration vector."""
+    out, k = {}, 0
+    for s in problem.sensors:
+        n = 7 if s.name in index.time_offset_keys else 6
+        out[s.name] = slice(k, k + n)
+        k += n
+    return out, slice(k, k + len(problem.odometry.param_names))
+
+
 def sensor_estimates(
     problem: CalibProblem,
     values: gtsam.Values,
@@ -31,32 +43,41 @@ def sensor_estimates(
     cov_user: NDArray[np.float64],
     verdicts: Sequence[Verdict],
 ) -> dict[str, SensorEstimate]:
-    """Per sensor: T_base_sensor, its (6, 6) xyz-rpy covariance block, sigmas and verdicts."""
+    """Per sensor: T_base_sensor, its xyz-rpy(-time offset) covariance block, sigmas and verdicts."""
     out = {}
-    for k, s in enumerate(problem.sensors):
-        sl = slice(6 * k, 6 * k + 6)
+    slices, _ = _param_slices(problem, index)
+    for s in problem.sensors:
+        sl = slices[s.name]
         cov = cov_user[sl, sl]
         sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        names = PARAM_NAMES_6DOF + ((TIME_OFFSET,) if sl.stop - sl.start == 7 else ())
+        key = index.time_offset_keys.get(s.name)
+        tau = float(values.atVector(key)[0]) if key is not None else float(s.time_offset_init_s)
         out[s.name] = SensorEstimate(
             name=s.name,
             frame_id=s.frame_id,
             type=s.type,
             T_base_sensor=values.atPose3(index.extrinsic_keys[s.name]).matrix(),
             covariance=cov,
-            sigma=dict(zip(PARAM_NAMES_6DOF, sig.tolist(), strict=True)),
-            observability=dict(zip(PARAM_NAMES_6DOF, verdicts[sl], strict=True)),
+            sigma=dict(zip(names, sig.tolist(), strict=True)),
+            observability=dict(zip(names, verdicts[sl], strict=True)),
             T_base_sensor_init=np.asarray(s.T_base_sensor_init, float),
+            time_offset_s=tau,
+            time_offset_init_s=float(s.time_offset_init_s),
         )
     return out
 
 
 def odometry_estimate(
-    problem: CalibProblem, values: gtsam.Values, cov_user: NDArray[np.float64], verdicts: Sequence[Verdict]
+    problem: CalibProblem,
+    values: gtsam.Values,
+    index: GraphIndex,
+    cov_user: NDArray[np.float64],
+    verdicts: Sequence[Verdict],
 ) -> OdometryEstimate:
     """The bias parameters, their covariance block, sigmas and verdicts."""
     odo = problem.odometry
-    n0 = 6 * len(problem.sensors)
-    sl = slice(n0, n0 + len(odo.param_names))
+    _, sl = _param_slices(problem, index)
     cov = cov_user[sl, sl]
     omega = np.asarray(values.atVector(BIAS_KEY), float)
     return OdometryEstimate(

@@ -1,7 +1,7 @@
 """The calibration block: its user-unit vector, tolerances, and marginal / data-only information.
 
-User order: per sensor ``x y z roll pitch yaw`` (metres in base_link, URDF angles), then the
-odometry parameters. GTSAM's tangent order per sensor is ``[rot, trans]`` (body axes); the
+User order: per sensor ``x y z roll pitch yaw`` (metres in base_link, URDF angles) and, when the
+problem has time-shift tables, ``time_offset_s`` (seconds), then the odometry parameters. GTSAM's tangent order per sensor is ``[rot, trans]`` (body axes); the
 conversion uses :func:`calibtool.solver.tangent.xyzrpy_from_tangent_jacobian`.
 """
 
@@ -13,11 +13,13 @@ from numpy.typing import NDArray
 from scipy.linalg import block_diag
 
 from calibtool.geometry import PARAM_NAMES_6DOF, vec6_from_T
-from calibtool.solver.graph import BIAS_KEY, GraphIndex
+from calibtool.solver.graph import BIAS_KEY, GraphIndex, has_time_offsets
 from calibtool.solver.observability import CalibParam
 from calibtool.solver.problem import CalibProblem
 from calibtool.solver.settings import Tolerances
 from calibtool.solver.tangent import xyzrpy_from_tangent_jacobian
+
+TIME_OFFSET = "time_offset_s"
 
 
 def calib_params(problem: CalibProblem) -> list[CalibParam]:
@@ -35,6 +37,11 @@ def calib_params(problem: CalibProblem) -> list[CalibParam]:
                     s.prior_sigma_translation_m if is_t else s.prior_sigma_rotation_rad,
                 )
             )
+        if has_time_offsets(problem):
+            fixed = not s.estimate_time_offset
+            out.append(
+                CalibParam(s.name, TIME_OFFSET, tol.time_offset_s, s.time_offset_prior_sigma_s, fixed)
+            )
     odo = problem.odometry
     for name, sig in zip(odo.param_names, odo.prior_sigma_vector(), strict=True):
         if name == "curvature_radpm":
@@ -47,7 +54,11 @@ def calib_params(problem: CalibProblem) -> list[CalibParam]:
 
 def calib_vector(values: gtsam.Values, problem: CalibProblem, index: GraphIndex) -> NDArray[np.float64]:
     """(n,) user-order calibration vector of ``values``."""
-    parts = [vec6_from_T(values.atPose3(index.extrinsic_keys[s.name]).matrix()) for s in problem.sensors]
+    parts = []
+    for s in problem.sensors:
+        parts.append(vec6_from_T(values.atPose3(index.extrinsic_keys[s.name]).matrix()))
+        if s.name in index.time_offset_keys:
+            parts.append(np.asarray(values.atVector(index.time_offset_keys[s.name]), float))
     parts.append(np.asarray(values.atVector(BIAS_KEY), float))
     return np.concatenate(parts)
 
@@ -62,15 +73,21 @@ def normalized_change(a: NDArray[np.float64], b: NDArray[np.float64], params: li
 
 
 def _calib_keys(problem: CalibProblem, index: GraphIndex) -> list[int]:
-    return [index.extrinsic_keys[s.name] for s in problem.sensors] + [BIAS_KEY]
+    keys = []
+    for s in problem.sensors:
+        keys.append(index.extrinsic_keys[s.name])
+        if s.name in index.time_offset_keys:
+            keys.append(index.time_offset_keys[s.name])
+    return keys + [BIAS_KEY]
 
 
 def _to_user_jacobian(values: gtsam.Values, problem: CalibProblem, index: GraphIndex) -> NDArray[np.float64]:
     """Block-diagonal d(user vector) / d(tangent) at ``values``."""
-    blocks = [
-        xyzrpy_from_tangent_jacobian(values.atPose3(index.extrinsic_keys[s.name]).matrix())
-        for s in problem.sensors
-    ]
+    blocks = []
+    for s in problem.sensors:
+        blocks.append(xyzrpy_from_tangent_jacobian(values.atPose3(index.extrinsic_keys[s.name]).matrix()))
+        if s.name in index.time_offset_keys:
+            blocks.append(np.eye(1))
     blocks.append(np.eye(len(problem.odometry.param_names)))
     return block_diag(*blocks)
 
@@ -91,7 +108,9 @@ def _prior_information(
 
 
 def _dim(values: gtsam.Values, key: int) -> int:
-    return 6 if key != BIAS_KEY else len(values.atVector(BIAS_KEY))
+    if key == BIAS_KEY or gtsam.Symbol(key).chr() == ord("t"):
+        return len(values.atVector(key))
+    return 6
 
 
 def calibration_information(

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calibtool.solver.odometry import OdometryIntegrator
+from calibtool.solver.problem import TimeShiftTable
 
 JacobianList = list[NDArray[np.float64]] | None
 ErrorFn = Callable[[gtsam.CustomFactor, gtsam.Values, JacobianList], NDArray[np.float64]]
@@ -49,6 +50,86 @@ def plane_error(
     H[0] = A @ Hc_x
     H[1] = A @ Hc_e
     H[2] = He_p @ Ht_l
+    return err
+
+
+def _shift(table: TimeShiftTable, i: int, tau_s: float) -> tuple[gtsam.Pose3, NDArray[np.float64]]:
+    """``Delta_i(tau)`` as a Pose3 and its right-tangent derivative (6, 1) ``[rot, trans]`` per second."""
+    (dx, dy, th), (vx, vy, w) = table.at(i, tau_s)
+    c, s = np.cos(th), np.sin(th)
+    xi = np.array([[0.0], [0.0], [w], [c * vx + s * vy], [-s * vx + c * vy], [0.0]])
+    return gtsam.Pose3(gtsam.Rot3.Rz(th), np.array([dx, dy, 0.0])), xi
+
+
+def _sensor_pose(
+    x: gtsam.Pose3, phi: gtsam.Pose3, table: TimeShiftTable, i: int, tau_s: float, H: bool
+) -> tuple[gtsam.Pose3, list[NDArray[np.float64]]]:
+    """T_odom_sensor = x * Delta_i(tau) * phi, with its Jacobians (x: 6x6, phi: 6x6, tau: 6x1)."""
+    delta, xi = _shift(table, i, tau_s)
+    if not H:
+        return x.compose(delta).compose(phi), []
+    Hy_x, Hy_d = _zeros(6, 6), _zeros(6, 6)
+    y = x.compose(delta, Hy_x, Hy_d)
+    Ht_y, Ht_e = _zeros(6, 6), _zeros(6, 6)
+    T = y.compose(phi, Ht_y, Ht_e)
+    return T, [Ht_y @ Hy_x, Ht_e, Ht_y @ Hy_d @ xi]
+
+
+def shifted_plane_error(
+    measured: gtsam.OrientedPlane3,
+    table: TimeShiftTable,
+    i: int,
+    this: gtsam.CustomFactor,
+    values: gtsam.Values,
+    H: JacobianList,
+) -> NDArray[np.float64]:
+    """Keys (x, phi, l, tau). As :func:`plane_error` with the sensor at odometry time ``t_i + tau``:
+    T_odom_sensor = x * Delta_i(tau) * phi (``TimeShiftTable``); tau (1,) in seconds."""
+    kx, ke, kl, kt = this.keys()
+    x, phi, lm = values.atPose3(kx), values.atPose3(ke), values.atOrientedPlane3(kl)
+    tau = float(values.atVector(kt)[0])
+    T, J = _sensor_pose(x, phi, table, i, tau, H is not None)
+    if H is None:
+        return measured.errorVector(lm.transform(T))
+    Ht_l, Ht_T = _zeros(3, 3), _zeros(3, 6)
+    predicted = lm.transform(T, Ht_l, Ht_T)
+    He_m, He_p = _zeros(3, 3), _zeros(3, 3)
+    err = measured.errorVector(predicted, He_m, He_p)
+    A = He_p @ Ht_T
+    H[0] = A @ J[0]
+    H[1] = A @ J[1]
+    H[2] = He_p @ Ht_l
+    H[3] = A @ J[2]
+    return err
+
+
+def shifted_motion_error(
+    measured: gtsam.Pose3,
+    table: TimeShiftTable,
+    i: int,
+    j: int,
+    this: gtsam.CustomFactor,
+    values: gtsam.Values,
+    H: JacobianList,
+) -> NDArray[np.float64]:
+    """Keys (x_i, x_j, phi, tau). Error (6,) = Logmap(measured^-1 S_i^-1 S_j) with the sensor poses
+    ``S_k = x_k * Delta_k(tau) * phi`` (see :func:`shifted_plane_error`)."""
+    ki, kj, ke, kt = this.keys()
+    xi, xj, phi = values.atPose3(ki), values.atPose3(kj), values.atPose3(ke)
+    tau = float(values.atVector(kt)[0])
+    Si, Ji = _sensor_pose(xi, phi, table, i, tau, H is not None)
+    Sj, Jj = _sensor_pose(xj, phi, table, j, tau, H is not None)
+    if H is None:
+        return measured.localCoordinates(Si.between(Sj))
+    Hb_i, Hb_j = _zeros(6, 6), _zeros(6, 6)
+    D = Si.between(Sj, Hb_i, Hb_j)
+    Hl_m, Hl_d = _zeros(6, 6), _zeros(6, 6)
+    err = measured.localCoordinates(D, Hl_m, Hl_d)
+    Gi, Gj = Hl_d @ Hb_i, Hl_d @ Hb_j
+    H[0] = Gi @ Ji[0]
+    H[1] = Gj @ Jj[0]
+    H[2] = Gi @ Ji[1] + Gj @ Jj[1]
+    H[3] = Gi @ Ji[2] + Gj @ Jj[2]
     return err
 
 
@@ -152,6 +233,37 @@ def plane_factor(
     """Plane observation factor on (pose, extrinsic, landmark), measured sensor-frame coeffs (4,)."""
     measured = gtsam.OrientedPlane3(np.asarray(coeffs, float))
     return gtsam.CustomFactor(noise, [kx, ke, kl], partial(plane_error, measured))
+
+
+def shifted_plane_factor(
+    kx: int,
+    ke: int,
+    kl: int,
+    kt: int,
+    coeffs: NDArray[np.float64],
+    table: TimeShiftTable,
+    i: int,
+    noise: gtsam.noiseModel.Base,
+) -> gtsam.CustomFactor:
+    """Plane observation factor on (pose i, extrinsic, landmark, clock offset)."""
+    measured = gtsam.OrientedPlane3(np.asarray(coeffs, float))
+    return gtsam.CustomFactor(noise, [kx, ke, kl, kt], partial(shifted_plane_error, measured, table, i))
+
+
+def shifted_motion_factor(
+    ki: int,
+    kj: int,
+    ke: int,
+    kt: int,
+    T_si_sj: NDArray[np.float64],
+    table: TimeShiftTable,
+    i: int,
+    j: int,
+    noise: gtsam.noiseModel.Base,
+) -> gtsam.CustomFactor:
+    """Sensor relative-motion factor on (x_i, x_j, extrinsic, clock offset)."""
+    measured = gtsam.Pose3(np.asarray(T_si_sj, float))
+    return gtsam.CustomFactor(noise, [ki, kj, ke, kt], partial(shifted_motion_error, measured, table, i, j))
 
 
 def sensor_motion_factor(

@@ -2,7 +2,8 @@
 
 Variables (keys from ``gtsam.symbol_shorthand``): ``X(log << 32 | i)`` base pose T_odom_base of
 keyframe i, ``L(log << 32 | j)`` plane landmark j in odom, ``E(s)`` extrinsic T_base_sensor of
-sensor s, ``B(0)`` the odometry bias vector Omega (one for all logs).
+sensor s, ``t(s)`` its clock offset (1,) in seconds (only when the problem has time-shift tables),
+``B(0)`` the odometry bias vector Omega (one for all logs).
 """
 
 from __future__ import annotations
@@ -22,6 +23,13 @@ from calibtool.solver.odometry import OdometryIntegrator, interval_sigmas
 from calibtool.solver.problem import CalibProblem, LandmarkKey, SensorMotionObs, TrajectoryData
 
 BIAS_KEY = B(0)
+FIXED_TIME_OFFSET_SIGMA_S = 1e-6
+"""Prior sigma holding a clock offset that is not estimated (``SensorSpec.estimate_time_offset``)."""
+
+
+def time_offset_key(sensor_index: int) -> int:
+    """Key of sensor ``sensor_index``'s clock offset variable."""
+    return int(gtsam.symbol("t", sensor_index))
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,13 +37,14 @@ class StartValues:
     """Starting point of an optimization (defaults: the problem's initial values).
 
     T_base_sensor: sensor -> (4, 4); omega: (n,) bias; T_odom_base: log -> (M, 4, 4);
-    landmarks: (log, id) -> (4,) plane in odom.
+    landmarks: (log, id) -> (4,) plane in odom; time_offset_s: sensor -> clock offset (s).
     """
 
     T_base_sensor: dict[str, NDArray[np.float64]]
     omega: NDArray[np.float64]
     T_odom_base: dict[str, NDArray[np.float64]]
     landmarks: dict[LandmarkKey, NDArray[np.float64]]
+    time_offset_s: dict[str, float] = field(default_factory=dict)
 
     @staticmethod
     def from_problem(problem: CalibProblem) -> StartValues:
@@ -45,6 +54,7 @@ class StartValues:
             problem.odometry.initial_vector(),
             {t.name: np.asarray(t.T_odom_base_init, float) for t in problem.trajectories},
             {k: np.asarray(v.coeffs_world, float) for k, v in problem.landmarks.items()},
+            {s.name: float(s.time_offset_init_s) for s in problem.sensors},
         )
 
 
@@ -60,6 +70,7 @@ class GraphIndex:
     pose_keys: dict[str, NDArray[np.int64]]
     extrinsic_keys: dict[str, int]
     landmark_keys: dict[LandmarkKey, int]
+    time_offset_keys: dict[str, int] = field(default_factory=dict)
     groups: dict[str, list[int]] = field(default_factory=dict)
     plane_rows: dict[str, list[int]] = field(default_factory=dict)
     calib_priors: list[int] = field(default_factory=list)
@@ -70,6 +81,7 @@ class GraphIndex:
         """(key, tangent dimension) of every variable: poses and extrinsics 6, planes 3, bias n."""
         out = [(int(k), 6) for keys in self.pose_keys.values() for k in keys]
         out += [(k, 6) for k in self.extrinsic_keys.values()]
+        out += [(k, 1) for k in self.time_offset_keys.values()]
         out += [(k, 3) for k in self.landmark_keys.values()]
         out.append((BIAS_KEY, n_bias))
         return out
@@ -117,6 +129,12 @@ def _insert_variables(
         extrinsic_keys[s.name] = E(s_idx)
         values.insert(E(s_idx), gtsam.Pose3(start.T_base_sensor[s.name]))
     values.insert(BIAS_KEY, np.asarray(start.omega, float))
+    time_offset_keys: dict[str, int] = {}
+    if has_time_offsets(problem):
+        for s_idx, s in enumerate(problem.sensors):
+            time_offset_keys[s.name] = time_offset_key(s_idx)
+            tau = start.time_offset_s.get(s.name, s.time_offset_init_s)
+            values.insert(time_offset_keys[s.name], np.array([float(tau)]))
     landmark_keys: dict[LandmarkKey, int] = {}
     per_log: dict[str, int] = {}
     for key in sorted(used, key=lambda k: (log_idx[k[0]], k[1])):
@@ -124,7 +142,12 @@ def _insert_variables(
         per_log[key[0]] = j + 1
         landmark_keys[key] = L(log_idx[key[0]] << 32 | j)
         values.insert(landmark_keys[key], gtsam.OrientedPlane3(np.asarray(start.landmarks[key], float)))
-    return GraphIndex(pose_keys, extrinsic_keys, landmark_keys)
+    return GraphIndex(pose_keys, extrinsic_keys, landmark_keys, time_offset_keys)
+
+
+def has_time_offsets(problem: CalibProblem) -> bool:
+    """Whether the problem estimates sensor clock offsets (every log carries a time-shift table)."""
+    return bool(problem.trajectories) and all(t.time_shifts is not None for t in problem.trajectories)
 
 
 def _add_calibration_priors(
@@ -136,6 +159,16 @@ def _add_calibration_priors(
         )
         prior = gtsam.PriorFactorPose3(index.extrinsic_keys[s.name], gtsam.Pose3(s.prior_mean), noise)
         index.calib_priors.append(index.add(graph, "calibration_prior", prior))
+    for s in problem.sensors:
+        if s.name not in index.time_offset_keys:
+            continue
+        sigma = s.time_offset_prior_sigma_s if s.estimate_time_offset else FIXED_TIME_OFFSET_SIGMA_S
+        prior_t = gtsam.PriorFactorVector(
+            index.time_offset_keys[s.name],
+            np.array([float(s.time_offset_init_s)]),
+            gtsam.noiseModel.Isotropic.Sigma(1, sigma),
+        )
+        index.calib_priors.append(index.add(graph, "calibration_prior", prior_t))
     odo = problem.odometry
     noise = gtsam.noiseModel.Diagonal.Sigmas(odo.prior_sigma_vector())
     prior_b = gtsam.PriorFactorVector(BIAS_KEY, odo.initial_vector(), noise)
@@ -226,9 +259,14 @@ def _add_motion(
     s_r = m.sigma_rotation_rad if m.sigma_rotation_rad is not None else cfg.sigma_rotation_rad
     noise = robust(isotropic_pose_noise(translation_m=s_t, rotation_rad=s_r), problem.settings.robust)
     keys = index.pose_keys[m.log]
-    f = factors.sensor_motion_factor(
-        int(keys[m.i]), int(keys[m.j]), index.extrinsic_keys[m.sensor], np.asarray(m.T_si_sj, float), noise
-    )
+    ki, kj, ke = int(keys[m.i]), int(keys[m.j]), index.extrinsic_keys[m.sensor]
+    table = problem.trajectory(m.log).time_shifts
+    if m.sensor in index.time_offset_keys and table is not None:
+        kt = index.time_offset_keys[m.sensor]
+        T_ij = np.asarray(m.T_si_sj, float)
+        f = factors.shifted_motion_factor(ki, kj, ke, kt, T_ij, table, m.i, m.j, noise)
+    else:
+        f = factors.sensor_motion_factor(ki, kj, ke, np.asarray(m.T_si_sj, float), noise)
     index.add(graph, f"motion:{m.sensor}", f)
 
 
@@ -255,13 +293,13 @@ def _add_planes(
         p = problem.planes[row]
         noise = robust(plane_noise(p.coeffs, p.covariance, cfg.plane_noise), cfg.robust)
         keys = index.pose_keys[p.log]
-        f = factors.plane_factor(
-            int(keys[p.pose_index]),
-            index.extrinsic_keys[p.sensor],
-            index.landmark_keys[(p.log, p.landmark)],
-            p.coeffs,
-            noise,
-        )
+        kx, ke, kl = int(keys[p.pose_index]), index.extrinsic_keys[p.sensor], index.landmark_keys[(p.log, p.landmark)]
+        table = problem.trajectory(p.log).time_shifts
+        if p.sensor in index.time_offset_keys and table is not None:
+            kt = index.time_offset_keys[p.sensor]
+            f = factors.shifted_plane_factor(kx, ke, kl, kt, p.coeffs, table, p.pose_index, noise)
+        else:
+            f = factors.plane_factor(kx, ke, kl, p.coeffs, noise)
         group = f"plane:{p.sensor}"
         index.add(graph, group, f)
         index.plane_rows.setdefault(group, []).append(row)

@@ -42,17 +42,21 @@ _HINTS: dict[str, str] = {
     "angular_scale": "turn in place or drive arcs with planes in view",
     "curvature_radpm": "drive straight segments with planes in view",
     "track_width_m": "turn in place or drive arcs with planes in view",
+    "time_offset_s": "turn both ways (and change speed) with planes in view: a clock offset shows only "
+    "under rotation or acceleration",
 }
 
 
 @dataclass(frozen=True)
 class CalibParam:
-    """One calibration parameter: group (sensor name or 'odometry'), name, tolerance, prior sigma."""
+    """One calibration parameter: group (sensor name or 'odometry'), name, tolerance, prior sigma;
+    ``fixed``: held at its start by the config (verdict 'not_estimated', left out of the analysis)."""
 
     group: str
     name: str
     tolerance: float
     prior_sigma: float
+    fixed: bool = False
 
     @property
     def label(self) -> str:
@@ -87,6 +91,9 @@ def analyse_observability(
     cfg: ObservabilitySettings,
 ) -> ObservabilityResult:
     """Verdicts from data-only information (n, n) in user units (see module doc)."""
+    fixed = np.array([p.fixed for p in params], bool)
+    if fixed.any():
+        return _with_fixed(info_data, params, posterior_sigma, cfg, fixed)
     n = len(params)
     tol = np.array([p.tolerance for p in params])
     Ln = tol[:, None] * (0.5 * (info_data + info_data.T)) * tol[None, :]
@@ -114,6 +121,33 @@ def analyse_observability(
         descriptions=tuple(texts),
         prior_dominated=posterior_sigma > cfg.prior_dominance_ratio * prior,
     )
+
+
+def _with_fixed(
+    info_data: NDArray[np.float64],
+    params: list[CalibParam],
+    posterior_sigma: NDArray[np.float64],
+    cfg: ObservabilitySettings,
+    fixed: NDArray[np.bool_],
+) -> ObservabilityResult:
+    """The analysis over the estimated parameters (Schur complement of the fixed ones' information
+    would count a held value as known: they are conditioned on instead), verdict 'not_estimated'
+    for the fixed ones."""
+    n = len(params)
+    free = np.flatnonzero(~fixed)
+    sub = analyse_observability(
+        info_data[np.ix_(free, free)], [params[j] for j in free], posterior_sigma[free], cfg
+    )
+    verdicts: list[Verdict] = ["not_estimated"] * n
+    for k, j in enumerate(free):
+        verdicts[j] = sub.verdicts[k]
+    data_sigma = np.zeros(n)
+    data_sigma[free] = sub.data_sigma
+    dirs = np.zeros((len(sub.directions), n))
+    dirs[:, free] = sub.directions
+    prior_dominated = np.zeros(n, bool)
+    prior_dominated[free] = sub.prior_dominated
+    return ObservabilityResult(tuple(verdicts), data_sigma, dirs, sub.descriptions, prior_dominated)
 
 
 def _embed(u_sub: NDArray[np.float64], idx: NDArray[np.int64], n: int) -> NDArray[np.float64]:

@@ -59,6 +59,14 @@ class SensorSpec:
     prior_sigma_translation_m: float = 0.2
     prior_sigma_rotation_rad: float = 0.2
     T_base_sensor_prior: NDArray[np.float64] | None = None
+    time_offset_init_s: float = 0.0
+    """Start (= prior mean) of the sensor's clock offset: it saw the world at odometry time
+    ``stamp + time_offset_s`` (docs/formats.md)."""
+    time_offset_prior_sigma_s: float = 0.1
+    time_offset_range_s: float = 0.25
+    """The offset is searched in ``time_offset_init_s +- time_offset_range_s``."""
+    estimate_time_offset: bool = True
+    """False holds the offset at ``time_offset_init_s`` (reported 'not_estimated')."""
 
     @property
     def prior_mean(self) -> NDArray[np.float64]:
@@ -134,11 +142,39 @@ class TrajectoryData:
     T_odom_base_init: NDArray[np.float64]
     increments: tuple[NDArray[np.float64], ...]
     odom_sigmas: NDArray[np.float64] | None = None
+    time_shifts: TimeShiftTable | None = None
+    """Base motion just before and after each keyframe (sensor clock offsets); None: no offsets."""
 
     @property
     def n_poses(self) -> int:
         """Number of keyframes M."""
         return len(self.stamps_ns)
+
+
+@dataclass(frozen=True, eq=False)
+class TimeShiftTable:
+    """The base's planar motion from each keyframe to nearby times, from wheel odometry.
+
+    grid_s: (G,) increasing shifts tau in seconds, covering every sensor's offset range.
+    motion: (M, G, 3) ``[dx_m, dy_m, dtheta_rad]`` of ``T_base(t_i)^-1 T_base(t_i + tau)`` in the
+    base frame at keyframe i (clamped at the ends of the odometry). A sensor with clock offset
+    tau sees the world from ``T_odom_base(t_i) * Delta_i(tau) * T_base_sensor``.
+    """
+
+    grid_s: NDArray[np.float64]
+    motion: NDArray[np.float64]
+
+    def at(self, i: int, tau_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(3,) planar motion of keyframe ``i`` at shift ``tau_s`` and its derivative (3,) per second
+        (linear interpolation between grid nodes; the slope of the cell, central at a node)."""
+        g = self.grid_s
+        tau = float(np.clip(tau_s, g[0], g[-1]))
+        k = int(np.clip(np.searchsorted(g, tau, side="right") - 1, 0, len(g) - 2))
+        w = (tau - g[k]) / (g[k + 1] - g[k])
+        row = self.motion[i]
+        value = (1.0 - w) * row[k] + w * row[k + 1]
+        slope = (row[k + 1] - row[k]) / (g[k + 1] - g[k])
+        return value, slope
 
 
 @dataclass(frozen=True, eq=False)

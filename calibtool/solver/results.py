@@ -15,14 +15,15 @@ from numpy.typing import NDArray
 
 from calibtool.solver.problem import LandmarkKey
 
-Verdict = Literal["observable", "weak", "unobservable"]
+Verdict = Literal["observable", "weak", "unobservable", "not_estimated"]
 Status = Literal["ok", "degenerate", "failed"]
 
 
 @dataclass(frozen=True, eq=False)
 class SensorEstimate:
-    """One sensor's extrinsic: T_base_sensor (4, 4), covariance (6, 6) xyz-rpy, per-parameter sigma
-    (m / rad) and verdicts keyed ``x y z roll pitch yaw``; the start value for the report."""
+    """One sensor's extrinsic: T_base_sensor (4, 4), covariance (6, 6) xyz-rpy, or (7, 7) with the
+    clock offset last, per-parameter sigma (m / rad / s) and verdicts keyed ``x y z roll pitch yaw``
+    (and ``time_offset_s``); the start values for the report."""
 
     name: str
     frame_id: str
@@ -32,6 +33,8 @@ class SensorEstimate:
     sigma: dict[str, float]
     observability: dict[str, Verdict]
     T_base_sensor_init: NDArray[np.float64]
+    time_offset_s: float = 0.0
+    time_offset_init_s: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)

@@ -118,7 +118,7 @@ def _output(
         status=status,
         message=message,
         sensors=assemble.sensor_estimates(problem, values, index, cov, obs.verdicts),
-        odometry=assemble.odometry_estimate(problem, values, cov, obs.verdicts),
+        odometry=assemble.odometry_estimate(problem, values, index, cov, obs.verdicts),
         trajectories=assemble.trajectory_estimates(problem, values, index),
         residuals=assemble.residual_blocks(graph, values, index),
         convergence=tuple(trace),
@@ -202,12 +202,17 @@ def _start_from(out: SolveOutput, problem: CalibProblem) -> StartValues:
         np.array([out.odometry.params[n] for n in problem.odometry.param_names]),
         {k: t.T_odom_base for k, t in out.trajectories.items()},
         {k: np.asarray(v.coeffs_world, float) for k, v in problem.landmarks.items()},
+        {k: s.time_offset_s for k, s in out.sensors.items()},
     )
 
 
 def _user_vector(out: SolveOutput) -> np.ndarray:
     """(n,) user-order calibration vector of an output."""
-    parts = [vec6_from_T(s.T_base_sensor) for s in out.sensors.values()]
+    parts = []
+    for s in out.sensors.values():
+        parts.append(vec6_from_T(s.T_base_sensor))
+        if "time_offset_s" in s.sigma:
+            parts.append(np.array([s.time_offset_s]))
     parts.append(np.array(list(out.odometry.params.values())))
     return np.concatenate(parts)
 

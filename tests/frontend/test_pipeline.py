@@ -83,7 +83,7 @@ def test_front_end_initializes_a_lidar_from_a_poor_guess() -> None:
     floor = find_floor_in_sensor(planes, X_NOMINAL, cfg.floor)
     assert floor is not None and floor.n_frames == len(keys[1::4])
 
-    init = init_extrinsic(pairs, hs, floor, cfg.floor.z_base_m, X_NOMINAL)
+    init = init_extrinsic(pairs, hs, floor, cfg.floor.z_m, X_NOMINAL)
     dt, dr = pose_error(init.T_base_sensor, X_TRUE)
     assert pose_error(X_NOMINAL, X_TRUE)[0] > 0.18  # the nominal is 18 cm / 10 degrees off
     assert dt < 0.015 and np.degrees(dr) < 0.5  # measured 7 mm / 0.16 degree (KISS-ICP's scale bias)
