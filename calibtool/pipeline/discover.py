@@ -15,11 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from calibtool.config import CalibConfig, SensorConfig
+from calibtool.config import CalibConfig, SensorConfig, TimeOffsetConfig
 from calibtool.errors import ConfigError, LogError, TransformError
 from calibtool.geometry import T_from_xyz_rpy
 from calibtool.io import ODOMETRY, POINTCLOUD2, Log, TfBuffer
 from calibtool.model import PointCloud, SensorType
+from calibtool.pipeline.floor_frame import FloorFrame, resolve_floor
 
 # Clouds whose mean viewing direction is this concentrated look through a narrow field of view.
 _NARROW_FOV_CONCENTRATION = 0.5
@@ -37,6 +38,7 @@ class SensorSetup:
     prior_sigma_translation_m: float
     prior_sigma_rotation_rad: float
     guess_source: str
+    time_offset: TimeOffsetConfig = TimeOffsetConfig()
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,7 @@ class LogSetup:
     base_frame: str
     sensors: tuple[SensorSetup, ...]
     sensor_configs: tuple[SensorConfig, ...] = ()
+    floor: FloorFrame | None = None
 
 
 def guess_sensor_type(cloud: PointCloud) -> SensorType:
@@ -200,6 +203,7 @@ def discover(log: Log, cfg: CalibConfig, sensors: Sequence[SensorConfig] | None 
                 prior_sigma_translation_m=sc.prior_sigma.translation_m,
                 prior_sigma_rotation_rad=sc.prior_sigma.rotation_rad,
                 guess_source=source,
+                time_offset=sc.time_offset,
             )
         )
     js = cfg.robot.odometry.joint_state_topic
@@ -214,4 +218,7 @@ def discover(log: Log, cfg: CalibConfig, sensors: Sequence[SensorConfig] | None 
                 f"odometry model diff_drive needs a sensor_msgs/JointState topic; found "
                 f"{', '.join(topics) or 'none'} in {where}; set robot.odometry.joint_state_topic"
             )
-    return LogSetup(odom_topic, js, base, tuple(setups), tuple(chosen))
+    first = log.first_message(odom_topic)
+    odom_child = str(getattr(first, "child_frame_id", "") or "")
+    floor = resolve_floor(cfg, tf, base, odom_child)
+    return LogSetup(odom_topic, js, base, tuple(setups), tuple(chosen), floor)

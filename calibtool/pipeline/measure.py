@@ -124,6 +124,8 @@ def load_wheel_odometry(log: Log, setup: LogSetup, cfg: CalibConfig) -> WheelOdo
         raise LogError(f"odometry topic {setup.odom_topic} in {where} has no finite pose")
     stamps, pos, quat = stamps[~bad], pos[~bad], quat[~bad]
     T = Ts_from_xyz_quat(pos, quat)
+    if setup.floor is not None and setup.floor.T_odomchild_base is not None:
+        T = T @ setup.floor.T_odomchild_base  # odometry of base_footprint: the base frame's poses
     wheels = None
     if cfg.robot.odometry.model == "diff_drive":
         wheels = _wheel_angles(log, setup, cfg, stamps)
@@ -298,7 +300,7 @@ def _initialize(
     Tb = odom.pose_function()(stamps) if len(stamps) else np.zeros((0, 4, 4))
     pairs = make_motion_pairs(stamps, Tb, T_first, fe.handeye.pair_baseline_s, fe.handeye.pair_stride_s)
     try:
-        return init_extrinsic(pairs, fe.handeye, floor, fe.floor.z_base_m, X0)
+        return init_extrinsic(pairs, fe.handeye, floor, fe.floor.z_m, X0)
     except FrontendError as err:
         notes.append(f"{setup.name}: initialization failed ({err}); starting from the log's guess")
         return None

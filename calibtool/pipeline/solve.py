@@ -31,6 +31,7 @@ from calibtool.pipeline.discover import LogSetup, discover
 from calibtool.pipeline.measure import (
     LogMeasurements,
     SensorMeasurements,
+    WheelOdometry,
     load_wheel_odometry,
     measure_sensor,
     planar_increments,
@@ -68,6 +69,14 @@ def log_names(paths: Sequence[Path]) -> list[str]:
     return names
 
 
+def with_floor(cfg: CalibConfig, setup: LogSetup) -> CalibConfig:
+    """``cfg`` with ``frontend.floor.z_base_m`` set to the floor height the log's setup resolved."""
+    if setup.floor is None:
+        return cfg
+    floor = cfg.frontend.floor.model_copy(update={"z_base_m": setup.floor.z_base_m})
+    return cfg.model_copy(update={"frontend": cfg.frontend.model_copy(update={"floor": floor})})
+
+
 def measure_logs(
     paths: Sequence[Path],
     cfg: CalibConfig,
@@ -89,11 +98,12 @@ def measure_logs(
             setup = discover(log, cfg, sensors)  # the first log decides the sensors (odometry checked first)
             sensors = list(setup.sensor_configs)
             odom = load_wheel_odometry(log, setup, cfg)
+            log_cfg = with_floor(cfg, setup)
             t_read = time.perf_counter() - t0
             measured: dict[str, SensorMeasurements] = {}
             for j, s in enumerate(setup.sensors):
                 progress((k + j / max(len(setup.sensors), 1)) / len(paths), f"{name}: {s.name}")
-                measured[s.name] = measure_sensor(log, cfg, s, odom, rng, (guesses or {}).get(s.name))
+                measured[s.name] = measure_sensor(log, log_cfg, s, odom, rng, (guesses or {}).get(s.name))
         out.append(
             LogMeasurements(
                 name, setup, odom, measured, {"read": t_read, "frontend": time.perf_counter() - t0 - t_read}
@@ -185,6 +195,26 @@ def _measurements(
     return planes, landmarks
 
 
+TIME_SHIFT_STEP_S = 0.002
+
+
+def time_shift_table(
+    odom: WheelOdometry, stamps_ns: NDArray[np.int64], lo_s: float, hi_s: float
+) -> sp.TimeShiftTable:
+    """The base's planar motion from each keyframe to ``t_i + tau`` for tau on a 2 ms grid over
+    ``[lo_s, hi_s]`` (times clamped to the odometry's span), from wheel odometry."""
+    n = max(int(np.ceil((hi_s - lo_s) / TIME_SHIFT_STEP_S)), 1)
+    grid = np.linspace(lo_s, lo_s + n * TIME_SHIFT_STEP_S, n + 1)
+    t = stamps_ns[:, None] + np.round(grid * 1e9).astype(np.int64)[None, :]
+    t = np.clip(t, odom.stamps_ns[0], odom.stamps_ns[-1])
+    at = odom.pose_function()
+    Ti = at(stamps_ns)
+    Tq = at(t.reshape(-1)).reshape(len(stamps_ns), len(grid), 4, 4)
+    rel = relative_motions(np.repeat(Ti, len(grid), axis=0), Tq.reshape(-1, 4, 4))
+    motion = np.stack([rel[:, 0, 3], rel[:, 1, 3], np.arctan2(rel[:, 1, 0], rel[:, 0, 0])], axis=1)
+    return sp.TimeShiftTable(grid, motion.reshape(len(stamps_ns), len(grid), 3))
+
+
 def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.CalibProblem, list[_LogIndex]]:
     """The solver's :class:`CalibProblem` from the front end's measurements of every log."""
     first = logs[0]
@@ -197,9 +227,15 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
             s.setup.prior_sigma_translation_m,
             s.setup.prior_sigma_rotation_rad,
             s.setup.T_base_sensor_init,  # the prior stays on the user's guess; the start is the init
+            s.setup.time_offset.initial_s,
+            s.setup.time_offset.prior_sigma_s,
+            s.setup.time_offset.range_s,
+            s.setup.time_offset.estimate,
         )
         for s in first.sensors.values()
     )
+    lo = min(s.time_offset_init_s - s.time_offset_range_s for s in sensors)
+    hi = max(s.time_offset_init_s + s.time_offset_range_s for s in sensors)
     oc = cfg.robot.odometry
     if oc.model == "twist_scale":
         odometry = sp.OdometrySpec.twist_scale(
@@ -225,7 +261,8 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
         inc = planar_increments if oc.model == "twist_scale" else wheel_increments
         increments = tuple(inc(m.odometry, int(a), int(b)) for a, b in pairwise(stamps))
         T0 = m.odometry.pose_function()(stamps)
-        trajectories.append(sp.TrajectoryData(m.name, stamps, T0, increments))
+        shifts = time_shift_table(m.odometry, stamps, lo, hi)
+        trajectories.append(sp.TrajectoryData(m.name, stamps, T0, increments, time_shifts=shifts))
         motions += _motions(m, stamps, cfg)
         pose_of = {int(t): i for i, t in enumerate(stamps)}
         obs = [o for s in m.sensors.values() for o in s.planes if int(o.stamp_ns) in pose_of]
@@ -242,7 +279,7 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
         tuple(motions),
         tuple(planes),
         landmarks,
-        cfg.frontend.floor.z_base_m,
+        with_floor(cfg, first.setup).frontend.floor.z_m,
         cfg.solver,
     )
     return problem, indices
@@ -382,7 +419,7 @@ def _result(
             for c in out.convergence
         ),
         provenance=provenance,
-        effective_config=cfg.model_dump(mode="json"),
+        effective_config=with_floor(cfg, setup).model_dump(mode="json"),
         trajectories=tuple(trajs),
         report_data=report,
     )
