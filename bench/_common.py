@@ -141,10 +141,10 @@ def reuse_front_end() -> Iterator[dict[str, int]]:
 def compare_with_truth(result: Any, truth_path: Path, work_dir: Path, tag: str) -> Any:
     """``calibtool compare`` of a :class:`CalibrationResult` (written as result.json) with a truth file."""
     from calibtool.pipeline.compare import compare
-    from calibtool.result import dumps_json
+    from calibtool.result import dumps_json, result_to_json_dict
 
     path = work_dir / f"{tag}.result.json"
-    path.write_text(dumps_json(result.to_json_dict()), encoding="utf-8")
+    path.write_text(dumps_json(result_to_json_dict(result)), encoding="utf-8")
     return compare(path, truth_path)
 
 

@@ -364,7 +364,7 @@ def solve_cmd(
     from calibtool.pipeline.solve import solve_logs
     from calibtool.report import write_run_dir
     from calibtool.report.run_dir import check_target
-    from calibtool.result import format_quantity
+    from calibtool.result import format_quantity, result_to_json_dict
 
     def body() -> None:
         cfg = load_config(config)
@@ -374,7 +374,7 @@ def solve_cmd(
             bar.fraction(1.0, "writing")
             write_run_dir(result, out, force=force, html=not no_html)
         if as_json:
-            _print_json(result.to_json_dict())
+            _print_json(result_to_json_dict(result))
             return
         rows = [
             [

@@ -17,7 +17,13 @@ from calibtool.report.html import report_html
 from calibtool.report.plots import FIGURES, render_figures
 from calibtool.report.ros_files import launch_py_text, urdf_xacro_text
 from calibtool.report.tum import tum_filename, tum_text
-from calibtool.result import CalibrationResult, dumps_json, dumps_yaml
+from calibtool.result import (
+    CalibrationResult,
+    calibration_to_yaml_dict,
+    dumps_json,
+    dumps_yaml,
+    result_to_json_dict,
+)
 
 RUN_MARKER = "result.json"
 
@@ -55,8 +61,8 @@ def render_into(result: CalibrationResult, run_dir: Path, *, html: bool = True) 
         f"# calibtool {__version__} calibration (status: {result.status.value}); layout: docs/formats.md\n"
     )
     files = {
-        "result.json": dumps_json(result.to_json_dict()),
-        "calibration.yaml": header + dumps_yaml(result.to_calibration().to_yaml_dict()),
+        "result.json": dumps_json(result_to_json_dict(result)),
+        "calibration.yaml": header + dumps_yaml(calibration_to_yaml_dict(result.to_calibration())),
         "sensors.urdf.xacro": urdf_xacro_text(result),
         "static_transforms.launch.py": launch_py_text(result),
         "config.yaml": "# effective configuration of this run\n" + dumps_yaml(result.effective_config),

@@ -12,6 +12,7 @@ from calibtool.geometry import T_from_vec6, pose_error, vec6_from_T
 from calibtool.pipeline.compare import compare
 from calibtool.pipeline.discover import guess_sensor_type, sensor_name_from_topic
 from calibtool.pipeline.solve import solve_logs
+from calibtool.report import write_run_dir
 from calibtool.result import load_calibration
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,7 +30,7 @@ TOPICS = {
 def fig8_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("fig8") / "run"
     result = solve_logs([FIG8], config_from_dict({}))
-    result.write(out)
+    write_run_dir(result, out)
     return result, out
 
 
@@ -144,7 +145,7 @@ def test_converges_from_20_cm_and_10_degrees_off():
     again = [n for n in result.unobservable_directions if "measured again from the solution" in n]
     assert sorted(n.split(":")[0] for n in again) == sorted(TOPICS)
     out = Path(tempfile.mkdtemp()) / "run"
-    result.write(out)
+    write_run_dir(result, out)
     cmp = compare(out, f"{FIG8}.truth.yaml")
     assert cmp.summary()["all_within_3sigma"] is True, cmp.pretty_str()
 

@@ -16,6 +16,7 @@ from calibtool.result import (
     CalibrationResult,
     OdometryParams,
     calibration_from_dict,
+    calibration_to_yaml_dict,
     dumps_yaml,
     load_calibration,
 )
@@ -56,7 +57,7 @@ def _truth() -> Calibration:
 def test_truth_layout_round_trip(tmp_path: Path) -> None:
     truth = _truth()
     path = tmp_path / "run1.truth.yaml"
-    path.write_text(dumps_yaml(truth.to_yaml_dict()))
+    path.write_text(dumps_yaml(calibration_to_yaml_dict(truth)))
     back = load_calibration(path)
     assert back.odometry_in("twist_scale") == truth.odometry_equivalent
     assert back.odometry_in("diff_drive") == truth.odometry
@@ -64,8 +65,8 @@ def test_truth_layout_round_trip(tmp_path: Path) -> None:
     assert back.trajectory_tum_path() == tmp_path / "run1.truth.tum"
     assert (back.scenario, back.seed) == ({"name": "figure_eight"}, 5)
     assert np.allclose(back.nominal["lidar"].T_base_sensor, truth.nominal["lidar"].T_base_sensor, atol=1e-12)
-    assert _close(back.to_yaml_dict(), truth.to_yaml_dict())
-    assert not _close(back.to_yaml_dict(), Calibration("base_link", {}).to_yaml_dict())
+    assert _close(calibration_to_yaml_dict(back), calibration_to_yaml_dict(truth))
+    assert not _close(calibration_to_yaml_dict(back), calibration_to_yaml_dict(Calibration("base_link", {})))
 
 
 def _close(a: object, b: object) -> bool:

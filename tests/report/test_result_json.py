@@ -18,6 +18,8 @@ from calibtool.result import (
     SensorEstimate,
     dumps_json,
     load_result,
+    result_summary_text,
+    result_to_json_dict,
 )
 
 
@@ -29,12 +31,12 @@ def _strict_loads(text: str) -> object:
 
 
 def test_round_trip_is_exact(result: CalibrationResult, tmp_path: Path) -> None:
-    data = result.to_json_dict()
+    data = result_to_json_dict(result)
     path = tmp_path / "result.json"
     path.write_text(dumps_json(data))
     assert _strict_loads(path.read_text()) == data
     back = load_result(path)
-    assert back.to_json_dict() == data
+    assert result_to_json_dict(back) == data
     for name, s in result.sensors.items():
         assert np.array_equal(back.sensors[name].T_base_sensor, s.T_base_sensor)
         assert np.array_equal(back.sensors[name].covariance, s.covariance)
@@ -47,7 +49,7 @@ def test_round_trip_is_exact(result: CalibrationResult, tmp_path: Path) -> None:
 
 
 def test_layout_matches_formats_doc(result: CalibrationResult) -> None:
-    data = result.to_json_dict()
+    data = result_to_json_dict(result)
     assert data["schema_version"] == 1
     assert set(data) >= {
         "status",
@@ -95,7 +97,7 @@ def test_non_finite_free_form_values_become_null(result: CalibrationResult) -> N
         convergence=[{"iteration": 0, "cost": float("nan")}],
         timing_s={"total": np.float64(1.5)},
     )
-    data = _strict_loads(dumps_json(bad.to_json_dict()))
+    data = _strict_loads(dumps_json(result_to_json_dict(bad)))
     assert data["convergence"] == [{"iteration": 0, "cost": None}]
     assert data["timing_s"] == {"total": 1.5}
 
@@ -164,7 +166,7 @@ def test_hand_written_minimal_result_reads(tmp_path: Path) -> None:
     ],
 )
 def test_malformed_result_json(result: CalibrationResult, tmp_path: Path, edit, match: str) -> None:
-    data = copy.deepcopy(result.to_json_dict())
+    data = copy.deepcopy(result_to_json_dict(result))
     edit(data)
     path = tmp_path / "result.json"
     path.write_text(json.dumps(data))
@@ -182,8 +184,8 @@ def test_not_json_and_missing_file(tmp_path: Path) -> None:
         load_result(tmp_path / "missing.json")
 
 
-def test_pretty_str_lists_every_parameter(result: CalibrationResult) -> None:
-    text = result.pretty_str()
+def test_summary_text_lists_every_parameter(result: CalibrationResult) -> None:
+    text = result_summary_text(result)
     assert "status: degenerate" in text and "z of lidar" in text
     assert len([ln for ln in text.splitlines() if ln.startswith(("lidar.", "kinect.", "odometry."))]) == 14
     assert "850.000 mm" in text

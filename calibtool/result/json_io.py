@@ -1,0 +1,170 @@
+"""``result.json``: :class:`CalibrationResult` to plain JSON data and back (exact), strict JSON text."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from calibtool.errors import CalibtoolError, one_line
+from calibtool.geometry import PARAM_NAMES_6DOF, xyz_rpy_from_T
+from calibtool.model import SensorType
+from calibtool.result.plain import SCHEMA_VERSION, to_plain
+from calibtool.result.records import CalibrationResult, OdometryEstimate, ResultStatus, SensorEstimate
+from calibtool.result.validate import Doc
+
+
+def result_to_json_dict(result: CalibrationResult) -> dict[str, Any]:
+    """The ``result.json`` layout (plain JSON data; non-finite numbers become null)."""
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "status": result.status.value,
+        "base_frame": result.base_frame,
+        "sensors": {k: _sensor_to_json(s) for k, s in result.sensors.items()},
+        "odometry": None if result.odometry is None else _odometry_to_json(result.odometry),
+        "unobservable_directions": list(result.unobservable_directions),
+        "timing_s": to_plain(result.timing_s),
+        "convergence": to_plain(list(result.convergence)),
+        "provenance": to_plain(result.provenance),
+        "effective_config": to_plain(result.effective_config),
+    }
+
+
+def result_from_json_dict(data: Any, source: str = "result.json") -> CalibrationResult:
+    """Read the ``result.json`` layout; raises :class:`CalibtoolError` naming the bad key."""
+    doc = Doc(source, "result.json")
+    d = doc.mapping(data, "")
+    version = doc.get(d, "schema_version", "")
+    if version != SCHEMA_VERSION:
+        doc.fail("schema_version", f"{SCHEMA_VERSION} (this calibtool's result format)", version)
+    base = doc.text(doc.get(d, "base_frame", ""), "base_frame")
+    status = doc.get(d, "status", "")
+    if status not in {s.value for s in ResultStatus}:
+        doc.fail("status", "one of ok, degenerate, failed", status)
+    sensors = doc.mapping(doc.get(d, "sensors", ""), "sensors")
+    odom = doc.get(d, "odometry", "", None)
+    return CalibrationResult(
+        status=ResultStatus(status),
+        base_frame=base,
+        sensors={str(k): _sensor_from_json(doc, v, str(k), base) for k, v in sensors.items()},
+        odometry=None if odom is None else _odometry_from_json(doc, odom),
+        unobservable_directions=tuple(
+            doc.text(x, "unobservable_directions[]") for x in doc.sequence(d, "unobservable_directions")
+        ),
+        timing_s={
+            k: math.nan if v is None else doc.number(v, f"timing_s.{k}")
+            for k, v in doc.mapping(d.get("timing_s", {}), "timing_s").items()
+        },
+        convergence=tuple(doc.mapping(c, "convergence[]") for c in doc.sequence(d, "convergence")),
+        provenance=doc.mapping(d.get("provenance", {}), "provenance"),
+        effective_config=doc.mapping(d.get("effective_config", {}), "effective_config"),
+    )
+
+
+def _sensor_to_json(s: SensorEstimate) -> dict[str, Any]:
+    t0, rpy0 = xyz_rpy_from_T(s.T_base_sensor_initial)
+    return {
+        "frame_id": s.frame_id,
+        "parent_frame": s.parent_frame,
+        "topic": s.topic,
+        "type": s.type.value,
+        "translation_m": to_plain(s.translation_m),
+        "rotation_rpy_rad": to_plain(s.rotation_rpy_rad),
+        "quaternion_xyzw": to_plain(s.quaternion_xyzw),
+        "T_base_sensor": to_plain(s.T_base_sensor),
+        "covariance": to_plain(s.covariance),
+        "sigma": s.sigma,
+        "observable": to_plain(s.observable),
+        "initial": {
+            "translation_m": to_plain(t0),
+            "rotation_rpy_rad": to_plain(rpy0),
+            "T_base_sensor": to_plain(s.T_base_sensor_initial),
+        },
+    }
+
+
+def _sensor_from_json(doc: Doc, value: Any, name: str, base: str) -> SensorEstimate:
+    where = f"sensors.{name}"
+    d = doc.mapping(value, where)
+    T = doc.pose(d, where)
+    initial = d.get("initial")
+    T0 = T if initial is None else doc.pose(doc.mapping(initial, f"{where}.initial"), f"{where}.initial")
+    sensor_type = doc.get(d, "type", where)
+    if sensor_type not in {t.value for t in SensorType}:
+        doc.fail(f"{where}.type", "one of " + ", ".join(t.value for t in SensorType), sensor_type)
+    return doc.build(
+        SensorEstimate,
+        where,
+        name=name,
+        frame_id=doc.text(doc.get(d, "frame_id", where), f"{where}.frame_id"),
+        parent_frame=doc.text(d.get("parent_frame", base), f"{where}.parent_frame"),
+        topic=str(d.get("topic", "")),
+        type=sensor_type,
+        T_base_sensor=T,
+        covariance=doc.covariance(d, PARAM_NAMES_6DOF, where),
+        observable=doc.mapping(d.get("observable", {}), f"{where}.observable"),
+        T_base_sensor_initial=T0,
+    )
+
+
+def _odometry_to_json(o: OdometryEstimate) -> dict[str, Any]:
+    return {
+        "model": o.model,
+        "params": dict(o.params),
+        "sigma": o.sigma,
+        "observable": to_plain(o.observable),
+        "param_names": list(o.param_names),
+        "covariance": to_plain(o.covariance),
+    }
+
+
+def _odometry_from_json(doc: Doc, value: Any) -> OdometryEstimate:
+    d = doc.mapping(value, "odometry")
+    params = doc.params(d, "odometry")
+    names = tuple(doc.text(n, "odometry.param_names[]") for n in doc.sequence(d, "param_names")) or tuple(
+        params
+    )
+    return doc.build(
+        OdometryEstimate,
+        "odometry",
+        model=doc.text(doc.get(d, "model", "odometry"), "odometry.model"),
+        params=params,
+        covariance=doc.covariance(d, names, "odometry"),
+        param_names=names,
+        observable=doc.mapping(d.get("observable", {}), "odometry.observable"),
+    )
+
+
+def dumps_json(data: Any) -> str:
+    """Strict JSON text (no NaN/Infinity), indented, with lists of numbers kept on one line."""
+    return _dumps(data, 0) + "\n"
+
+
+def _dumps(obj: Any, level: int) -> str:
+    pad, inner = "  " * level, "  " * (level + 1)
+    if isinstance(obj, Mapping) and obj:
+        items = [f"{inner}{json.dumps(str(k))}: {_dumps(v, level + 1)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(obj, list) and obj and not all(isinstance(v, (int, float, str, type(None))) for v in obj):
+        return "[\n" + ",\n".join(inner + _dumps(v, level + 1) for v in obj) + "\n" + pad + "]"
+    return json.dumps(obj, allow_nan=False)
+
+
+def load_result(path: Path | str) -> CalibrationResult:
+    """Read a ``result.json`` (or the one inside a run directory); one-line errors on bad input."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "result.json"
+    if not p.is_file():
+        raise CalibtoolError(
+            f"result file {p} not found; pass the result.json (or run directory) of `calibtool solve`"
+        )
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise CalibtoolError(
+            one_line(f"{p} is not valid JSON ({err}); pass the result.json of `calibtool solve`")
+        ) from err
+    return result_from_json_dict(data, str(p))
