@@ -127,6 +127,8 @@ class Extrinsic:
     """A sensor's pose in the base frame: ``T_base_sensor`` (4, 4) maps sensor points into base.
 
     covariance: (6, 6) in ``x y z roll pitch yaw`` order, or None when not estimated.
+    time_offset_s: the sensor's clock offset (it saw the world at odometry time ``stamp +
+    time_offset_s``), None when not known.
     """
 
     sensor: str
@@ -134,6 +136,7 @@ class Extrinsic:
     frame_id: str
     T_base_sensor: NDArray[np.float64]
     covariance: NDArray[np.float64] | None = None
+    time_offset_s: float | None = None
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 RESULT is a ``result.json`` (with sigmas and verdicts), a ``calibration.yaml`` or a run directory;
 TRUTH a ``LOG.truth.yaml`` or a ``calibration.yaml`` (a ``result.json`` works too). For every sensor
 in both: ``x y z roll pitch yaw`` of ``T_base_sensor`` (estimate minus truth, angles wrapped to
-[-pi, pi]), whether ``|error| <= 3 sigma``, and the total translation error (m) and rotation error
+[-pi, pi]) and the clock offset ``time_offset_s`` where both give it, whether ``|error| <= 3 sigma``, and the total translation error (m) and rotation error
 (rad, angle of ``R_true^T R_est``). Odometry is compared in the result's model, through the truth's
 ``odometry.equivalent`` when its own model differs.
 """
@@ -226,6 +226,8 @@ def _compare_sensors(
             )
         pairs = zip(PARAM_NAMES_6DOF, vec6_from_T(e.T_base_sensor), vec6_from_T(t.T_base_sensor), strict=True)
         params += [_param(est, name, p, a, b) for p, a, b in pairs]
+        if e.time_offset_s is not None and t.time_offset_s is not None:
+            params.append(_param(est, name, "time_offset_s", e.time_offset_s, t.time_offset_s))
         dt, dr = pose_error(e.T_base_sensor, t.T_base_sensor)
         sensors.append(SensorComparison(name, dt, dr))
     return params, sensors, notes

@@ -370,6 +370,8 @@ def _result(
             est.covariance,
             {k: Observability(v) for k, v in est.observability.items()},
             s.T_base_sensor_init,
+            est.time_offset_s,
+            est.time_offset_init_s,
         )
     o = out.odometry
     odometry = OdometryEstimate(

@@ -8,9 +8,10 @@ from calibtool.result.records import CalibrationResult, ResultStatus
 
 
 def display_value(value: float, unit: str) -> tuple[float, str]:
-    """An SI value in its display unit: metres as ``mm``, radians as ``deg``, others unchanged."""
-    if unit == "m":
-        return value * 1e3, "mm"
+    """An SI value in its display unit: metres as ``mm``, radians as ``deg``, seconds as ``ms``,
+    others unchanged."""
+    if unit in ("m", "s"):
+        return value * 1e3, "mm" if unit == "m" else "ms"
     if unit == "rad":
         return math.degrees(value), "deg"
     if unit == "rad/m":

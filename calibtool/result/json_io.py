@@ -12,7 +12,14 @@ from calibtool.errors import CalibtoolError, one_line
 from calibtool.geometry import PARAM_NAMES_6DOF, xyz_rpy_from_T
 from calibtool.model import SensorType
 from calibtool.result.plain import SCHEMA_VERSION, to_plain
-from calibtool.result.records import CalibrationResult, OdometryEstimate, ResultStatus, SensorEstimate
+from calibtool.result.records import (
+    SENSOR_PARAM_NAMES,
+    TIME_OFFSET,
+    CalibrationResult,
+    OdometryEstimate,
+    ResultStatus,
+    SensorEstimate,
+)
 from calibtool.result.validate import Doc
 
 
@@ -74,6 +81,8 @@ def _sensor_to_json(s: SensorEstimate) -> dict[str, Any]:
         "rotation_rpy_rad": to_plain(s.rotation_rpy_rad),
         "quaternion_xyzw": to_plain(s.quaternion_xyzw),
         "T_base_sensor": to_plain(s.T_base_sensor),
+        "time_offset_s": s.time_offset_s,
+        "param_names": list(s.param_names),
         "covariance": to_plain(s.covariance),
         "sigma": s.sigma,
         "observable": to_plain(s.observable),
@@ -81,6 +90,7 @@ def _sensor_to_json(s: SensorEstimate) -> dict[str, Any]:
             "translation_m": to_plain(t0),
             "rotation_rpy_rad": to_plain(rpy0),
             "T_base_sensor": to_plain(s.T_base_sensor_initial),
+            "time_offset_s": s.time_offset_initial_s,
         },
     }
 
@@ -91,6 +101,11 @@ def _sensor_from_json(doc: Doc, value: Any, name: str, base: str) -> SensorEstim
     T = doc.pose(d, where)
     initial = d.get("initial")
     T0 = T if initial is None else doc.pose(doc.mapping(initial, f"{where}.initial"), f"{where}.initial")
+    names = tuple(doc.text(n, f"{where}.param_names[]") for n in doc.sequence(d, "param_names"))
+    if names not in ((), PARAM_NAMES_6DOF, SENSOR_PARAM_NAMES):
+        doc.fail(f"{where}.param_names", " ".join(SENSOR_PARAM_NAMES), list(names))
+    names = names or (SENSOR_PARAM_NAMES if TIME_OFFSET in d else PARAM_NAMES_6DOF)
+    init = doc.mapping(initial, f"{where}.initial") if initial is not None else {}
     sensor_type = doc.get(d, "type", where)
     if sensor_type not in {t.value for t in SensorType}:
         doc.fail(f"{where}.type", "one of " + ", ".join(t.value for t in SensorType), sensor_type)
@@ -103,9 +118,11 @@ def _sensor_from_json(doc: Doc, value: Any, name: str, base: str) -> SensorEstim
         topic=str(d.get("topic", "")),
         type=sensor_type,
         T_base_sensor=T,
-        covariance=doc.covariance(d, PARAM_NAMES_6DOF, where),
+        covariance=doc.covariance(d, names, where),
         observable=doc.mapping(d.get("observable", {}), f"{where}.observable"),
         T_base_sensor_initial=T0,
+        time_offset_s=doc.number(d.get(TIME_OFFSET, 0.0), f"{where}.{TIME_OFFSET}"),
+        time_offset_initial_s=doc.number(init.get(TIME_OFFSET, 0.0), f"{where}.initial.{TIME_OFFSET}"),
     )
 
 

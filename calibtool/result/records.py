@@ -23,6 +23,9 @@ from calibtool.geometry import PARAM_NAMES_6DOF, xyz_quat_from_T, xyz_rpy_from_T
 from calibtool.model import Extrinsic, SensorType
 
 ANGLE_PARAMS: tuple[str, ...] = ("roll", "pitch", "yaw")
+TIME_OFFSET = "time_offset_s"
+SENSOR_PARAM_NAMES: tuple[str, ...] = (*PARAM_NAMES_6DOF, TIME_OFFSET)
+"""A sensor's parameters in covariance order: the pose, then its clock offset (seconds)."""
 
 
 class ResultStatus(str, enum.Enum):
@@ -39,6 +42,7 @@ class Observability(str, enum.Enum):
     OBSERVABLE = "observable"
     WEAK = "weak"
     UNOBSERVABLE = "unobservable"
+    NOT_ESTIMATED = "not_estimated"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -123,10 +127,14 @@ class SensorEstimate(_Record):
     """One sensor's estimated extrinsic.
 
     T_base_sensor: (4, 4) maps sensor-frame points into ``parent_frame`` (metres).
-    covariance: (6, 6) of ``x y z roll pitch yaw`` (m, rad; roll/pitch/yaw perturbations of the URDF
-        fixed-axis angles), or None when not estimated.
-    observable: verdict per parameter name (``x`` ... ``yaw``); missing names mean "not assessed".
+    covariance: (7, 7) of ``x y z roll pitch yaw time_offset_s`` (m, rad, s; roll/pitch/yaw
+        perturbations of the URDF fixed-axis angles), (6, 6) without the clock offset (results of
+        older versions), or None when not estimated.
+    observable: verdict per parameter name (``x`` ... ``yaw``, ``time_offset_s``); missing names
+        mean "not assessed".
     T_base_sensor_initial: (4, 4) the starting guess (the log's ``/tf_static`` or the config).
+    time_offset_s / time_offset_initial_s: the clock offset (the sensor saw the world at odometry
+        time ``stamp + time_offset_s``) and its start, seconds.
     """
 
     name: str
@@ -138,13 +146,29 @@ class SensorEstimate(_Record):
     covariance: NDArray[np.float64] | None
     observable: dict[str, Observability]
     T_base_sensor_initial: NDArray[np.float64]
+    time_offset_s: float = 0.0
+    time_offset_initial_s: float = 0.0
 
     def __post_init__(self) -> None:
         self._set("type", SensorType(self.type))
         self._set("T_base_sensor", _rigid(self.T_base_sensor, f"{self.name}.T_base_sensor"))
         self._set("T_base_sensor_initial", _rigid(self.T_base_sensor_initial, f"{self.name}.initial"))
-        self._set("covariance", _covariance(self.covariance, 6, f"{self.name}.covariance"))
-        self._set("observable", _verdicts(self.observable, PARAM_NAMES_6DOF, f"{self.name}.observable"))
+        n = 6 if self.covariance is not None and np.shape(self.covariance) == (6, 6) else 7
+        self._set("covariance", _covariance(self.covariance, n, f"{self.name}.covariance"))
+        self._set("observable", _verdicts(self.observable, SENSOR_PARAM_NAMES, f"{self.name}.observable"))
+        for attr in ("time_offset_s", "time_offset_initial_s"):
+            value = float(getattr(self, attr))
+            if not math.isfinite(value):
+                raise ValueError(f"{self.name}.{attr} must be finite, got {value}")
+            self._set(attr, value)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """The parameters in covariance order: ``x y z roll pitch yaw`` and, when estimated,
+        ``time_offset_s``."""
+        if self.covariance is not None and len(self.covariance) == 6:
+            return PARAM_NAMES_6DOF
+        return SENSOR_PARAM_NAMES
 
     @property
     def translation_m(self) -> NDArray[np.float64]:
@@ -174,13 +198,15 @@ class SensorEstimate(_Record):
 
     @property
     def sigma(self) -> dict[str, float] | None:
-        """Standard deviation per parameter (``x y z`` m, ``roll pitch yaw`` rad), None without covariance."""
-        return _sigma_dict(self.covariance, PARAM_NAMES_6DOF)
+        """Standard deviation per parameter (``x y z`` m, ``roll pitch yaw`` rad, ``time_offset_s``
+        s), None without covariance."""
+        return _sigma_dict(self.covariance, self.param_names)
 
     def to_extrinsic(self) -> Extrinsic:
         """The shared :class:`~calibtool.model.Extrinsic` record of this estimate."""
+        cov = None if self.covariance is None else self.covariance[:6, :6].copy()
         return Extrinsic(
-            self.name, self.parent_frame, self.frame_id, self.T_base_sensor.copy(), self.covariance
+            self.name, self.parent_frame, self.frame_id, self.T_base_sensor.copy(), cov, self.time_offset_s
         )
 
 
@@ -305,6 +331,8 @@ def param_unit(name: str) -> str:
         return "m"
     if name.endswith("_radpm"):
         return "rad/m"
+    if name.endswith("_s"):
+        return "s"
     return "rad" if name in ANGLE_PARAMS or name.endswith("_rad") else ""
 
 
@@ -347,7 +375,10 @@ class CalibrationResult(_Record):
         out: list[ParameterValue] = []
         for name, s in self.sensors.items():
             sigma = s.sigma or {}
-            for p, v, v0 in zip(PARAM_NAMES_6DOF, s.vec6, s.initial_vec6, strict=True):
+            values = list(zip(PARAM_NAMES_6DOF, s.vec6, s.initial_vec6, strict=True))
+            if TIME_OFFSET in s.param_names:
+                values.append((TIME_OFFSET, s.time_offset_s, s.time_offset_initial_s))
+            for p, v, v0 in values:
                 out.append(
                     ParameterValue(
                         name, p, float(v), sigma.get(p), s.observable.get(p), param_unit(p), float(v0)

@@ -51,6 +51,8 @@ def _sensors_yaml(sensors: Mapping[str, Extrinsic]) -> dict[str, Any]:
             "rotation_rpy_rad": to_plain(rpy),
             "quaternion_xyzw": to_plain(xyz_quat_from_T(e.T_base_sensor)[1]),
         }
+        if e.time_offset_s is not None:
+            out[name]["time_offset_s"] = float(e.time_offset_s)
     return out
 
 
@@ -101,6 +103,9 @@ def _sensors_from_yaml(doc: Doc, value: Any, where: str, base: str) -> dict[str,
             parent_frame=doc.text(e.get("parent_frame", base), f"{w}.parent_frame"),
             frame_id=doc.text(doc.get(e, "frame_id", w), f"{w}.frame_id"),
             T_base_sensor=doc.pose(e, w),
+            time_offset_s=(
+                None if e.get("time_offset_s") is None else doc.number(e["time_offset_s"], f"{w}.time_offset_s")
+            ),
         )
     return out
 

@@ -10,6 +10,7 @@ import pytest
 
 from calibtool.solver import factors as fac
 from calibtool.solver.odometry import OdometryIntegrator
+from calibtool.solver.problem import TimeShiftTable
 
 from .jacobians import analytic_jacobians, assert_jacobians_match
 
@@ -145,3 +146,69 @@ def test_sensor_motion_error_is_zero_for_the_conjugated_motion() -> None:
     H = analytic_jacobians(gtsam.CustomFactor(UNIT6, [0, 1, 2], fn), fn, v)
     assert np.allclose(fn(gtsam.CustomFactor(UNIT6, [0, 1, 2], fn), v, None), 0.0, atol=1e-10)
     assert all(h.shape == (6, 6) for h in H)
+
+
+def _shift_table(rng: np.random.Generator, n_poses: int = 4) -> TimeShiftTable:
+    """Base motion around each keyframe for a random planar twist per keyframe (SE(2) exponential)."""
+    grid = np.linspace(-0.2, 0.2, 101)
+    motion = np.zeros((n_poses, len(grid), 3))
+    for i in range(n_poses):
+        v, w = rng.uniform(-0.8, 0.8), rng.uniform(-1.5, 1.5)
+        th = w * grid
+        small = np.abs(w) < 1e-9
+        motion[i, :, 0] = np.where(small, v * grid, v * np.sin(th) / np.where(small, 1.0, w))
+        motion[i, :, 1] = np.where(small, 0.0, v * (1 - np.cos(th)) / np.where(small, 1.0, w))
+        motion[i, :, 2] = th
+    return TimeShiftTable(grid, motion)
+
+
+def _with_offset(v: gtsam.Values, rng: np.random.Generator) -> gtsam.Values:
+    """``_values`` plus a clock offset at key 6 inside a grid cell (not on a node: the table is
+    piecewise linear)."""
+    tau = float(np.round(rng.uniform(-0.15, 0.15), 3) + 0.0013)
+    v.insert(6, np.array([tau]))
+    return v
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_shifted_plane_factor_jacobians(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    v = _with_offset(_values(rng), rng)
+    fn = partial(fac.shifted_plane_error, _random_plane(rng), _shift_table(rng), 2)
+    assert_jacobians_match(gtsam.CustomFactor(UNIT3, [0, 1, 3, 6], fn), fn, v)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_shifted_motion_factor_jacobians(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    v = _with_offset(_values(rng), rng)
+    fn = partial(fac.shifted_motion_error, _random_pose(rng, 0.5), _shift_table(rng), 1, 3)
+    assert_jacobians_match(gtsam.CustomFactor(UNIT6, [0, 1, 2, 6], fn), fn, v)
+
+
+def test_shifted_plane_error_is_the_plane_error_at_the_shifted_base_pose() -> None:
+    rng = np.random.default_rng(3)
+    v = _with_offset(_values(rng), rng)
+    table = _shift_table(rng)
+    plane = _random_plane(rng)
+    tau = float(v.atVector(6)[0])
+    (dx, dy, th), _ = table.at(2, tau)
+    shifted_base = v.atPose3(0).compose(gtsam.Pose3(gtsam.Rot3.Rz(th), np.array([dx, dy, 0.0])))
+    moved = gtsam.Values()
+    moved.insert(0, shifted_base)
+    moved.insert(1, v.atPose3(1))
+    moved.insert(3, v.atOrientedPlane3(3))
+    f_shift = gtsam.CustomFactor(UNIT3, [0, 1, 3, 6], partial(fac.shifted_plane_error, plane, table, 2))
+    f_plain = gtsam.CustomFactor(UNIT3, [0, 1, 3], partial(fac.plane_error, plane))
+    np.testing.assert_allclose(f_shift.unwhitenedError(v), f_plain.unwhitenedError(moved), atol=1e-12)
+    assert np.linalg.norm(f_shift.unwhitenedError(v) - f_plain.unwhitenedError(v)) > 1e-4  # the shift matters
+
+
+def test_time_shift_table_interpolates_and_clamps() -> None:
+    grid = np.array([-0.1, 0.0, 0.1])
+    motion = np.array([[[-0.05, 0.0, -0.1], [0.0, 0.0, 0.0], [0.05, 0.01, 0.1]]])
+    table = TimeShiftTable(grid, motion)
+    value, slope = table.at(0, 0.05)
+    np.testing.assert_allclose(value, [0.025, 0.005, 0.05])
+    np.testing.assert_allclose(slope, [0.5, 0.1, 1.0])
+    np.testing.assert_allclose(table.at(0, 0.3)[0], motion[0, 2])  # beyond the grid: held at its end
