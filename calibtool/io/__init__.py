@@ -13,6 +13,7 @@ from calibtool.io.collect import (
 )
 from calibtool.io.decode import IMU, JOINT_STATE, ODOMETRY, POINTCLOUD2, TF_MESSAGE, TF_TYPES, Record
 from calibtool.io.log import Log, open_log
+from calibtool.io.loss import Loss, LostTopic
 from calibtool.io.pointcloud2 import decode_pointcloud2
 from calibtool.io.tf_buffer import TfBuffer, TfEdge
 
@@ -26,6 +27,8 @@ __all__ = [
     "ImuTrack",
     "JointTrack",
     "Log",
+    "Loss",
+    "LostTopic",
     "OdometryTrack",
     "Record",
     "TfBuffer",

@@ -4,7 +4,8 @@
 per-sensor bags), merged in log-time order. ``Log.topics`` comes from indexes and metadata only;
 ``Log.messages`` streams decoded records (``PointCloud``, ``Odometry``, ``JointState``, ``Imu``, and
 ``list[TransformStamped]`` per TF message) one message at a time. What was skipped or repaired on
-the way is listed in ``Log.warnings`` (and logged on the ``calibtool.io`` logger).
+the way is listed in ``Log.warnings`` (and logged on the ``calibtool.io`` logger); what a damaged
+file lost (a file cut short, an unreadable chunk) is in ``Log.losses``, one ``Loss`` per region.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from calibtool.io.decode import (
     is_static_tf_topic,
 )
 from calibtool.io.detect import LogKind, detect
+from calibtool.io.loss import Loss
 from calibtool.io.mcap_source import McapSource
 from calibtool.io.pointcloud2_cdr import has_standard_pointcloud2, parse_pointcloud2_cdr
 from calibtool.io.ros1 import Ros1BagSource
@@ -90,6 +92,7 @@ class Log:
         self._bad: Counter[str] = Counter()
         self._first_error: dict[str, str] = {}
         self._zero_stamp: set[str] = set()
+        self._closed_losses: list[Loss] = []
         try:
             self._open_all()
         except BaseException:
@@ -98,6 +101,8 @@ class Log:
         self.topics: dict[str, TopicInfo] = self._topic_infos()
         for w in self._static_warnings:
             LOGGER.warning(w)
+        for loss in self.losses:
+            LOGGER.warning(loss.describe(self.start_ns))
 
     def _open_all(self) -> None:
         seen: set[Path] = set()
@@ -176,7 +181,19 @@ class Log:
             )
         for topic in sorted(self._zero_stamp):
             out.append(f"topic {topic}: header stamps are zero; the log time is used instead")
+        origin = self.start_ns
+        out += [loss.describe(origin) for loss in self.losses]
         return out
+
+    @property
+    def losses(self) -> list[Loss]:
+        """Damaged regions skipped so far, per file, in the order found (see ``calibtool.io.Loss``).
+
+        Regions found when opening (a file cut short, a chunk that does not decompress) are here
+        at once; a damaged chunk of an indexed file is added when a read reaches it. Each also
+        has its line in ``warnings``. Empty for an intact log; kept after ``close()``.
+        """
+        return [*self._closed_losses, *(loss for source in self._sources for loss in source.losses)]
 
     @property
     def start_ns(self) -> int | None:
@@ -320,6 +337,7 @@ class Log:
     def close(self) -> None:
         """Close every file (idempotent)."""
         sources, self._sources = self._sources, []
+        self._closed_losses += [loss for source in sources for loss in source.losses]
         for source in sources:
             source.close()
 

@@ -3,9 +3,13 @@
 The ``mcap`` library parses the header and the summary (schemas, channels, chunk indexes).
 Channels are classified here before any schema is parsed, so a file mixing ROS channels with
 JSON / protobuf ones, or holding a service-event schema, stays readable. Counts and time spans
-come from the message indexes (exact, 16 bytes per message). The file is memory-mapped: messages
-of uncompressed chunks are zero-copy views of the page cache, read in log-time order across
-overlapping chunks (``heapq.merge`` over lazily loaded chunks), so memory stays at a few chunks.
+come from the message indexes (exact, 16 bytes per message). A file without a usable summary (cut
+short by a power loss: no footer) is scanned record by record (``mcap_scan``); the chunks found
+become its index, damaged ones are skipped and listed in ``losses``, as is an indexed chunk that
+turns out damaged when read (its topics and counts then come from the index). The file is
+memory-mapped: messages of uncompressed chunks are zero-copy views of the page cache, read in
+log-time order across overlapping chunks (``heapq.merge`` over lazily loaded chunks), so memory
+stays at a few chunks.
 """
 
 from __future__ import annotations
@@ -20,23 +24,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
-import lz4.frame
 import numpy as np
-import zstandard
-from mcap.data_stream import ReadDataStream
 from mcap.reader import SeekingReader
 from mcap.records import Channel as McapChannel
-from mcap.records import Chunk, ChunkIndex, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import ChunkIndex, Schema
 
 from calibtool.errors import LogError
+from calibtool.io import mcap_scan
 from calibtool.io.detect import MCAP_MAGIC
-from calibtool.io.source import CDR, READ_ERRORS, ROS1, Channel, RawMessage, describe, log_error
+from calibtool.io.loss import Loss, LostTopic, ScanLosses
+from calibtool.io.mcap_scan import Damage
+from calibtool.io.source import CDR, LOGGER, READ_ERRORS, ROS1, Channel, RawMessage, describe, log_error
 
 FIX_MCAP = "rebuild its index with `mcap recover FILE -o fixed.mcap` (mcap CLI), or re-copy the file"
 _SCHEMA_FORMATS = {"ros2msg": "msg", "ros2idl": "idl", "omgidl": "idl", "ros1msg": "msg"}
-_U64 = struct.Struct("<Q")
-_MSG_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time
+_U32 = struct.Struct("<I")
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,11 @@ class McapSource:
         self.path = path
         self.name = name or str(path)
         self.warnings: list[str] = []
+        self.losses: list[Loss] = []
+        self._lost_at: set[int] = set()
+        self._chunks: list[ChunkIndex] = []
+        self._indexed = False
+        self._topics: dict[int, str] = {}
         self._file: BinaryIO = path.open("rb")
         self._map: mmap.mmap | None = None
         try:
@@ -77,28 +84,36 @@ class McapSource:
         if f.read(8) != MCAP_MAGIC:
             raise log_error(self.name, "an MCAP file", "a file without MCAP magic", "pass an .mcap file")
         f.seek(-8, io.SEEK_END)
-        if f.read(8) != MCAP_MAGIC:
-            raise log_error(self.name, "a complete MCAP file", "a truncated file (no footer)", FIX_MCAP)
-        f.seek(0)
-        reader = SeekingReader(f)
-        self.profile = reader.get_header().profile
-        summary = reader.get_summary()
-        self._chunks: list[ChunkIndex] = list(summary.chunk_indexes) if summary else []
-        schemas: dict[int, Schema] = dict(summary.schemas) if summary else {}
-        channels: dict[int, McapChannel] = dict(summary.channels) if summary else {}
-        indexed = bool(self._chunks) and all(c.message_index_offsets for c in self._chunks)
-        if indexed and channels:
-            stats = self._index_stats()
+        complete = f.read(8) == MCAP_MAGIC
+        self.profile = ""
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, McapChannel] = {}
+        if complete:
+            try:
+                f.seek(0)
+                reader = SeekingReader(f)
+                self.profile = reader.get_header().profile
+                summary = reader.get_summary()
+                self._chunks = list(summary.chunk_indexes) if summary else []
+                schemas = dict(summary.schemas) if summary else {}
+                channels = dict(summary.channels) if summary else {}
+                if self._chunks and all(c.message_index_offsets for c in self._chunks) and channels:
+                    self._indexed = True
+                    self.channels = self._classify(schemas, channels, self._index_stats())
+                    return
+            except READ_ERRORS as err:
+                why = f"summary or index unreadable ({describe(err)})"
+                self.warnings.append(f"{self.name}: {why}; read by scanning its records")
+                schemas, channels = {}, {}
         else:
-            stats = self._scan(schemas, channels)
-            self._chunks = [] if not indexed else self._chunks
-        self._indexed = bool(self._chunks) and indexed
-        self.channels = self._classify(schemas, channels, stats)
+            self.warnings.append(f"{self.name}: no footer (cut short); read by scanning its records")
+        self.channels = self._classify(schemas, channels, self._scan(schemas, channels))
 
     def _classify(
         self, schemas: dict[int, Schema], channels: dict[int, McapChannel], stats: dict[int, _Stats]
     ) -> list[Channel]:
         """ROS channels as ``Channel``s; others are skipped with a warning (or refused if all are)."""
+        self._topics = {cid: ch.topic for cid, ch in channels.items()}
         out, foreign = [], []
         for cid in sorted(channels):
             mch = channels[cid]
@@ -148,53 +163,68 @@ class McapSource:
         return {cid: _Stats(n, lo[cid], hi[cid]) for cid, n in count.items()}
 
     def _scan(self, schemas: dict[int, Schema], channels: dict[int, McapChannel]) -> dict[int, _Stats]:
-        """Counts and spans by reading every record (files without message indexes)."""
+        """Counts and spans by reading every record (files without a usable summary or index).
+
+        Damaged regions become ``self.losses``. When every message is in a chunk, the chunks read
+        become the index (``self._chunks``), so later reads go through the indexed path.
+        """
         count: dict[int, int] = defaultdict(int)
         lo: dict[int, int] = {}
         hi: dict[int, int] = {}
-        for cid, stamp, _ in self._linear(None, schemas, channels, check_order=False):
-            count[cid] += 1
-            lo[cid] = min(lo.get(cid, 2**63), stamp)
-            hi[cid] = max(hi.get(cid, -1), stamp)
+        tracker = ScanLosses(self.name)
+        chunks: list[ChunkIndex] = []
+        loose = False
+        for item in mcap_scan.scan(self._bytes(0, len(self._map or b"")), schemas, channels):
+            if isinstance(item, str):
+                self.profile = item
+                continue
+            if isinstance(item, Damage):
+                tracker.damaged(item.offset, item.length, item.reason, item.cut_short)
+                continue
+            if not item.messages:
+                continue
+            stamps = [m[1] for m in item.messages]
+            cids = {m[0] for m in item.messages}
+            tracker.intact(min(stamps), max(stamps), cids)
+            for cid, stamp, _ in item.messages:
+                count[cid] += 1
+                lo[cid] = min(lo.get(cid, 2**63), stamp)
+                hi[cid] = max(hi.get(cid, -1), stamp)
+            if item.chunk:
+                chunks.append(_chunk_index(item, min(stamps), max(stamps), cids))
+            else:
+                loose = True
+        self.losses = tracker.finish(lambda cid: channels[cid].topic if cid in channels else f"channel {cid}")
+        self._lost_at = {loss.offset for loss in self.losses}
+        if self.losses and not count:
+            raise log_error(
+                self.name,
+                "an MCAP file with readable messages",
+                f"no intact message ({self.losses[0].reason} at byte {self.losses[0].offset})",
+                FIX_MCAP,
+            )
+        self._chunks = [] if loose else chunks
+        self._indexed = bool(self._chunks)
         return {cid: _Stats(n, lo[cid], hi[cid]) for cid, n in count.items()}
 
-    def _linear(
-        self,
-        keys: Collection[int] | None,
-        schemas: dict[int, Schema],
-        channels: dict[int, McapChannel],
-        check_order: bool,
-    ) -> Iterator[tuple[int, int, bytes | memoryview]]:
-        """(channel id, log time, data) in file order, each chunk sorted; collects schemas/channels."""
-        self._file.seek(0)
+    def _linear(self, keys: Collection[int]) -> Iterator[tuple[int, int, bytes | memoryview]]:
+        """(channel id, log time, data) of intact records in file order (time order is checked)."""
         last = -1
-        for record in StreamReader(self._file, skip_magic=False, emit_chunks=True).records:
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, McapChannel):
-                channels[record.id] = record
-            elif isinstance(record, (Message, Chunk)):
-                batch = (
-                    [(record.channel_id, record.log_time, record.data)]
-                    if isinstance(record, Message)
-                    else _chunk_messages(
-                        _decompress(record.compression, record.data, record.uncompressed_size),
-                        schemas,
-                        channels,
+        for item in mcap_scan.scan(self._bytes(0, len(self._map or b"")), {}, {}):
+            if not isinstance(item, mcap_scan.Batch):
+                continue  # damage was recorded in self.losses when the file was opened
+            for cid, stamp, data in item.messages:
+                if cid not in keys:
+                    continue
+                if stamp < last:
+                    raise log_error(
+                        self.name,
+                        "an indexed MCAP or one written in time order",
+                        "an unindexed MCAP with messages out of time order",
+                        FIX_MCAP,
                     )
-                )
-                for cid, stamp, data in batch:
-                    if keys is not None and cid not in keys:
-                        continue
-                    if check_order and stamp < last:
-                        raise log_error(
-                            self.name,
-                            "an indexed MCAP or one written in time order",
-                            "an unindexed MCAP with messages out of time order",
-                            FIX_MCAP,
-                        )
-                    last = max(last, stamp)
-                    yield cid, stamp, data
+                last = stamp
+                yield cid, stamp, data
 
     def messages(
         self, keys: Collection[int], start_ns: int | None = None, stop_ns: int | None = None
@@ -207,7 +237,7 @@ class McapSource:
         hi = 2**64 if stop_ns is None else stop_ns
         try:
             if not self._indexed:
-                for cid, stamp, data in self._linear(wanted, {}, {}, check_order=True):
+                for cid, stamp, data in self._linear(wanted):
                     if lo <= stamp < hi:
                         yield stamp, cid, data
                 return
@@ -227,25 +257,64 @@ class McapSource:
             ) from err
 
     def _chunk_source(self, ci: ChunkIndex, wanted: set[int], lo: int, hi: int) -> Iterator[RawMessage]:
-        """A chunk's messages sorted by log time, loaded only when the merge reaches its start time."""
+        """A chunk's messages sorted by log time, loaded only when the merge reaches its start time.
+
+        A damaged chunk yields nothing and is recorded in ``self.losses`` (once).
+        """
         yield ci.message_start_time, -1, b""
         record = self._bytes(ci.chunk_start_offset, ci.chunk_length)
-        if len(record) != ci.chunk_length or record[0] != 0x06:
-            raise ValueError(f"no chunk record at offset {ci.chunk_start_offset}")
-        pos = 9 + 8 + 8 + 8 + 4
-        (clen,) = struct.unpack_from("<I", record, pos)
-        compression = bytes(record[pos + 4 : pos + 4 + clen]).decode()
-        pos += 4 + clen
-        (size,) = _U64.unpack_from(record, pos)
-        data = _decompress(compression, record[pos + 8 : pos + 8 + size], ci.uncompressed_size)
+        try:
+            if len(record) != ci.chunk_length or record[0] != 0x06:
+                raise ValueError(f"no chunk record at offset {ci.chunk_start_offset}")
+            _, data, _ = mcap_scan.chunk_body(record)
+            messages = mcap_scan.chunk_messages(data, None, None)
+        except READ_ERRORS as err:
+            self._lose_chunk(ci, describe(err))
+            return
         msgs = [
-            (stamp, cid, payload)
-            for cid, stamp, payload in _chunk_messages(data, None, None)
-            if cid in wanted and lo <= stamp < hi
+            (stamp, cid, payload) for cid, stamp, payload in messages if cid in wanted and lo <= stamp < hi
         ]
         msgs.sort(key=lambda m: m[0])
         yield from msgs
         self._release(ci.chunk_start_offset, ci.chunk_length)
+
+    def _lose_chunk(self, ci: ChunkIndex, reason: str) -> None:
+        """Record an indexed chunk found damaged while reading: its topics and counts from the index."""
+        if ci.chunk_start_offset in self._lost_at:
+            return
+        self._lost_at.add(ci.chunk_start_offset)
+        counts = self._chunk_counts(ci)
+        lost = [
+            LostTopic(self._topics.get(cid, f"channel {cid}"), None if counts is None else counts[cid])
+            for cid in ci.message_index_offsets
+        ]
+        topics = tuple(sorted(lost, key=lambda t: t.topic))
+        loss = Loss(
+            self.name,
+            ci.chunk_start_offset,
+            ci.chunk_length,
+            reason,
+            topics,
+            ci.message_start_time,
+            ci.message_end_time,
+            exact=counts is not None,
+        )
+        self.losses.append(loss)
+        LOGGER.warning(loss.describe())
+
+    def _chunk_counts(self, ci: ChunkIndex) -> dict[int, int] | None:
+        """Messages per channel of a chunk from its message index (None when that is unreadable)."""
+        if not ci.message_index_length:
+            return None
+        block_start = ci.chunk_start_offset + ci.chunk_length
+        block = self._bytes(block_start, ci.message_index_length)
+        out = {}
+        for cid, offset in ci.message_index_offsets.items():
+            pos = offset - block_start + 11
+            if pos < 0 or pos + 4 > len(block):
+                return None
+            out[cid] = _U32.unpack_from(block, pos)[0] // 16
+        return out
 
     def _bytes(self, start: int, length: int) -> memoryview:
         """A zero-copy view of ``length`` bytes at ``start`` (shorter at the end of the file)."""
@@ -265,44 +334,16 @@ class McapSource:
         self._map = None
 
 
-def _decompress(compression: str, data: bytes | memoryview, size: int) -> memoryview:
-    """Uncompressed chunk records."""
-    if compression == "":
-        return memoryview(data)
-    if compression == "zstd":
-        return memoryview(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
-    if compression == "lz4":
-        return memoryview(lz4.frame.decompress(data))
-    raise ValueError(f"unsupported chunk compression {compression!r}")
-
-
-def _chunk_messages(
-    buf: memoryview, schemas: dict[int, Schema] | None, channels: dict[int, McapChannel] | None
-) -> list[tuple[int, int, memoryview]]:
-    """(channel id, log time, data view) of the message records in an uncompressed chunk, in order.
-
-    Schema and channel records met on the way are added to ``schemas`` / ``channels`` if given.
-    """
-    out = []
-    pos, end = 0, len(buf)
-    while pos < end:
-        op = buf[pos]
-        (length,) = _U64.unpack_from(buf, pos + 1)
-        body = pos + 9
-        pos = body + length
-        if pos > end:
-            raise ValueError(f"record of {length} bytes overruns its chunk")
-        if op == 0x05:
-            cid, _, stamp = _MSG_HEAD.unpack_from(buf, body)
-            out.append((cid, stamp, buf[body + 22 : pos]))
-        elif op == 0x03 and schemas is not None:
-            schema = Schema.read(_stream(buf[body:pos]))
-            schemas[schema.id] = schema
-        elif op == 0x04 and channels is not None:
-            channel = McapChannel.read(_stream(buf[body:pos]))
-            channels[channel.id] = channel
-    return out
-
-
-def _stream(view: memoryview) -> ReadDataStream:
-    return ReadDataStream(io.BytesIO(bytes(view)))
+def _chunk_index(item: mcap_scan.Batch, first_ns: int, last_ns: int, cids: set[int]) -> ChunkIndex:
+    """An index entry for a chunk found by scanning (no message index: channels map to 0)."""
+    return ChunkIndex(
+        message_start_time=first_ns,
+        message_end_time=last_ns,
+        chunk_start_offset=item.offset,
+        chunk_length=item.length,
+        message_index_offsets=dict.fromkeys(sorted(cids), 0),
+        message_index_length=0,
+        compression=item.compression,
+        compressed_size=0,
+        uncompressed_size=item.uncompressed_size,
+    )

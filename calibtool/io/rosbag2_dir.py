@@ -19,6 +19,7 @@ import yaml
 import zstandard
 
 from calibtool.io.detect import ZSTD_MAGIC, LogKind, kind_from_head
+from calibtool.io.loss import Loss
 from calibtool.io.mcap_source import McapSource
 from calibtool.io.source import READ_ERRORS, Channel, RawMessage, Source, describe, log_error
 from calibtool.io.sqlite3_source import Sqlite3Source
@@ -59,6 +60,11 @@ class Rosbag2DirSource:
         self.channels = [_rekey(ch, i) for i, storage in enumerate(self._storages) for ch in storage.channels]
         for storage in self._storages:
             self.warnings.extend(storage.warnings)
+
+    @property
+    def losses(self) -> list[Loss]:
+        """Damaged regions skipped in the storage files (they grow as damaged chunks are read)."""
+        return [loss for storage in self._storages for loss in storage.losses]
 
     def _metadata(self) -> dict[str, object]:
         """The ``rosbag2_bagfile_information`` mapping, or {} (with a warning) when unreadable."""

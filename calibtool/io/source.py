@@ -21,6 +21,7 @@ from rosbags.rosbag1 import ReaderError as Ros1ReaderError
 from rosbags.rosbag2 import ReaderError as Ros2ReaderError
 
 from calibtool.errors import LogError, one_line
+from calibtool.io.loss import Loss
 
 LOGGER = logging.getLogger("calibtool.io")
 LOGGER.addHandler(logging.NullHandler())
@@ -85,6 +86,8 @@ class Source(Protocol):
     kind: str
     channels: list[Channel]
     warnings: list[str]
+    #: Damaged regions skipped so far (found when opening, or when a damaged chunk is read).
+    losses: list[Loss]
 
     def messages(
         self, keys: Collection[int], start_ns: int | None = None, stop_ns: int | None = None

@@ -30,6 +30,7 @@ class Sqlite3Source:
         self.path = path
         self.name = name or str(path)
         self.warnings: list[str] = []
+        self.losses: list[Loss] = []  # sqlite damage is refused whole, never salvaged
         self._check_size()
         wal = path.with_name(path.name + "-wal")
         if wal.is_file() and wal.stat().st_size > 0:
