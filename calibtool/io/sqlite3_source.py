@@ -14,6 +14,7 @@ from collections.abc import Collection, Iterator
 from pathlib import Path
 from urllib.request import pathname2url
 
+from calibtool.io.loss import Loss
 from calibtool.io.source import CDR, READ_ERRORS, Channel, RawMessage, describe, log_error
 
 FIX_DB = "re-copy the file; a damaged database may be salvaged with `sqlite3 FILE .recover`"
