@@ -246,8 +246,14 @@ class Log:
             msg = route.parse(data) if route.parse is not None else None
             if msg is None:
                 msg = self._deserialize(route, data)
-            if msg is not None:
-                yield self._record(route, msg, stamp)
+            if msg is None:
+                continue
+            try:
+                record = self._record(route, msg, stamp)
+            except (AttributeError, TypeError) as err:  # a damaged definition renamed a field
+                self._note_bad(route, err)
+                continue
+            yield record
 
     def _select(self, topics: Iterable[str] | None, types: Iterable[str] | None) -> set[str]:
         """Topics to read, validating the caller's choice against the log."""
@@ -289,11 +295,15 @@ class Log:
         try:
             return route.deserialize(memoryview(data), route.msgtype)
         except _DESERIALIZE_ERRORS as err:
-            if route.topic not in self._first_error:
-                self._first_error[route.topic] = describe(err)
-                LOGGER.warning("topic %s: cannot deserialize a message (%s)", route.topic, describe(err))
-            self._bad[route.topic] += 1
+            self._note_bad(route, err)
             return None
+
+    def _note_bad(self, route: _Route, err: BaseException) -> None:
+        """Count a message that could not be turned into a record (its first error is kept)."""
+        if route.topic not in self._first_error:
+            self._first_error[route.topic] = describe(err)
+            LOGGER.warning("topic %s: cannot deserialize a message (%s)", route.topic, describe(err))
+        self._bad[route.topic] += 1
 
     def _record(self, route: _Route, msg: Any, log_ns: int) -> Record:
         if route.msgtype in TF_TYPES:

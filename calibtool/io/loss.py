@@ -79,8 +79,7 @@ class Loss:
         )
         lost = f"lost {names}" if names else "lost messages of unknown topics"
         return one_line(
-            f"{self.file}: {what} at byte {self.offset} ({self.reason}); {lost} "
-            f"{self.span(origin_ns)}"
+            f"{self.file}: {what} at byte {self.offset} ({self.reason}); {lost} {self.span(origin_ns)}"
         )
 
     def span(self, origin_ns: int | None = None) -> str:

@@ -95,6 +95,10 @@ class Ros1BagSource:
         for item in ros1_scan.scan(self._map):
             if isinstance(item, ros1_scan.ConnectionRecord):
                 conns.setdefault(item.conn, item)
+            elif isinstance(item, ros1_scan.Damage) and item.index_only:
+                self.warnings.append(
+                    f"{self.path}: its index is cut short at byte {item.offset}; no chunk lost"
+                )
             elif isinstance(item, ros1_scan.Damage):
                 tracker.damaged(item.offset, item.length, item.reason, item.cut_short)
             elif item.messages:

@@ -23,6 +23,7 @@ from calibtool.io.source import READ_ERRORS, describe
 _U32 = struct.Struct("<I")
 _OP_MSG_DATA, _OP_BAG_HEADER, _OP_CHUNK, _OP_CONNECTION = 0x02, 0x03, 0x05, 0x07
 _KNOWN_OPS = {0x02, 0x03, 0x04, 0x05, 0x06, 0x07}
+_INDEX_OPS = {0x06, 0x07}  # chunk info, connection: outside chunks, only in the index at the end
 _CHUNK_OP_FIELD = b"\x04\x00\x00\x00op=\x05"
 _MAX_HEADER = 256
 
@@ -55,6 +56,8 @@ class Damage:
     length: int
     reason: str
     cut_short: bool = False
+    #: The file ends in its index section (connection / chunk info records): no message is lost.
+    index_only: bool = False
 
 
 def header_fields(header: memoryview) -> dict[str, bytes]:
@@ -148,7 +151,7 @@ def scan(mapped: mmap.mmap) -> Iterator[ChunkScan | ConnectionRecord | Damage]:
         except READ_ERRORS as err:
             resync = find_chunk(mapped, pos + 1)
             if resync is None:
-                yield Damage(pos, end - pos, describe(err), cut_short=True)
+                yield Damage(pos, end - pos, describe(err), True, _op_at(buf, pos) in _INDEX_OPS)
                 return
             yield Damage(pos, resync - pos, describe(err))
             pos = resync
@@ -164,6 +167,19 @@ def scan(mapped: mmap.mmap) -> Iterator[ChunkScan | ConnectionRecord | Damage]:
         except READ_ERRORS as err:
             yield Damage(pos, nxt - pos, describe(err))
         pos = nxt
+
+
+def _op_at(buf: memoryview, pos: int) -> int | None:
+    """The op of the record at ``pos`` when its header is whole, else None."""
+    try:
+        (header_len,) = _U32.unpack_from(buf, pos)
+        return (
+            _op(header_fields(buf[pos + 4 : pos + 4 + header_len]))
+            if pos + 4 + header_len <= len(buf)
+            else None
+        )
+    except READ_ERRORS:
+        return None
 
 
 def find_chunk(mapped: mmap.mmap, start: int) -> int | None:

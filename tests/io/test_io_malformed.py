@@ -54,7 +54,9 @@ def test_garbage_bytes(tmp_path: Path) -> None:
 def test_ros1_magic_then_garbage(tmp_path: Path) -> None:
     path = tmp_path / "broken.bag"
     path.write_bytes(b"#ROSBAG V2.0\n" + bytes(range(256)) * 8)
-    one_line_error(path, r"expected an indexed ROS 1 bag v2.0, found a damaged bag .*rosbag reindex")
+    one_line_error(
+        path, r"expected a ROS 1 bag v2.0 with readable messages, found no intact message .*reindex"
+    )
 
 
 def test_old_ros1_version(tmp_path: Path) -> None:
@@ -66,21 +68,29 @@ def test_old_ros1_version(tmp_path: Path) -> None:
 @pytest.mark.parametrize("container", ["ros1", "sqlite3", "mcap"])
 @pytest.mark.parametrize("fraction", [0.4, 0.97])
 def test_truncated_files(tmp_path: Path, container: str, fraction: float) -> None:
+    """One chunk only: cut inside it, nothing intact is left and the file is refused; cut after it
+    (in the index), every message is read without a loss. tests/io/test_io_salvage.py has files cut
+    after some intact chunks."""
     if container == "ros1":
         full = write_ros1(tmp_path / "full.bag", odom_msgs(1, 50), store(1))
-        match = r"found a damaged bag .*fix: run `rosbag reindex`"
+        match = r"with readable messages, found no intact message .*fix: run `rosbag reindex`"
     else:
         bag = write_rosbag2(tmp_path / "full", odom_msgs(2, 50), store(2), container)
         full = next(p for p in bag.iterdir() if p.name != "metadata.yaml")
         match = (
             r"truncated database"
             if container == "sqlite3"
-            else r"truncated file \(no footer\); fix: .*mcap recover"
+            else r"with readable messages, found no intact message .*runs past the end .*mcap recover"
         )
     data = full.read_bytes()
     cut = tmp_path / f"cut{full.suffix}"
     cut.write_bytes(data[: int(len(data) * fraction)])
-    one_line_error(cut, match)
+    if fraction < 0.5 or container == "sqlite3":
+        one_line_error(cut, match)
+    else:
+        with open_log(cut) as log:
+            assert len(list(log.messages())) == 50 and log.losses == []
+            assert any("read by scanning its records" in w for w in log.warnings)
     assert full.read_bytes() == data
 
 

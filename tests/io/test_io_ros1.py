@@ -59,8 +59,8 @@ def test_message_views_outlive_the_log(tmp_path: Path) -> None:
     assert [float(r.position_xyz[0]) for r in recs] == want
 
 
-def test_damaged_message_record_is_a_one_line_error(tmp_path: Path) -> None:
-    """A message record whose length runs past its chunk: LogError naming the bag and the fix."""
+def test_damaged_message_record_loses_its_chunk(tmp_path: Path) -> None:
+    """A message record whose length runs past its chunk: that chunk is skipped, its loss named."""
     path = write_ros1(tmp_path / "odom.bag", mixed_msgs(12), store(1))
     source = Ros1BagSource(path)
     entry = min(min(index) for index in source._reader.indexes.values() if index)
@@ -71,11 +71,12 @@ def test_damaged_message_record_is_a_one_line_error(tmp_path: Path) -> None:
     data_len_at = record + 4 + header_len
     data[data_len_at : data_len_at + 4] = (10**8).to_bytes(4, "little")
     path.write_bytes(bytes(data))
-    with (
-        open_log(path) as log,
-        pytest.raises(LogError, match=r"damaged chunk .*runs past its chunk.*reindex"),
-    ):
-        list(log.messages())
+    with open_log(path) as log:
+        assert list(log.messages()) == []  # one chunk only
+        (loss,) = log.losses
+        assert loss.exact and "runs past its chunk" in loss.reason
+        assert {t.topic: t.messages for t in loss.topics} == {"/odom": 8, "/chatter": 4}
+        assert any("unreadable" in w and "/odom (8 msgs)" in w for w in log.warnings)
 
 
 def test_reading_after_close_says_so(tmp_path: Path) -> None:
