@@ -150,3 +150,31 @@ def test_real_bag_tf_tree_and_warnings() -> None:
 def test_unreadable_log_raises(tmp_path: Path) -> None:
     with pytest.raises(LogError, match="nothing at that path"):
         inspect_logs(tmp_path / "missing.mcap")
+
+
+def test_cut_short_log_shows_what_was_lost(tmp_path: Path) -> None:
+    bag = complete_log(tmp_path)
+    mcap = next(bag.glob("*.mcap"))
+    data = mcap.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])  # one chunk: nothing intact, refused in one line
+    with pytest.raises(LogError, match=r"no intact message"):
+        inspect_logs(cut)
+    big = F.write_rosbag2(tmp_path / "big", _many_chunks(), F.store(2), "mcap")
+    data = next(big.glob("*.mcap")).read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    report = inspect_logs(cut)
+    (loss,) = report.losses
+    assert loss.cut_short and {t.topic for t in loss.topics} == {"/lidar/points"}
+    assert report.loss_lines[0] in report.warnings and f"{cut}: cut short at byte" in report.loss_lines[0]
+    text = report.to_text()
+    assert "lost data (damaged regions skipped):" in text and text.count(report.loss_lines[0]) == 1
+    data_json = json.loads(json.dumps(report.to_dict()))
+    assert data_json["losses"][0]["topics"] == [{"topic": "/lidar/points", "messages": None}]
+    assert data_json["losses"][0]["cut_short"] is True
+    assert report.topics[0].count < 400
+
+
+def _many_chunks() -> list[object]:
+    """400 clouds of 2000 points: many MCAP chunks."""
+    return clouds(F.store(2), "/lidar/points", "lidar", 400, [2000])

@@ -2,7 +2,9 @@
 
 Fast on large logs: counts, rates and spans come from indexes and metadata; only a bounded sample
 of clouds (the first ``cloud_sample`` per topic), the odometry (small), the first message of other
-topics (for their frame) and the TF messages are deserialized.
+topics (for their frame) and the TF messages are deserialized. Damage found on the way (a log cut
+short, an unreadable chunk: ``Log.losses``) is in ``losses`` and in the text's "lost data" section;
+a damaged chunk of an indexed file is found when a read reaches it (every chunk holding odometry).
 """
 
 from __future__ import annotations
@@ -18,7 +20,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from calibtool.errors import LogError
-from calibtool.io import JOINT_STATE, ODOMETRY, POINTCLOUD2, TF_TYPES, Log, TfBuffer, load_odometry, open_log
+from calibtool.io import (
+    JOINT_STATE,
+    ODOMETRY,
+    POINTCLOUD2,
+    TF_TYPES,
+    Log,
+    Loss,
+    TfBuffer,
+    load_odometry,
+    open_log,
+)
 from calibtool.io.pointcloud2 import describe_fields
 from calibtool.model import PointCloud, TopicInfo
 
@@ -92,6 +104,11 @@ class InspectReport:
     tf_edges: tuple[TfEdgeSummary, ...]
     missing: tuple[str, ...]
     warnings: tuple[str, ...] = field(default=())
+    #: Damaged regions skipped (a file cut short, an unreadable chunk); their lines are also in
+    #: ``warnings``. In ``to_dict`` each is ``Loss.to_dict()``'s mapping.
+    losses: tuple[Loss, ...] = field(default=())
+    #: One line per loss, times in s since the log's start (as in ``warnings``).
+    loss_lines: tuple[str, ...] = field(default=())
 
     @property
     def duration_s(self) -> float:
@@ -137,8 +154,11 @@ class InspectReport:
             lines += ["", f"{title}:", *_format_table(columns, rows)]
         lines += ["", f"missing for a calibration (base frame {self.base_frame}):"]
         lines += [f"  - {m}" for m in self.missing] or ["  nothing"]
-        if self.warnings:
-            lines += ["", "warnings:", *[f"  - {w}" for w in self.warnings]]
+        if self.losses:
+            lines += ["", "lost data (damaged regions skipped):", *[f"  - {w}" for w in self.loss_lines]]
+        others = [w for w in self.warnings if w not in self.loss_lines]
+        if others:
+            lines += ["", "warnings:", *[f"  - {w}" for w in others]]
         return "\n".join(lines)
 
 
@@ -155,6 +175,7 @@ def inspect_logs(
         topics = tuple(_summarize(log, info, cloud_sample, warnings) for info in log.topics.values())
         missing = _missing(topics, tf, base_frame)
         warnings = [*log.warnings, *tf.warnings, *warnings]
+        losses = tuple(log.losses)  # after the reads above: they find damaged chunks of indexed files
         return InspectReport(
             paths=tuple(str(p) for p in log.paths),
             base_frame=base_frame,
@@ -168,6 +189,8 @@ def inspect_logs(
             ),
             missing=tuple(missing),
             warnings=tuple(warnings),
+            losses=losses,
+            loss_lines=tuple(loss.describe(log.start_ns) for loss in losses),
         )
 
 
