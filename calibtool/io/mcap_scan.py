@@ -63,8 +63,13 @@ def decompress(compression: str, data: bytes | memoryview, size: int) -> memoryv
     raise ValueError(f"unsupported chunk compression {compression!r}")
 
 
-def chunk_body(record: memoryview) -> tuple[str, memoryview, int]:
-    """(compression, uncompressed records, CRC checked) of a whole chunk record (op byte first)."""
+def chunk_body(record: memoryview, check_crc: bool) -> tuple[str, memoryview, int]:
+    """(compression, uncompressed records, size) of a whole chunk record (op byte first).
+
+    ``check_crc``: compare the stored CRC of the records (when not 0). ``zlib.crc32`` runs at about
+    1 GB/s: some 10 % on top of decompressing a zstd chunk, but a fifth of the zero-copy read of an
+    uncompressed one, so the indexed read checks compressed chunks only (the scan checks all).
+    """
     _, _, size, crc, clen = _CHUNK_HEAD.unpack_from(record, 9)
     pos = 9 + _CHUNK_HEAD.size
     compression = bytes(record[pos : pos + clen]).decode()
@@ -75,7 +80,7 @@ def chunk_body(record: memoryview) -> tuple[str, memoryview, int]:
     data = decompress(compression, record[pos + 8 : pos + 8 + stored], size)
     if len(data) != size:
         raise ValueError(f"chunk holds {len(data)} bytes, its header says {size}")
-    if crc and zlib.crc32(data) != crc:
+    if check_crc and crc and zlib.crc32(data) != crc:
         raise ValueError("chunk CRC mismatch")
     return compression, data, size
 
@@ -159,7 +164,7 @@ def _record(
         cid, _, stamp = _MSG_HEAD.unpack_from(body, 0)
         return Batch(pos, len(record), [(cid, stamp, body[22:])], chunk=False)
     elif op == _OP_CHUNK:
-        compression, data, size = chunk_body(record)
+        compression, data, size = chunk_body(record, check_crc=True)
         msgs = chunk_messages(data, schemas, channels)
         return Batch(pos, len(record), msgs, chunk=True, compression=compression, uncompressed_size=size)
     return None

@@ -266,7 +266,7 @@ class McapSource:
         try:
             if len(record) != ci.chunk_length or record[0] != 0x06:
                 raise ValueError(f"no chunk record at offset {ci.chunk_start_offset}")
-            _, data, _ = mcap_scan.chunk_body(record)
+            _, data, _ = mcap_scan.chunk_body(record, check_crc=ci.compression != "")
             messages = mcap_scan.chunk_messages(data, None, None)
         except READ_ERRORS as err:
             self._lose_chunk(ci, describe(err))
