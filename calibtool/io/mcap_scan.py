@@ -138,6 +138,7 @@ def scan(
         if op in (_OP_FOOTER, _OP_DATA_END):
             return
         record = buf[pos:nxt]
+        item: Batch | Damage | str | None
         try:
             item = _record(op, record, pos, schemas, channels)
         except READ_ERRORS as err:

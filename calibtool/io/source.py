@@ -86,8 +86,11 @@ class Source(Protocol):
     kind: str
     channels: list[Channel]
     warnings: list[str]
-    #: Damaged regions skipped so far (found when opening, or when a damaged chunk is read).
-    losses: list[Loss]
+
+    @property
+    def losses(self) -> list[Loss]:
+        """Damaged regions skipped so far (found when opening, or when a damaged chunk is read)."""
+        ...
 
     def messages(
         self, keys: Collection[int], start_ns: int | None = None, stop_ns: int | None = None
