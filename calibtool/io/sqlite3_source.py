@@ -14,6 +14,7 @@ from collections.abc import Collection, Iterator
 from pathlib import Path
 from urllib.request import pathname2url
 
+from calibtool.io.loss import Loss
 from calibtool.io.source import CDR, READ_ERRORS, Channel, RawMessage, describe, log_error
 
 FIX_DB = "re-copy the file; a damaged database may be salvaged with `sqlite3 FILE .recover`"
@@ -30,6 +31,7 @@ class Sqlite3Source:
         self.path = path
         self.name = name or str(path)
         self.warnings: list[str] = []
+        self.losses: list[Loss] = []  # sqlite damage is refused whole, never salvaged
         self._check_size()
         wal = path.with_name(path.name + "-wal")
         if wal.is_file() and wal.stat().st_size > 0:
