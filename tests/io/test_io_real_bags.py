@@ -31,10 +31,10 @@ def _manifest() -> dict[str, dict[str, tuple[str, int]]]:
     """name -> {topic: (type, count summed over connections)} from MANIFEST.md."""
     entries: dict[str, dict[str, tuple[str, int]]] = {}
     for block in MANIFEST.read_text().split("\n## ")[1:]:
-        name = block.split("\n", 1)[0].strip()
+        name = block.split("\n", 1)[0].split()[0]  # "NAME" or "NAME — a note"
         counts: Counter[str] = Counter()
         types: dict[str, str] = {}
-        for m in re.finditer(r"^  - `([^`]+)` `([^`]+)`: (\d+)$", block, re.MULTILINE):
+        for m in re.finditer(r"`([^`\s]+)` `([^`]+/msg/[^`]+)`: (\d+)\b", block):
             counts[m[1]] += int(m[3])
             types[m[1]] = m[2]
         entries[name] = {t: (types[t], n) for t, n in counts.items()}
