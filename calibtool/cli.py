@@ -390,6 +390,8 @@ def solve_cmd(
         )
         for line in result.unobservable_directions:
             typer.echo(f"  note: {line}")
+        if result.floor is not None:
+            typer.echo(f"  z: {result.floor.statement}")
 
     _run(body)
 

@@ -3,7 +3,8 @@
 RESULT is a ``result.json`` (with sigmas and verdicts), a ``calibration.yaml`` or a run directory;
 TRUTH a ``LOG.truth.yaml`` or a ``calibration.yaml`` (a ``result.json`` works too). For every sensor
 in both: ``x y z roll pitch yaw`` of ``T_base_sensor`` (estimate minus truth, angles wrapped to
-[-pi, pi]) and the clock offset ``time_offset_s`` where both give it, whether ``|error| <= 3 sigma``, and the total translation error (m) and rotation error
+[-pi, pi]) and the clock offset ``time_offset_s`` where both give it, whether ``|error| <= 3
+sigma``, and the total translation error (m) and rotation error
 (rad, angle of ``R_true^T R_est``). Odometry is compared in the result's model, through the truth's
 ``odometry.equivalent`` when its own model differs.
 """

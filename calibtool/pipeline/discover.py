@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,7 +38,7 @@ class SensorSetup:
     prior_sigma_translation_m: float
     prior_sigma_rotation_rad: float
     guess_source: str
-    time_offset: TimeOffsetConfig = TimeOffsetConfig()
+    time_offset: TimeOffsetConfig = field(default_factory=TimeOffsetConfig)
 
 
 @dataclass(frozen=True)

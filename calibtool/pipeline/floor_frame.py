@@ -12,6 +12,7 @@ floor, stated in the result.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Literal
 
 import numpy as np
@@ -57,7 +58,7 @@ def _rigid(tf: TfBuffer, target: str, source: str) -> NDArray[np.float64] | None
     except TransformError:
         return None
     edges = {(e.parent, e.child): e for e in tf.edges()}
-    dynamic = [edges.get((a, b)) or edges.get((b, a)) for a, b in zip(path, path[1:], strict=False)]
+    dynamic = [edges.get((a, b)) or edges.get((b, a)) for a, b in pairwise(path)]
     dynamic = [e for e in dynamic if e is not None and not e.is_static]
     if not dynamic:
         return tf.lookup(target, source)

@@ -78,6 +78,8 @@ class SensorMeasurements:
     notes: list[str] = field(default_factory=list)
     guess: NDArray[np.float64] | None = None
     """The extrinsic the front end worked with (None: the setup's ``T_base_sensor_init``)."""
+    clouds_outside: int = 0
+    """Clouds left out: outside the odometry's time span, or empty."""
 
     @property
     def T_base_sensor_start(self) -> NDArray[np.float64]:
@@ -106,6 +108,8 @@ class LogMeasurements:
     odometry: WheelOdometry
     sensors: dict[str, SensorMeasurements]
     timing_s: dict[str, float] = field(default_factory=dict)
+    loss_notes: list[str] = field(default_factory=list)
+    """One line per region of the log that could not be read (solved on the rest)."""
 
 
 def load_wheel_odometry(log: Log, setup: LogSetup, cfg: CalibConfig) -> WheelOdometry:
@@ -274,7 +278,9 @@ def measure_sensor(
             f"{setup.name}: solved {1e3 * dt:.0f} mm / {np.degrees(dr):.1f} deg from the log's guess; "
             "measured again from the solution (frontend.reseed)"
         )
-    return SensorMeasurements(setup, traj, keys, planes, init, map_points, len(cloud_stamps), notes, reseeded)
+    return SensorMeasurements(
+        setup, traj, keys, planes, init, map_points, len(cloud_stamps), notes, reseeded, stats["outside"]
+    )
 
 
 def _initialize(

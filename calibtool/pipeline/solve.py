@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import pairwise
 from pathlib import Path
 
@@ -39,6 +39,7 @@ from calibtool.pipeline.measure import (
 )
 from calibtool.result import (
     CalibrationResult,
+    FloorInfo,
     Observability,
     OdometryEstimate,
     ReportData,
@@ -104,9 +105,15 @@ def measure_logs(
             for j, s in enumerate(setup.sensors):
                 progress((k + j / max(len(setup.sensors), 1)) / len(paths), f"{name}: {s.name}")
                 measured[s.name] = measure_sensor(log, log_cfg, s, odom, rng, (guesses or {}).get(s.name))
+            origin = log.start_ns
         out.append(
             LogMeasurements(
-                name, setup, odom, measured, {"read": t_read, "frontend": time.perf_counter() - t0 - t_read}
+                name,
+                setup,
+                odom,
+                measured,
+                {"read": t_read, "frontend": time.perf_counter() - t0 - t_read},
+                [f"{name}: {loss.describe(origin)}; solved on the rest" for loss in log.losses],
             )
         )
     return out
@@ -123,6 +130,8 @@ class _LogIndex:
     stamps_ns: NDArray[np.int64]
     observations: list[PlaneObs]
     obs_pose: NDArray[np.intp]
+    motions_gated: dict[str, int] = field(default_factory=dict)
+    """Per sensor, motion pairs the front end's gate against wheel odometry left out."""
 
 
 def _pose_stamps(m: LogMeasurements) -> NDArray[np.int64]:
@@ -130,8 +139,11 @@ def _pose_stamps(m: LogMeasurements) -> NDArray[np.int64]:
     return stamps[m.odometry.contains(stamps)]
 
 
-def _motions(m: LogMeasurements, stamps: NDArray[np.int64], cfg: CalibConfig) -> list[sp.SensorMotionObs]:
-    """Sensor-odometry relative motions between keyframes ~baseline apart, gated against wheels."""
+def _motions(
+    m: LogMeasurements, stamps: NDArray[np.int64], cfg: CalibConfig, gated: dict[str, int]
+) -> list[sp.SensorMotionObs]:
+    """Sensor-odometry relative motions between keyframes ~baseline apart, gated against wheels
+    (``gated``: how many each sensor lost to the gate)."""
     mf = cfg.frontend.motion_factors
     index = {int(t): i for i, t in enumerate(stamps)}
     base_at = m.odometry.pose_function()
@@ -162,6 +174,7 @@ def _motions(m: LogMeasurements, stamps: NDArray[np.int64], cfg: CalibConfig) ->
         ok = gate_motion_pairs(
             pairs, s.T_base_sensor_start, mf.max_translation_disagreement_m, mf.max_rotation_disagreement_rad
         )
+        gated[s.setup.name] = int(np.count_nonzero(~ok))
         for a, b, T in zip(i[ok], j[ok], pairs.T_sensor_pairs[ok], strict=True):
             out.append(sp.SensorMotionObs(m.name, s.setup.name, index[int(keys[a])], index[int(keys[b])], T))
     return out
@@ -263,10 +276,13 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
         T0 = m.odometry.pose_function()(stamps)
         shifts = time_shift_table(m.odometry, stamps, lo, hi)
         trajectories.append(sp.TrajectoryData(m.name, stamps, T0, increments, time_shifts=shifts))
-        motions += _motions(m, stamps, cfg)
+        gated: dict[str, int] = {}
+        motions += _motions(m, stamps, cfg, gated)
         pose_of = {int(t): i for i, t in enumerate(stamps)}
         obs = [o for s in m.sensors.values() for o in s.planes if int(o.stamp_ns) in pose_of]
-        idx = _LogIndex(m.name, stamps, obs, np.array([pose_of[int(o.stamp_ns)] for o in obs], np.intp))
+        idx = _LogIndex(
+            m.name, stamps, obs, np.array([pose_of[int(o.stamp_ns)] for o in obs], np.intp), gated
+        )
         indices.append(idx)
         if obs:
             p, lms = _measurements(idx, _associate(idx, T0, X, cfg.frontend.association, cfg))
@@ -346,6 +362,40 @@ def _maps(logs: list[LogMeasurements], X: dict[str, NDArray], poses: dict[str, t
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
+DOWNWEIGHTED = 0.5
+"""A measurement whose robust-kernel weight is below this counts as rejected as an outlier."""
+
+
+def _rejections(
+    logs: list[LogMeasurements], indices: list[_LogIndex], out: SolveOutput
+) -> dict[str, dict[str, int]]:
+    """Per sensor, how many measurements were left out or down-weighted, by reason."""
+    rej: dict[str, dict[str, int]] = {}
+    for m, idx in zip(logs, indices, strict=True):
+        for name, s in m.sensors.items():
+            r = rej.setdefault(name, {})
+            r["clouds_outside_odometry"] = r.get("clouds_outside_odometry", 0) + s.clouds_outside
+            r["motions_gated_against_wheels"] = r.get(
+                "motions_gated_against_wheels", 0
+            ) + idx.motions_gated.get(name, 0)
+    n_obs: dict[str, int] = {}
+    for idx in indices:
+        for o in idx.observations:
+            n_obs[o.sensor] = n_obs.get(o.sensor, 0) + 1
+    for name, r in rej.items():
+        planes = out.residuals.get(f"plane:{name}")
+        used = 0 if planes is None else len(planes.rows)
+        r["planes_unassociated"] = max(n_obs.get(name, 0) - used, 0)
+        r["planes_downweighted"] = (
+            0 if planes is None else int(np.count_nonzero(planes.weights < DOWNWEIGHTED))
+        )
+        motion = out.residuals.get(f"motion:{name}")
+        r["motions_downweighted"] = (
+            0 if motion is None else int(np.count_nonzero(motion.weights < DOWNWEIGHTED))
+        )
+    return rej
+
+
 def _result(
     logs: list[LogMeasurements],
     cfg: CalibConfig,
@@ -353,6 +403,7 @@ def _result(
     out: SolveOutput,
     timing: dict[str, float],
     provenance: dict,
+    indices: list[_LogIndex],
 ) -> CalibrationResult:
     from calibtool.solver.calibration import calib_params  # imports gtsam
 
@@ -402,7 +453,10 @@ def _result(
         tolerances={p.label: p.tolerance for p in calib_params(problem)},  # the solver's own
     )
     notes = [n for m in logs for s in m.sensors.values() for n in s.notes]
+    notes += [n for m in logs for n in m.loss_notes]
     message = [out.message] if out.message else []
+    fl = setup.floor
+    floor = None if fl is None else FloorInfo(fl.z_base_m, fl.source, fl.statement)
     return CalibrationResult(
         status=ResultStatus(out.status),
         base_frame=setup.base_frame,
@@ -424,6 +478,9 @@ def _result(
         effective_config=with_floor(cfg, setup).model_dump(mode="json"),
         trajectories=tuple(trajs),
         report_data=report,
+        floor=floor,
+        data_sigma=dict(out.data_sigma),
+        rejections=_rejections(logs, indices, out),
     )
 
 
@@ -448,7 +505,7 @@ def solve_logs(
 
     def measure_and_solve(
         guesses: Mapping[str, NDArray[np.float64]] | None, what: str
-    ) -> tuple[list[LogMeasurements], sp.CalibProblem, SolveOutput]:
+    ) -> tuple[list[LogMeasurements], sp.CalibProblem, SolveOutput, list[_LogIndex]]:
         logs = measure_logs(log_paths, cfg, progress, guesses)
         t1 = time.perf_counter()
         progress(0.9, what)
@@ -457,13 +514,13 @@ def solve_logs(
         timing["read"] += sum(m.timing_s["read"] for m in logs)
         timing["frontend"] += sum(m.timing_s["frontend"] for m in logs)
         timing["solve"] += time.perf_counter() - t1
-        return logs, problem, out
+        return logs, problem, out, indices
 
-    logs, problem, out = measure_and_solve(None, "solving")
+    logs, problem, out, indices = measure_and_solve(None, "solving")
     far = far_from_guess(logs[0], out, cfg) if out.status != "failed" else {}
     if far:
         progress(0.5, f"measuring again from the solution: {', '.join(sorted(far))}")
-        logs, problem, out = measure_and_solve(far, "solving again")
+        logs, problem, out, indices = measure_and_solve(far, "solving again")
     timing["total"] = time.perf_counter() - t0
     progress(1.0, "done")
-    return _result(logs, cfg, problem, out, timing, provenance)
+    return _result(logs, cfg, problem, out, timing, provenance, indices)

@@ -39,6 +39,8 @@ def _status_section(result: CalibrationResult) -> str:
         parts.append(f"<p>Not determined by these logs:</p><ul>{items}</ul>")
     else:
         parts.append("<p>No direction was found undetermined by these logs.</p>")
+    if result.floor is not None:
+        parts.append(f"<p>Heights: {escape(result.floor.statement)}.</p>")
     params = result.parameters()
     for verdict, words in (
         (Observability.WEAK, "only weakly determined"),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from calibtool.result.records import (
     SENSOR_PARAM_NAMES,
     TIME_OFFSET,
     CalibrationResult,
+    FloorInfo,
     OdometryEstimate,
     ResultStatus,
     SensorEstimate,
@@ -31,6 +33,9 @@ def result_to_json_dict(result: CalibrationResult) -> dict[str, Any]:
         "base_frame": result.base_frame,
         "sensors": {k: _sensor_to_json(s) for k, s in result.sensors.items()},
         "odometry": None if result.odometry is None else _odometry_to_json(result.odometry),
+        "floor": None if result.floor is None else to_plain(asdict(result.floor)),
+        "data_sigma": {k: (v if math.isfinite(v) else None) for k, v in result.data_sigma.items()},
+        "rejections": to_plain(result.rejections),
         "unobservable_directions": list(result.unobservable_directions),
         "timing_s": to_plain(result.timing_s),
         "convergence": to_plain(list(result.convergence)),
@@ -52,6 +57,25 @@ def result_from_json_dict(data: Any, source: str = "result.json") -> Calibration
         doc.fail("status", "one of ok, degenerate, failed", status)
     sensors = doc.mapping(doc.get(d, "sensors", ""), "sensors")
     odom = doc.get(d, "odometry", "", None)
+    floor = d.get("floor")
+    if floor is not None:
+        f = doc.mapping(floor, "floor")
+        floor = FloorInfo(
+            doc.number(doc.get(f, "z_base_m", "floor"), "floor.z_base_m"),
+            doc.text(doc.get(f, "source", "floor"), "floor.source"),
+            doc.text(doc.get(f, "statement", "floor"), "floor.statement"),
+        )
+    data_sigma = {
+        str(k): math.inf if v is None else doc.number(v, f"data_sigma.{k}")
+        for k, v in doc.mapping(d.get("data_sigma", {}), "data_sigma").items()
+    }
+    rejections = {
+        str(k): {
+            str(r): int(doc.number(n, f"rejections.{k}.{r}"))
+            for r, n in doc.mapping(v, f"rejections.{k}").items()
+        }
+        for k, v in doc.mapping(d.get("rejections", {}), "rejections").items()
+    }
     return CalibrationResult(
         status=ResultStatus(status),
         base_frame=base,
@@ -67,6 +91,9 @@ def result_from_json_dict(data: Any, source: str = "result.json") -> Calibration
         convergence=tuple(doc.mapping(c, "convergence[]") for c in doc.sequence(d, "convergence")),
         provenance=doc.mapping(d.get("provenance", {}), "provenance"),
         effective_config=doc.mapping(d.get("effective_config", {}), "effective_config"),
+        floor=floor,
+        data_sigma=data_sigma,
+        rejections=rejections,
     )
 
 

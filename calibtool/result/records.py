@@ -336,6 +336,16 @@ def param_unit(name: str) -> str:
     return "rad" if name in ANGLE_PARAMS or name.endswith("_rad") else ""
 
 
+@dataclass(frozen=True)
+class FloorInfo:
+    """Where the z values are measured from: the floor's height ``z_base_m`` in the base frame
+    (m), where that came from (``source``: 'tf', 'config' or 'assumed') and a sentence saying so."""
+
+    z_base_m: float
+    source: str
+    statement: str
+
+
 @dataclass(frozen=True, eq=False)
 class CalibrationResult(_Record):
     """Everything one ``solve`` produced; ``json_io.result_to_json_dict`` gives ``result.json``.
@@ -344,7 +354,10 @@ class CalibrationResult(_Record):
     timing_s: seconds per stage. convergence: one dict per iteration (``iteration``, ``cost``,
     ``param_change``, ...). provenance: see :func:`build_provenance`. effective_config: the config as
     plain data (``model_dump(mode="json")``). trajectories and report_data are rendered into the run
-    directory but are not part of ``result.json``.
+    directory but are not part of ``result.json``. floor: where the z values are measured from.
+    data_sigma: per parameter label, the sigma the data alone give it (priors, floor and first-pose
+    anchors removed; inf where the data say nothing). rejections: per sensor, how many of its
+    measurements were left out or down-weighted, by reason.
     """
 
     status: ResultStatus
@@ -358,6 +371,9 @@ class CalibrationResult(_Record):
     effective_config: dict[str, Any] = field(default_factory=dict)
     trajectories: tuple[TrajectoryOut, ...] = ()
     report_data: ReportData | None = None
+    floor: FloorInfo | None = None
+    data_sigma: dict[str, float] = field(default_factory=dict)
+    rejections: dict[str, dict[str, int]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._set("status", ResultStatus(self.status))
@@ -369,6 +385,8 @@ class CalibrationResult(_Record):
         self._set("timing_s", {k: float(v) for k, v in self.timing_s.items()})
         self._set("convergence", tuple(dict(c) for c in self.convergence))
         self._set("trajectories", tuple(self.trajectories))
+        self._set("data_sigma", {k: float(v) for k, v in self.data_sigma.items()})
+        self._set("rejections", {k: {r: int(n) for r, n in v.items()} for k, v in self.rejections.items()})
 
     def parameters(self) -> list[ParameterValue]:
         """Every calibrated scalar: each sensor's ``x y z roll pitch yaw``, then the odometry params."""

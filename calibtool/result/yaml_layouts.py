@@ -104,7 +104,9 @@ def _sensors_from_yaml(doc: Doc, value: Any, where: str, base: str) -> dict[str,
             frame_id=doc.text(doc.get(e, "frame_id", w), f"{w}.frame_id"),
             T_base_sensor=doc.pose(e, w),
             time_offset_s=(
-                None if e.get("time_offset_s") is None else doc.number(e["time_offset_s"], f"{w}.time_offset_s")
+                None
+                if e.get("time_offset_s") is None
+                else doc.number(e["time_offset_s"], f"{w}.time_offset_s")
             ),
         )
     return out

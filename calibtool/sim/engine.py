@@ -224,7 +224,9 @@ def write_messages(
                 twist_cov=twist_cov,
             )
             if drive.publish_tf:
-                writer.write_tf([TransformStamped(st, robot.odom_frame, odom_child, pos, q, False)], static=False)
+                writer.write_tf(
+                    [TransformStamped(st, robot.odom_frame, odom_child, pos, q, False)], static=False
+                )
             writer.write_joint_state(
                 drive.joint_state_topic,
                 st,

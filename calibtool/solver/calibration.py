@@ -1,7 +1,8 @@
 """The calibration block: its user-unit vector, tolerances, and marginal / data-only information.
 
 User order: per sensor ``x y z roll pitch yaw`` (metres in base_link, URDF angles) and, when the
-problem has time-shift tables, ``time_offset_s`` (seconds), then the odometry parameters. GTSAM's tangent order per sensor is ``[rot, trans]`` (body axes); the
+problem has time-shift tables, ``time_offset_s`` (seconds), then the odometry parameters. GTSAM's
+tangent order per sensor is ``[rot, trans]`` (body axes); the
 conversion uses :func:`calibtool.solver.tangent.xyzrpy_from_tangent_jacobian`.
 """
 
@@ -39,9 +40,7 @@ def calib_params(problem: CalibProblem) -> list[CalibParam]:
             )
         if has_time_offsets(problem):
             fixed = not s.estimate_time_offset
-            out.append(
-                CalibParam(s.name, TIME_OFFSET, tol.time_offset_s, s.time_offset_prior_sigma_s, fixed)
-            )
+            out.append(CalibParam(s.name, TIME_OFFSET, tol.time_offset_s, s.time_offset_prior_sigma_s, fixed))
     odo = problem.odometry
     for name, sig in zip(odo.param_names, odo.prior_sigma_vector(), strict=True):
         if name == "curvature_radpm":
@@ -78,7 +77,7 @@ def _calib_keys(problem: CalibProblem, index: GraphIndex) -> list[int]:
         keys.append(index.extrinsic_keys[s.name])
         if s.name in index.time_offset_keys:
             keys.append(index.time_offset_keys[s.name])
-    return keys + [BIAS_KEY]
+    return [*keys, BIAS_KEY]
 
 
 def _to_user_jacobian(values: gtsam.Values, problem: CalibProblem, index: GraphIndex) -> NDArray[np.float64]:

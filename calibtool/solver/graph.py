@@ -293,7 +293,11 @@ def _add_planes(
         p = problem.planes[row]
         noise = robust(plane_noise(p.coeffs, p.covariance, cfg.plane_noise), cfg.robust)
         keys = index.pose_keys[p.log]
-        kx, ke, kl = int(keys[p.pose_index]), index.extrinsic_keys[p.sensor], index.landmark_keys[(p.log, p.landmark)]
+        kx, ke, kl = (
+            int(keys[p.pose_index]),
+            index.extrinsic_keys[p.sensor],
+            index.landmark_keys[(p.log, p.landmark)],
+        )
         table = problem.trajectory(p.log).time_shifts
         if p.sensor in index.time_offset_keys and table is not None:
             kt = index.time_offset_keys[p.sensor]

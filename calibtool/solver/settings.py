@@ -175,7 +175,9 @@ class Tolerances(_Strict):
         default=0.001, description="curvature bias, rad of heading per metre driven (0.06 deg/m)"
     )
     odometry_geometry_m: PositiveFloat = Field(default=0.0005, description="wheel radii and track width")
-    time_offset_s: PositiveFloat = Field(default=0.002, description="sensor clock offset against the odometry")
+    time_offset_s: PositiveFloat = Field(
+        default=0.002, description="sensor clock offset against the odometry"
+    )
 
 
 class ObservabilitySettings(_Strict):

@@ -52,6 +52,15 @@ def test_fig8_recovers_every_extrinsic_within_tolerance_and_3_sigma(fig8_run):
     assert cmp.summary()["all_within_3sigma"] is True, cmp.pretty_str()
 
 
+def test_fig8_states_the_floor_assumption_and_finds_no_clock_offset(fig8_run):
+    result, out = fig8_run
+    assert result.floor is not None and result.floor.source == "assumed"
+    assert "assuming base_link lies on it" in result.floor.statement
+    assert "assuming base_link lies on it" in (out / "report.html").read_text()
+    for name, s in result.sensors.items():
+        assert abs(s.time_offset_s) < 3 * s.sigma["time_offset_s"] and abs(s.time_offset_s) < 0.003, name
+
+
 def test_fig8_odometry_scales_within_0_2_percent(fig8_run):
     result, _ = fig8_run
     eq = load_calibration(f"{FIG8}.truth.yaml").odometry_in("twist_scale")

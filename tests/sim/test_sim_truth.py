@@ -164,7 +164,14 @@ def test_truth_file_layout(short_log: Any, truth: dict[str, Any]) -> None:
     ]
     assert truth["schema_version"] == 1 and truth["base_frame"] == "base_link" and truth["seed"] == 7
     for name, e in truth["sensors"].items():
-        assert set(e) == {"frame_id", "parent_frame", "translation_m", "rotation_rpy_rad", "quaternion_xyzw", "time_offset_s"}
+        assert set(e) == {
+            "frame_id",
+            "parent_frame",
+            "translation_m",
+            "rotation_rpy_rad",
+            "quaternion_xyzw",
+            "time_offset_s",
+        }
         assert e["time_offset_s"] == 0.0
         assert e["parent_frame"] == "base_link"
         T_rpy = T_from_xyz_rpy(e["translation_m"], e["rotation_rpy_rad"])
