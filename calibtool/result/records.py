@@ -120,7 +120,8 @@ def _verdicts(value: Mapping[str, Any], allowed: Sequence[str], name: str) -> di
 
 @dataclass(frozen=True, eq=False)
 class SensorEstimate(_Record):
-    """One sensor's estimated extrinsic.
+    """One sensor's estimated extrinsic, as reported (``pipeline.solve`` builds it from the solver's
+    ``SensorSolution`` and the sensor's setup).
 
     T_base_sensor: (4, 4) maps sensor-frame points into ``parent_frame`` (metres).
     covariance: (6, 6) of ``x y z roll pitch yaw`` (m, rad; roll/pitch/yaw perturbations of the URDF

@@ -14,9 +14,9 @@ from calibtool.solver.graph import BIAS_KEY, GraphIndex
 from calibtool.solver.observability import CalibParam, ObservabilityResult
 from calibtool.solver.problem import CalibProblem
 from calibtool.solver.results import (
-    OdometryEstimate,
+    OdometrySolution,
     ResidualBlock,
-    SensorEstimate,
+    SensorSolution,
     TrajectoryEstimate,
     Verdict,
 )
@@ -30,42 +30,37 @@ def sensor_estimates(
     index: GraphIndex,
     cov_user: NDArray[np.float64],
     verdicts: Sequence[Verdict],
-) -> dict[str, SensorEstimate]:
-    """Per sensor: T_base_sensor, its (6, 6) xyz-rpy covariance block, sigmas and verdicts."""
+) -> dict[str, SensorSolution]:
+    """Per sensor name: the solved T_base_sensor, its (6, 6) xyz-rpy covariance block, sigmas and verdicts."""
     out = {}
     for k, s in enumerate(problem.sensors):
         sl = slice(6 * k, 6 * k + 6)
         cov = cov_user[sl, sl]
         sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        out[s.name] = SensorEstimate(
-            name=s.name,
-            frame_id=s.frame_id,
-            type=s.type,
+        out[s.name] = SensorSolution(
             T_base_sensor=values.atPose3(index.extrinsic_keys[s.name]).matrix(),
             covariance=cov,
             sigma=dict(zip(PARAM_NAMES_6DOF, sig.tolist(), strict=True)),
             observability=dict(zip(PARAM_NAMES_6DOF, verdicts[sl], strict=True)),
-            T_base_sensor_init=np.asarray(s.T_base_sensor_init, float),
         )
     return out
 
 
 def odometry_estimate(
     problem: CalibProblem, values: gtsam.Values, cov_user: NDArray[np.float64], verdicts: Sequence[Verdict]
-) -> OdometryEstimate:
+) -> OdometrySolution:
     """The bias parameters, their covariance block, sigmas and verdicts."""
     odo = problem.odometry
     n0 = 6 * len(problem.sensors)
     sl = slice(n0, n0 + len(odo.param_names))
     cov = cov_user[sl, sl]
     omega = np.asarray(values.atVector(BIAS_KEY), float)
-    return OdometryEstimate(
+    return OdometrySolution(
         model=odo.model,
         params=dict(zip(odo.param_names, omega.tolist(), strict=True)),
         covariance=cov,
         sigma=dict(zip(odo.param_names, np.sqrt(np.clip(np.diag(cov), 0.0, None)).tolist(), strict=True)),
         observability=dict(zip(odo.param_names, verdicts[sl], strict=True)),
-        initial_params={k: float(v) for k, v in odo.initial_params.items()},
     )
 
 

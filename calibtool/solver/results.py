@@ -1,4 +1,9 @@
-"""What the back end returns (numpy only): estimates, covariances, verdicts, residuals, trace.
+"""What the back end returns (numpy only): solutions, covariances, verdicts, residuals, trace.
+
+The records hold what the solve determined, keyed by the names of the problem's sensors; what the
+problem already said about a sensor (frame, type, starting value) stays in ``problem.py``. The
+user-facing records (``calibtool.result.SensorEstimate``, ``OdometryEstimate``) are built from both
+by ``pipeline.solve``.
 
 Covariances of extrinsics are (6, 6) in ``x y z roll pitch yaw`` order (metres in ``base_link``,
 URDF angles in radians), converted from GTSAM's ``[rot, trans]`` tangent with the Jacobian of the
@@ -20,30 +25,26 @@ Status = Literal["ok", "degenerate", "failed"]
 
 
 @dataclass(frozen=True, eq=False)
-class SensorEstimate:
-    """One sensor's extrinsic: T_base_sensor (4, 4), covariance (6, 6) xyz-rpy, per-parameter sigma
-    (m / rad) and verdicts keyed ``x y z roll pitch yaw``; the start value for the report."""
+class SensorSolution:
+    """The solved extrinsic of one sensor: T_base_sensor (4, 4), covariance (6, 6) xyz-rpy,
+    per-parameter sigma (m / rad) and verdicts keyed ``x y z roll pitch yaw``."""
 
-    name: str
-    frame_id: str
-    type: str
     T_base_sensor: NDArray[np.float64]
     covariance: NDArray[np.float64]
     sigma: dict[str, float]
     observability: dict[str, Verdict]
-    T_base_sensor_init: NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)
-class OdometryEstimate:
-    """The odometry bias: params and sigma keyed by parameter name, covariance (n, n)."""
+class OdometrySolution:
+    """The solved odometry bias in ``model``: params, sigma and verdicts keyed by parameter name
+    (the model's order), covariance (n, n) in that order."""
 
     model: str
     params: dict[str, float]
     covariance: NDArray[np.float64]
     sigma: dict[str, float]
     observability: dict[str, Verdict]
-    initial_params: dict[str, float]
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,8 +102,8 @@ class SolveOutput:
 
     status: Status
     message: str
-    sensors: dict[str, SensorEstimate]
-    odometry: OdometryEstimate
+    sensors: dict[str, SensorSolution]
+    odometry: OdometrySolution
     trajectories: dict[str, TrajectoryEstimate]
     residuals: dict[str, ResidualBlock]
     convergence: tuple[ConvergenceStep, ...]
