@@ -59,7 +59,7 @@ from _common import (
 from calibtool.config import CalibConfig, config_from_dict
 from calibtool.frontend.handeye import opencv_hand_eye
 from calibtool.frontend.motion import make_motion_pairs
-from calibtool.geometry import PARAM_NAMES_6DOF, vec6_from_T, xyz_rpy_from_T
+from calibtool.geometry import PARAM_NAMES_6DOF, vec6_from_T, wrap_angle_rad, xyz_rpy_from_T
 from calibtool.result import display_value, load_calibration
 
 FULL_SEED = 11
@@ -220,7 +220,7 @@ def _errors(T_est: np.ndarray, T_true: np.ndarray) -> dict[str, Any]:
     out: dict[str, Any] = {"translation_error_mm": dt_mm, "rotation_error_deg": dr_deg}
     if np.all(np.isfinite(T_est)):
         d = vec6_from_T(T_est) - vec6_from_T(T_true)
-        d[3:] = (d[3:] + np.pi) % (2 * np.pi) - np.pi
+        d[3:] = wrap_angle_rad(d[3:])
         out["param_error"] = dict(zip(PARAM_NAMES_6DOF, [*(1e3 * d[:3]), *np.degrees(d[3:])], strict=True))
     return out
 

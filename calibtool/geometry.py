@@ -8,6 +8,8 @@ always ordered ``x y z roll pitch yaw``.
 
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
@@ -95,6 +97,23 @@ def transform_points(T_a_b: ArrayLike, points_b: ArrayLike) -> NDArray[np.float6
     T = np.asarray(T_a_b, float)
     p = np.asarray(points_b, float).reshape(-1, 3)
     return p @ T[:3, :3].T + T[:3, 3]
+
+
+@overload
+def wrap_angle_rad(angle_rad: float, center_rad: float = 0.0) -> float: ...
+@overload
+def wrap_angle_rad(angle_rad: NDArray[np.float64], center_rad: float = 0.0) -> NDArray[np.float64]: ...
+
+
+def wrap_angle_rad(
+    angle_rad: float | NDArray[np.float64], center_rad: float = 0.0
+) -> float | NDArray[np.float64]:
+    """Angles (rad) moved by whole turns into ``[center_rad - pi, center_rad + pi)``.
+
+    A float for a float, an array of the same shape for an array.
+    """
+    wrapped = center_rad + np.mod(np.asarray(angle_rad, float) - center_rad + np.pi, 2.0 * np.pi) - np.pi
+    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
 
 def rotation_angle_rad(R: ArrayLike) -> float:

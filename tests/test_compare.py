@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from calibtool.errors import CalibtoolError
 from calibtool.geometry import T_from_xyz_rpy
-from calibtool.pipeline.compare import COLUMNS, compare, wrap_angle
+from calibtool.pipeline.compare import COLUMNS, compare
 
 SIGMA = {"x": 0.002, "y": 0.0005, "z": 0.01, "roll": 0.001, "pitch": 0.001, "yaw": 0.005}
 
@@ -101,8 +101,6 @@ def test_angles_wrap_across_pi(tmp_path: Path) -> None:
     assert yaw.error == pytest.approx(0.02, abs=1e-9)
     assert yaw.within_3sigma is False  # 0.02 > 3 * 0.005
     assert cmp.sensors[0].rotation_error_rad == pytest.approx(0.02, abs=1e-9)
-    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
-    assert wrap_angle(-0.1) == pytest.approx(-0.1)
 
 
 def test_odometry_through_the_truth_equivalent(tmp_path: Path) -> None:

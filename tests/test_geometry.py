@@ -82,3 +82,18 @@ def test_slerp_with_precomputed_quaternions_matches_rotvec_interpolation() -> No
         np.testing.assert_allclose(
             out[:, :3, 3], Ts[lo, :3, 3] + alpha[:, None] * (Ts[lo + 1, :3, 3] - Ts[lo, :3, 3])
         )
+
+
+def test_wrap_angle_moves_by_whole_turns_into_half_a_turn_of_the_center() -> None:
+    assert isinstance(g.wrap_angle_rad(3 * np.pi / 2), float)
+    assert g.wrap_angle_rad(3 * np.pi / 2) == pytest.approx(-np.pi / 2)
+    assert g.wrap_angle_rad(-0.1) == pytest.approx(-0.1)
+    assert g.wrap_angle_rad(np.pi) == pytest.approx(-np.pi)  # the interval is [-pi, pi)
+    angles = np.array([[-7.0, 0.5], [4.0, 3.1]])
+    wrapped = g.wrap_angle_rad(angles)
+    assert wrapped.shape == angles.shape
+    assert np.all((wrapped >= -np.pi) & (wrapped < np.pi))
+    np.testing.assert_allclose(np.cos(wrapped), np.cos(angles), atol=1e-12)
+    np.testing.assert_allclose(np.sin(wrapped), np.sin(angles), atol=1e-12)
+    near = g.wrap_angle_rad(np.array([-3.1, 3.0]), center_rad=3.1)
+    np.testing.assert_allclose(near, [-3.1 + 2 * np.pi, 3.0])

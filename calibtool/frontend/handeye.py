@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 from calibtool.frontend.floor import SensorFloor
 from calibtool.frontend.motion import MotionPairs, rotvecs
 from calibtool.frontend.settings import HandEyeSettings
-from calibtool.geometry import PARAM_NAMES_6DOF, make_T, xyz_rpy_from_T
+from calibtool.geometry import PARAM_NAMES_6DOF, make_T, wrap_angle_rad, xyz_rpy_from_T
 
 
 class ParamStatus(str, enum.Enum):
@@ -163,7 +163,7 @@ def _refine_coupling(
 
     def fun(p: NDArray) -> NDArray:
         dp = p - prior
-        dp[2] = np.arctan2(np.sin(dp[2]), np.cos(dp[2]))
+        dp[2] = wrap_angle_rad(dp[2])
         w = np.r_[s.prior_sigma_m, s.prior_sigma_m, s.prior_sigma_rad]
         return np.r_[_coupling_residuals(p, theta, a, b).ravel() / sigma_m, dp / w]
 

@@ -42,13 +42,14 @@ from typing import Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import ConfigDict, Field, ValidationError
 
 from calibtool.errors import GrrError, one_line
-from calibtool.geometry import PARAM_NAMES_6DOF
+from calibtool.geometry import PARAM_NAMES_6DOF, wrap_angle_rad
 from calibtool.grr.components import Tolerance
 from calibtool.grr.data import Measurement
 from calibtool.grr.sources import CalibrationValues, is_urdf, read_calibration, read_calibration_yaml
+from calibtool.strict import Strict
 
 M_TO_MM = 1000.0
 RAD_TO_DEG = 180.0 / math.pi
@@ -61,18 +62,20 @@ UNITS_NOTE = (
 )
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, coerce_numbers_to_str=True)
+class _StudyModel(Strict):
+    """A study file's models: strict, and numbers given where names are expected become text."""
+
+    model_config = ConfigDict(coerce_numbers_to_str=True)
 
 
-class LimitsModel(_Strict):
+class LimitsModel(_StudyModel):
     """Specification limits; one of them alone is a one-sided tolerance."""
 
     lsl: float | None = None
     usl: float | None = None
 
 
-class TrialModel(_Strict):
+class TrialModel(_StudyModel):
     """One trial: a result file and its part, operator and trial label."""
 
     result: str
@@ -81,7 +84,7 @@ class TrialModel(_Strict):
     trial: str = Field(min_length=1)
 
 
-class StudyFileModel(_Strict):
+class StudyFileModel(_StudyModel):
     """The YAML study file (see the module doc)."""
 
     schema_version: Literal[1] = 1
@@ -297,11 +300,7 @@ def _truths(study: StudyDefinition, parts: set[str]) -> dict[str, dict[str, floa
 def _unwrap(values: np.ndarray, truths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Angles (rad) moved by whole turns to within half a turn of the values' circular mean."""
     ref = math.atan2(float(np.mean(np.sin(values))), float(np.mean(np.cos(values))))
-
-    def wrap(v: np.ndarray) -> np.ndarray:
-        return ref + (v - ref + math.pi) % (2 * math.pi) - math.pi
-
-    return wrap(values), wrap(truths)
+    return wrap_angle_rad(values, ref), wrap_angle_rad(truths, ref)
 
 
 def _parameter(

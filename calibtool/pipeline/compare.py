@@ -3,7 +3,7 @@
 RESULT is a ``result.json`` (with sigmas and verdicts), a ``calibration.yaml`` or a run directory;
 TRUTH a ``LOG.truth.yaml`` or a ``calibration.yaml`` (a ``result.json`` works too). For every sensor
 in both: ``x y z roll pitch yaw`` of ``T_base_sensor`` (estimate minus truth, angles wrapped to
-[-pi, pi]), whether ``|error| <= 3 sigma``, and the total translation error (m) and rotation error
+[-pi, pi)), whether ``|error| <= 3 sigma``, and the total translation error (m) and rotation error
 (rad, angle of ``R_true^T R_est``). Odometry is compared in the result's model, through the truth's
 ``odometry.equivalent`` when its own model differs.
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from calibtool.errors import CalibtoolError
-from calibtool.geometry import PARAM_NAMES_6DOF, pose_error, vec6_from_T
+from calibtool.geometry import PARAM_NAMES_6DOF, pose_error, vec6_from_T, wrap_angle_rad
 from calibtool.result import (
     ANGLE_PARAMS,
     Calibration,
@@ -35,11 +35,6 @@ COLUMNS: tuple[str, ...] = (
     "|error| <= 3 sigma",
     "verdict",
 )
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """``angle_rad`` wrapped to [-pi, pi]."""
-    return math.remainder(angle_rad, 2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -205,7 +200,7 @@ def _param(side: _Side, owner: str, name: str, estimate: float, truth: float) ->
     estimate, truth = float(estimate), float(truth)
     error = estimate - truth
     if name in ANGLE_PARAMS:
-        error = wrap_angle(error)
+        error = wrap_angle_rad(error)
     sigma = side.sigma.get(f"{owner}.{name}")
     within = None if sigma is None else bool(abs(error) <= 3.0 * sigma)
     return ParamComparison(

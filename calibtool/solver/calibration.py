@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import block_diag
 
-from calibtool.geometry import PARAM_NAMES_6DOF, vec6_from_T
+from calibtool.geometry import PARAM_NAMES_6DOF, vec6_from_T, wrap_angle_rad
 from calibtool.solver.graph import BIAS_KEY, GraphIndex
 from calibtool.solver.observability import CalibParam
 from calibtool.solver.problem import CalibProblem
@@ -56,7 +56,7 @@ def normalized_change(a: NDArray[np.float64], b: NDArray[np.float64], params: li
     """Largest |b - a| over the calibration parameters, in tolerances (angles wrapped)."""
     d = np.asarray(b, float) - np.asarray(a, float)
     is_angle = np.array([p.group != "odometry" and p.name in ("roll", "pitch", "yaw") for p in params])
-    d[is_angle] = (d[is_angle] + np.pi) % (2 * np.pi) - np.pi
+    d[is_angle] = wrap_angle_rad(d[is_angle])
     tol = np.array([p.tolerance for p in params])
     return float(np.max(np.abs(d) / tol)) if len(d) else 0.0
 

@@ -8,7 +8,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from calibtool.geometry import T_from_xyz_rpy, vec6_from_T
+from calibtool.geometry import T_from_xyz_rpy, vec6_from_T, wrap_angle_rad
 from calibtool.solver.noise import kernel_width, plane_tangent_covariance, pose_noise, robust
 from calibtool.solver.settings import PlaneNoise, RobustKernel
 from calibtool.solver.tangent import covariance_xyzrpy, information_xyzrpy, xyzrpy_from_tangent_jacobian
@@ -29,7 +29,7 @@ def test_xyzrpy_jacobian_matches_numerical_derivative(T: np.ndarray) -> None:
         d = np.zeros(6)
         d[k] = h
         diff = vec6_from_T(pose.retract(d).matrix()) - vec6_from_T(pose.retract(-d).matrix())
-        diff[3:] = (diff[3:] + np.pi) % (2 * np.pi) - np.pi
+        diff[3:] = wrap_angle_rad(diff[3:])
         num[:, k] = diff / (2 * h)
     np.testing.assert_allclose(J, num, atol=1e-6)
 

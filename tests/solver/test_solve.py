@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from calibtool.geometry import PARAM_NAMES_6DOF, T_from_vec6, pose_error, vec6_from_T
+from calibtool.geometry import PARAM_NAMES_6DOF, T_from_vec6, pose_error, vec6_from_T, wrap_angle_rad
 from calibtool.solver.problem import CalibProblem
 from calibtool.solver.results import SolveOutput
 from calibtool.solver.settings import OptimizerSettings, SolverConfig
@@ -23,7 +23,7 @@ SPIN = [(0.0, 0.8, 8.0), (0.0, -0.8, 8.0)]
 def _extrinsic_errors(out: SolveOutput, truth: Truth, name: str) -> np.ndarray:
     """(6,) estimate - truth in x y z roll pitch yaw (angles wrapped)."""
     e = vec6_from_T(out.sensors[name].T_base_sensor) - vec6_from_T(truth.T_base_sensor[name])
-    e[3:] = (e[3:] + np.pi) % (2 * np.pi) - np.pi
+    e[3:] = wrap_angle_rad(e[3:])
     return e
 
 
