@@ -10,19 +10,14 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
 from calibtool.errors import ConfigError, one_line
 from calibtool.frontend.settings import FrontendConfig
 from calibtool.solver.settings import SolverConfig
+from calibtool.strict import Strict
 
 PositiveFloat = Annotated[float, Field(gt=0)]
-
-
-class Strict(BaseModel):
-    """Base of every config model: unknown keys are errors, values are validated on assignment."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class DiffDriveNominal(Strict):

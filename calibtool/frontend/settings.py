@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from calibtool.strict import Strict
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegativeFloat = Annotated[float, Field(ge=0)]
@@ -24,13 +26,7 @@ def sensor_type_key(sensor_type: str) -> Literal["lidar", "rgbd"]:
     return "lidar" if key == "lidar" else "rgbd"
 
 
-class _Frozen(BaseModel):
-    """Base of every front-end settings model: unknown keys are errors, instances are immutable."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class KissSettings(_Frozen):
+class KissSettings(Strict):
     """KISS-ICP settings for one sensor type (unpacked into ``kiss_icp``'s config at the adapter)."""
 
     voxel_size_m: PositiveFloat = Field(
@@ -82,7 +78,7 @@ def _rgbd_kiss() -> KissSettings:
     )
 
 
-class KissByType(_Frozen):
+class KissByType(Strict):
     """KISS-ICP settings per sensor type."""
 
     lidar: KissSettings = Field(default_factory=KissSettings)
@@ -93,7 +89,7 @@ class KissByType(_Frozen):
         return self.lidar if sensor_type_key(sensor_type) == "lidar" else self.rgbd
 
 
-class KeyframeSettings(_Frozen):
+class KeyframeSettings(Strict):
     """A cloud becomes a keyframe when the base moved enough since the last one, or time passed."""
 
     min_translation_m: PositiveFloat = 0.15
@@ -101,7 +97,7 @@ class KeyframeSettings(_Frozen):
     max_interval_s: PositiveFloat = Field(default=2.0, description="keyframe at least this often")
 
 
-class PlaneSettings(_Frozen):
+class PlaneSettings(Strict):
     """Plane extraction from one cloud: voxel downsampling, repeated RANSAC, least-squares refit."""
 
     voxel_size_m: PositiveFloat = 0.05
@@ -125,7 +121,7 @@ def _rgbd_planes() -> PlaneSettings:
     return PlaneSettings(voxel_size_m=0.04, distance_threshold_m=0.04, min_inliers=100, min_extent_m=0.2)
 
 
-class PlanesByType(_Frozen):
+class PlanesByType(Strict):
     """Plane extraction settings per sensor type (RGB-D range noise grows with range squared)."""
 
     lidar: PlaneSettings = Field(default_factory=PlaneSettings)
@@ -136,7 +132,7 @@ class PlanesByType(_Frozen):
         return self.lidar if sensor_type_key(sensor_type) == "lidar" else self.rgbd
 
 
-class FloorSettings(_Frozen):
+class FloorSettings(Strict):
     """How the floor is recognized. The world (odometry) frame has the base moving in its z = 0 plane."""
 
     z_base_m: float = Field(default=0.0, description="floor height in the base frame (0 for base_footprint)")
@@ -146,7 +142,7 @@ class FloorSettings(_Frozen):
     height_gate_m: PositiveFloat = Field(default=0.3, description="floor within this of z_base_m")
 
 
-class AssociationSettings(_Frozen):
+class AssociationSettings(Strict):
     """Gates for grouping plane observations into landmarks (world frame)."""
 
     angle_gate_rad: PositiveFloat = Field(default=0.1, description="normals within this angle")
@@ -167,7 +163,7 @@ class AssociationSettings(_Frozen):
     min_observations: PositiveInt = Field(default=2, description="landmarks seen fewer times are dropped")
 
 
-class HandEyeSettings(_Frozen):
+class HandEyeSettings(Strict):
     """Planar-aware extrinsic initialization from sensor and wheel-odometry relative motions."""
 
     pair_baseline_s: PositiveFloat = Field(default=1.5, description="time between the two poses of a pair")
@@ -195,7 +191,7 @@ class HandEyeSettings(_Frozen):
     weak_sigma_rad: PositiveFloat = 0.1
 
 
-class MotionFactorSettings(_Frozen):
+class MotionFactorSettings(Strict):
     """Which sensor relative motions are trusted as motion factors (gated against wheel odometry)."""
 
     baseline_s: PositiveFloat = Field(default=1.0, description="time between the two poses of a factor")
@@ -207,7 +203,7 @@ class MotionFactorSettings(_Frozen):
     max_rotation_disagreement_rad: PositiveFloat = Field(default=0.035, description="about 2 degrees")
 
 
-class ReseedSettings(_Frozen):
+class ReseedSettings(Strict):
     """When the front end runs again with the solved extrinsic as its guess.
 
     The guess shapes the front end: the wheel-odometry prediction that seeds kiss-icp (and with
@@ -221,7 +217,7 @@ class ReseedSettings(_Frozen):
     rotation_rad: PositiveFloat = Field(default=0.087, description="about 5 degrees")
 
 
-class FrontendConfig(_Frozen):
+class FrontendConfig(Strict):
     """Root of the front-end settings."""
 
     kiss: KissByType = Field(default_factory=KissByType)

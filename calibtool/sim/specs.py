@@ -1,6 +1,6 @@
 """Simulation scenario models: world, robot (drive + sensors), motion, scenario.
 
-pydantic models with ``extra="forbid"`` (via :class:`calibtool.config.Strict`), unit-bearing names.
+pydantic models with ``extra="forbid"`` (via :class:`calibtool.strict.Strict`), unit-bearing names.
 They describe *what* to simulate; :mod:`calibtool.sim.loading` reads them from YAML and reports
 errors as :class:`calibtool.errors.SimulationError`. Frames: the world frame has the floor at z = 0;
 ``base_link`` sits ``base_link_height_m`` above the floor (0 by default: on the floor, below the
@@ -14,7 +14,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
-from calibtool.config import Strict
+from calibtool.strict import Strict
 
 PosFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]

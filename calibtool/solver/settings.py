@@ -10,19 +10,15 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from calibtool.strict import Strict
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 PositiveInt = Annotated[int, Field(gt=0)]
 
 
-class _Strict(BaseModel):
-    """Unknown keys are errors; instances are immutable."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class OptimizerSettings(_Strict):
+class OptimizerSettings(Strict):
     """Levenberg-Marquardt on the whole graph (sparse multifrontal Cholesky, COLAMD ordering)."""
 
     max_iterations: PositiveInt = Field(default=100, description="LM iterations per solve")
@@ -41,7 +37,7 @@ class OptimizerSettings(_Strict):
     lambda_upper_bound: PositiveFloat = Field(default=1e7, description="LM gives up past this damping")
 
 
-class RobustKernel(_Strict):
+class RobustKernel(Strict):
     """M-estimator applied to sensor factors (planes, sensor motion).
 
     GTSAM reweights a factor by the Mahalanobis norm of its whole residual (block scheme), whose
@@ -61,7 +57,7 @@ class RobustKernel(_Strict):
     )
 
 
-class MotionNoise(_Strict):
+class MotionNoise(Strict):
     """Noise of a sensor's own relative-motion measurement (KISS-ICP between keyframes).
 
     The defaults per sensor type are the per-axis sigmas matching the medians measured over 1 s
@@ -84,14 +80,14 @@ def _rgbd_motion_default() -> MotionNoise:
     return MotionNoise(use=False, sigma_translation_m=0.2, sigma_rotation_rad=math.radians(1.5))
 
 
-class MotionFactors(_Strict):
+class MotionFactors(Strict):
     """Sensor motion factor noise per sensor type."""
 
     lidar: MotionNoise = MotionNoise()
     rgbd: MotionNoise = Field(default_factory=_rgbd_motion_default)
 
 
-class OdometryNoise(_Strict):
+class OdometryNoise(Strict):
     """Noise of the wheel-odometry motion between consecutive keyframes, when the problem gives none.
 
     Planar sigmas grow with the interval's motion: sigma = floor + fraction * |motion|; the sideways
@@ -122,7 +118,7 @@ class OdometryNoise(_Strict):
     )
 
 
-class FlatFloorPrior(_Strict):
+class FlatFloorPrior(Strict):
     """Per-keyframe prior that ``base_link`` stays on a flat floor (z, roll, pitch in ``odom``)."""
 
     use: bool = True
@@ -131,7 +127,7 @@ class FlatFloorPrior(_Strict):
     sigma_pitch_rad: PositiveFloat = Field(default=math.radians(0.3))
 
 
-class FloorLandmarkPrior(_Strict):
+class FloorLandmarkPrior(Strict):
     """Prior tying each log's floor landmark to the plane ``z = floor height`` with normal +z."""
 
     use: bool = True
@@ -139,21 +135,21 @@ class FloorLandmarkPrior(_Strict):
     sigma_distance_m: PositiveFloat = 0.001
 
 
-class FirstPosePrior(_Strict):
+class FirstPosePrior(Strict):
     """Gauge prior fixing each log's first base pose at its initial value (odom frame)."""
 
     sigma_translation_m: PositiveFloat = 1e-4
     sigma_rotation_rad: PositiveFloat = 1e-4
 
 
-class PlaneNoise(_Strict):
+class PlaneNoise(Strict):
     """Noise floor added (in quadrature) to each plane measurement's own covariance."""
 
     floor_normal_rad: PositiveFloat = Field(default=math.radians(0.03))
     floor_distance_m: PositiveFloat = 0.001
 
 
-class EMSettings(_Strict):
+class EMSettings(Strict):
     """Expectation-maximization: re-associate planes (E-step), optimize (M-step), repeat."""
 
     max_iterations: PositiveInt = 10
@@ -165,7 +161,7 @@ class EMSettings(_Strict):
     )
 
 
-class Tolerances(_Strict):
+class Tolerances(Strict):
     """What 'good enough' means per calibration parameter (normalizes information and reports)."""
 
     translation_m: PositiveFloat = 0.005
@@ -177,7 +173,7 @@ class Tolerances(_Strict):
     odometry_geometry_m: PositiveFloat = Field(default=0.0005, description="wheel radii and track width")
 
 
-class ObservabilitySettings(_Strict):
+class ObservabilitySettings(Strict):
     """Turns the data-only information of the calibration block into verdicts.
 
     Information is normalized by the tolerances: a direction with normalized information 1 is
@@ -209,7 +205,7 @@ class ObservabilitySettings(_Strict):
         return self
 
 
-class SolverConfig(_Strict):
+class SolverConfig(Strict):
     """Root of the back-end settings."""
 
     optimizer: OptimizerSettings = OptimizerSettings()
