@@ -422,7 +422,7 @@ def _result(
             {k: Observability(v) for k, v in est.observability.items()},
             s.T_base_sensor_init,
             est.time_offset_s,
-            est.time_offset_init_s,
+            s.time_offset.initial_s,
         )
     o = out.odometry
     odometry = OdometryEstimate(

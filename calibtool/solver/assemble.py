@@ -15,9 +15,9 @@ from calibtool.solver.graph import BIAS_KEY, GraphIndex
 from calibtool.solver.observability import CalibParam, ObservabilityResult
 from calibtool.solver.problem import CalibProblem
 from calibtool.solver.results import (
-    OdometryEstimate,
+    OdometrySolution,
     ResidualBlock,
-    SensorEstimate,
+    SensorSolution,
     TrajectoryEstimate,
     Verdict,
 )
@@ -42,8 +42,9 @@ def sensor_estimates(
     index: GraphIndex,
     cov_user: NDArray[np.float64],
     verdicts: Sequence[Verdict],
-) -> dict[str, SensorEstimate]:
-    """Per sensor: T_base_sensor, its xyz-rpy(-time offset) covariance block, sigmas and verdicts."""
+) -> dict[str, SensorSolution]:
+    """Per sensor name: the solved T_base_sensor, its xyz-rpy(-clock offset) covariance block, sigmas,
+    verdicts and clock offset."""
     out = {}
     slices, _ = _param_slices(problem, index)
     for s in problem.sensors:
@@ -53,17 +54,12 @@ def sensor_estimates(
         names = PARAM_NAMES_6DOF + ((TIME_OFFSET,) if sl.stop - sl.start == 7 else ())
         key = index.time_offset_keys.get(s.name)
         tau = float(values.atVector(key)[0]) if key is not None else float(s.time_offset_init_s)
-        out[s.name] = SensorEstimate(
-            name=s.name,
-            frame_id=s.frame_id,
-            type=s.type,
+        out[s.name] = SensorSolution(
             T_base_sensor=values.atPose3(index.extrinsic_keys[s.name]).matrix(),
             covariance=cov,
             sigma=dict(zip(names, sig.tolist(), strict=True)),
             observability=dict(zip(names, verdicts[sl], strict=True)),
-            T_base_sensor_init=np.asarray(s.T_base_sensor_init, float),
             time_offset_s=tau,
-            time_offset_init_s=float(s.time_offset_init_s),
         )
     return out
 
@@ -74,19 +70,18 @@ def odometry_estimate(
     index: GraphIndex,
     cov_user: NDArray[np.float64],
     verdicts: Sequence[Verdict],
-) -> OdometryEstimate:
+) -> OdometrySolution:
     """The bias parameters, their covariance block, sigmas and verdicts."""
     odo = problem.odometry
     _, sl = _param_slices(problem, index)
     cov = cov_user[sl, sl]
     omega = np.asarray(values.atVector(BIAS_KEY), float)
-    return OdometryEstimate(
+    return OdometrySolution(
         model=odo.model,
         params=dict(zip(odo.param_names, omega.tolist(), strict=True)),
         covariance=cov,
         sigma=dict(zip(odo.param_names, np.sqrt(np.clip(np.diag(cov), 0.0, None)).tolist(), strict=True)),
         observability=dict(zip(odo.param_names, verdicts[sl], strict=True)),
-        initial_params={k: float(v) for k, v in odo.initial_params.items()},
     )
 
 

@@ -23,7 +23,9 @@ def _buffer(*transforms: TransformStamped) -> TfBuffer:
 
 
 def test_base_footprint_in_tf_static_gives_the_floor_below_base_link() -> None:
-    tf = _buffer(_tf("base_footprint", "base_link", [0.0, 0.0, 0.12]), _tf("base_link", "laser", [0.1, 0, 0.3]))
+    tf = _buffer(
+        _tf("base_footprint", "base_link", [0.0, 0.0, 0.12]), _tf("base_link", "laser", [0.1, 0, 0.3])
+    )
     floor = resolve_floor(config_from_dict({}), tf, "base_link", "base_link")
     assert floor.source == "tf" and floor.z_base_m == pytest.approx(-0.12)
     assert "0.120 m above" in floor.statement and floor.T_odomchild_base is None
@@ -41,14 +43,19 @@ def test_odometry_of_base_footprint_is_carried_to_base_link() -> None:
 
 
 def test_a_constant_transform_on_tf_counts_as_the_mounting() -> None:
-    tf = _buffer(*[_tf("base_footprint", "base_link", [0, 0, 0.2], static=False, stamp=k * 10**8) for k in range(5)])
+    tf = _buffer(
+        *[_tf("base_footprint", "base_link", [0, 0, 0.2], static=False, stamp=k * 10**8) for k in range(5)]
+    )
     floor = resolve_floor(config_from_dict({}), tf, "base_link", "base_link")
     assert floor.source == "tf" and floor.z_base_m == pytest.approx(-0.2)
 
 
 def test_a_moving_footprint_transform_is_refused_in_one_line() -> None:
     tf = _buffer(
-        *[_tf("base_footprint", "base_link", [0, 0, 0.2 + 0.01 * k], static=False, stamp=k * 10**8) for k in range(5)]
+        *[
+            _tf("base_footprint", "base_link", [0, 0, 0.2 + 0.01 * k], static=False, stamp=k * 10**8)
+            for k in range(5)
+        ]
     )
     with pytest.raises(LogError, match="moves during the log") as info:
         resolve_floor(config_from_dict({}), tf, "base_link", "base_link")
