@@ -1,15 +1,15 @@
 """What to calibrate in a log: sensors, odometry, base frame and initial guesses (zero-config).
 
 Without a config, the sensors are the log's ``PointCloud2`` topics (lidar or rgbd guessed from the
-first cloud's field of view), the odometry is its ``nav_msgs/Odometry`` topic, the base frame the
-odometry's child frame (or the configured one) and each sensor's initial guess its ``/tf_static``
-(or ``/tf``) transform from the base frame. A config overrides any of it.
+first cloud's field of view, named by :func:`sensor_names`), the odometry is its ``nav_msgs/Odometry``
+topic, the base frame the odometry's child frame (or the configured one) and each sensor's initial
+guess its ``/tf_static`` (or ``/tf``) transform from the base frame. A config overrides any of it.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,21 +65,108 @@ def guess_sensor_type(cloud: PointCloud) -> SensorType:
     return SensorType.RGBD if concentration > _NARROW_FOV_CONCENTRATION else SensorType.LIDAR
 
 
-def sensor_name_from_topic(topic: str, taken: set[str]) -> str:
-    """A short sensor name from a topic: ``/kinect/depth/points`` -> ``kinect``."""
-    parts = [p for p in re.split(r"[^A-Za-z0-9_-]+", topic) if p]
-    generic = {"points", "point_cloud", "cloud", "depth", "points_raw", "registered", "pointcloud"}
-    specific = [p for p in parts if p.lower() not in generic]
-    candidates = ["_".join(specific[:n]) for n in range(1, len(specific) + 1)]
-    candidates += ["_".join(parts[:n]) for n in range(1, len(parts) + 1)]
-    for name in candidates:
-        if name and name not in taken:
-            return name
-    base = "_".join(parts) or "sensor"
-    k = 2
-    while f"{base}_{k}" in taken:
-        k += 1
-    return f"{base}_{k}"
+# -- zero-config sensor names ------------------------------------------------------------------
+# A topic is read from its namespaces down to its stream: `/sensors/depth_front/depth/points` is the
+# group `sensors`, the device `depth_front` and the stream `depth/points`. The name is the device.
+
+# Words that say what a stream or frame is, not which sensor it comes from.
+_GENERIC_WORDS = frozenset(
+    {
+        "points", "point", "points2", "pointcloud", "pointcloud2", "cloud", "clouds", "pcl", "pc",
+        "depth", "registered", "raw", "color", "rgb", "image", "rect", "filtered", "organized",
+        "sensors", "sensor", "optical", "frame", "link", "data",
+    }
+)  # fmt: skip
+# Trailing words of a driver's node name (`os_cloud_node`, `zed_node`): a device, if nothing better.
+_DRIVER_WORDS = frozenset({"node", "nodelet", "driver"})
+# Words that name a kind of device: the name only when no segment names the device itself.
+_DEVICE_WORDS = frozenset({"camera", "cam", "lidar", "laser", "scanner", "rgbd", "stereo", "tof"})
+# Driver abbreviations a user would not pick: Ouster's driver calls node and frames `os_*`.
+_ALIASES = {"os": "ouster"}
+
+
+@dataclass(frozen=True)
+class _Part:
+    """One meaningful segment of a topic or frame: its words joined by '_', and how specific it is."""
+
+    name: str
+    specific: bool  # False: a device kind (`camera`) or a driver's node (`zed_node`)
+
+
+def _parts(path: str) -> list[_Part]:
+    """The meaningful segments of a topic or frame id, outermost first (generic words dropped)."""
+    out = []
+    for segment in path.split("/"):
+        words = [w for w in re.split(r"[^a-z0-9]+", segment.lower()) if w]
+        driver = bool(words) and words[-1] in _DRIVER_WORDS
+        while words and (words[-1] in _GENERIC_WORDS or words[-1] in _DRIVER_WORDS):
+            words.pop()
+        if not words:
+            continue
+        name = "_".join(words)
+        specific = not driver and not all(w in _GENERIC_WORDS | _DEVICE_WORDS for w in words)
+        out.append(_Part(_ALIASES.get(name, name), specific))
+    return out
+
+
+def _name_chain(topic: str, frame_id: str | None) -> list[str]:
+    """The base name of a sensor, then the parent segments that can tell it from a namesake."""
+    for path in (topic, frame_id or ""):
+        parts = _parts(path)
+        if not parts:
+            continue
+        chosen = max(range(len(parts)), key=lambda k: (parts[k].specific, k))
+        chain = [parts[chosen].name]
+        for part in reversed(parts[:chosen]):
+            if part.name != chain[-1]:
+                chain.append(part.name)
+        return chain
+    return ["sensor"]
+
+
+def _identifier(words: Sequence[str]) -> str:
+    """``words`` (innermost first) as a name: outermost first, '_'-joined, never a leading digit."""
+    name = "_".join(reversed(words))
+    return f"sensor_{name}" if name[0].isdigit() else name
+
+
+def sensor_names(frames: Mapping[str, str | None]) -> dict[str, str]:
+    """A short, unique name (a-z, 0-9, '_') per topic, from ``frames``: topic -> its clouds' frame id.
+
+    The name is the topic's most specific segment that is not a generic word (`/kinect/depth/points`
+    -> `kinect`, `/velodyne_points` -> `velodyne`); a segment naming only a kind of device or a
+    driver's node (`/camera/depth/points` -> `camera`) counts when there is no other; a topic of
+    generic words only is named from its frame id (`/points_raw` in `velodyne` -> `velodyne`).
+    Namesakes get their next parent segment in front (`front_velodyne`, `rear_velodyne`), then a
+    number in topic order. The result depends on the set of topics only, not on their order.
+    """
+    topics = sorted(frames)
+    chains = {t: _name_chain(t, frames[t]) for t in topics}
+    depth = dict.fromkeys(topics, 1)
+    while True:
+        names = {t: _identifier(chains[t][: depth[t]]) for t in topics}
+        holders: dict[str, list[str]] = {}
+        for t in topics:
+            holders.setdefault(names[t], []).append(t)
+        grown = False
+        for clash in (ts for ts in holders.values() if len(ts) > 1):
+            for t in clash:
+                if depth[t] < len(chains[t]):
+                    depth[t] += 1
+                    grown = True
+        if not grown:
+            break
+    taken = {name for name, ts in holders.items() if len(ts) == 1}
+    for name, clash in holders.items():
+        if len(clash) < 2:
+            continue
+        k = 1
+        for t in clash:
+            while f"{name}_{k}" in taken:
+                k += 1
+            names[t] = f"{name}_{k}"
+            taken.add(names[t])
+    return names
 
 
 def _first_cloud(log: Log, topic: str) -> PointCloud:
@@ -157,18 +244,14 @@ def sensor_configs(log: Log, cfg: CalibConfig) -> list[SensorConfig]:
             f"no sensor_msgs/PointCloud2 topic in {', '.join(map(str, log.paths))}; calibtool calibrates "
             "3D sensors from their point clouds"
         )
-    out: list[SensorConfig] = []
-    taken: set[str] = set()
-    for topic in sorted(topics):
-        if log.topics[topic].count < 2:
-            continue
-        name = sensor_name_from_topic(topic, taken)
-        taken.add(name)
-        kind = guess_sensor_type(_first_cloud(log, topic))
-        out.append(SensorConfig(name=name, topic=topic, type=kind.value))
-    if not out:
+    first = {t: _first_cloud(log, t) for t in sorted(topics) if log.topics[t].count >= 2}
+    if not first:
         raise LogError(f"the PointCloud2 topics {', '.join(topics)} hold fewer than 2 clouds each")
-    return out
+    names = sensor_names({t: cloud.frame_id for t, cloud in first.items()})
+    return [
+        SensorConfig(name=names[t], topic=t, type=guess_sensor_type(cloud).value)
+        for t, cloud in first.items()
+    ]
 
 
 def discover(log: Log, cfg: CalibConfig, sensors: Sequence[SensorConfig] | None = None) -> LogSetup:

@@ -10,7 +10,7 @@ from calibtool.config import config_from_dict
 from calibtool.errors import CalibtoolError, LogError
 from calibtool.geometry import T_from_vec6, pose_error, vec6_from_T
 from calibtool.pipeline.compare import compare
-from calibtool.pipeline.discover import guess_sensor_type, sensor_name_from_topic
+from calibtool.pipeline.discover import guess_sensor_type
 from calibtool.pipeline.solve import solve_logs
 from calibtool.result import load_calibration
 
@@ -181,9 +181,7 @@ def test_missing_log_is_refused(tmp_path):
         solve_logs([tmp_path / "nope.mcap"], config_from_dict({}))
 
 
-def test_sensor_names_and_type_guess():
-    assert sensor_name_from_topic("/kinect/depth/points", set()) == "kinect"
-    assert sensor_name_from_topic("/kinect/depth/points", {"kinect"}) == "kinect_depth"
+def test_sensor_type_guess():
     from calibtool.model import PointCloud
 
     rng = np.random.default_rng(0)
