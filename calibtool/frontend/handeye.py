@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
+from calibtool.errors import FrontendError
 from calibtool.frontend.floor import SensorFloor
 from calibtool.frontend.motion import MotionPairs, rotvecs
 from calibtool.frontend.settings import HandEyeSettings
@@ -345,8 +346,17 @@ def opencv_hand_eye(
     plus the identity. Any two of these differ by a motion that also satisfies ``A X = X B``.
     method: one of tsai, park, horaud, andreff, daniilidis. OpenCV errors (it raises on planar
     data with some methods) are returned as ``failure`` with a NaN transform, as are NaN outputs.
+    Raises FrontendError when OpenCV (the optional extra ``baseline``) is not installed.
     """
-    import cv2
+    try:
+        import cv2
+    except ModuleNotFoundError as err:
+        if err.name != "cv2":  # cv2 is there but something it imports is not: say that, unchanged
+            raise
+        raise FrontendError(
+            "the OpenCV hand-eye baseline needs the cv2 module, which is not installed; install "
+            "the extra with: pip install 'calibtool[baseline]'"
+        ) from err
 
     if method not in _OPENCV_METHODS:
         raise ValueError(f"method must be one of {', '.join(_OPENCV_METHODS)}, got {method!r}")

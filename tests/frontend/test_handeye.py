@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import importlib.abc
+import sys
+
 import numpy as np
 import pytest
 
+from calibtool.errors import FrontendError
 from calibtool.frontend.floor import SensorFloor
 from calibtool.frontend.handeye import (
     ParamStatus,
@@ -161,3 +165,25 @@ def test_opencv_on_planar_motion_is_nan_safe() -> None:
         assert (out.failure is None) == bool(np.all(np.isfinite(out.T_base_sensor)))
     with pytest.raises(ValueError, match="method must be one of"):
         opencv_hand_eye(pairs.T_base_pairs, pairs.T_sensor_pairs, "magic")
+
+
+def test_opencv_missing_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "cv2", None)  # what `import cv2` meets when OpenCV is not installed
+    with pytest.raises(FrontendError, match=r"pip install 'calibtool\[baseline\]'") as info:
+        opencv_hand_eye(np.eye(4)[None], np.eye(4)[None])
+    assert "\n" not in str(info.value)
+
+
+class _Cv2MissingADependency(importlib.abc.MetaPathFinder):
+    """``import cv2`` fails because a module cv2 itself imports is missing."""
+
+    def find_spec(self, name: str, path: object = None, target: object = None) -> None:
+        if name == "cv2":
+            raise ModuleNotFoundError("No module named 'cv2_dependency'", name="cv2_dependency")
+
+
+def test_opencv_broken_install_is_not_reported_as_missing(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delitem(sys.modules, "cv2", raising=False)
+    monkeypatch.setattr(sys, "meta_path", [_Cv2MissingADependency(), *sys.meta_path])
+    with pytest.raises(ModuleNotFoundError, match="cv2_dependency"):
+        opencv_hand_eye(np.eye(4)[None], np.eye(4)[None])
