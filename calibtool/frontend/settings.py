@@ -225,6 +225,15 @@ class ReseedSettings(Strict):
 
     translation_m: PositiveFloat = 0.1
     rotation_rad: PositiveFloat = Field(default=0.087, description="about 5 degrees")
+    time_offset_s: PositiveFloat = Field(
+        default=0.002,
+        description="a clock offset solved farther than this (and than 2 sigma) from the one the clouds "
+        "were measured with re-runs the front end on the odometry's clock (deskewing, keyframes, sensor "
+        "odometry): each run leaves about a fifth of the offset it was measured with (docs/observability.md)",
+    )
+    max_time_offset_rounds: Annotated[int, Field(ge=0, le=5)] = Field(
+        default=2, description="at most this many re-runs for clock offsets"
+    )
 
 
 class FrontendConfig(Strict):

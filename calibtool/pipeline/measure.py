@@ -7,7 +7,7 @@ so memory is bounded by the keyframes, not by the log's length.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -80,6 +80,9 @@ class SensorMeasurements:
     """The extrinsic the front end worked with (None: the setup's ``T_base_sensor_init``)."""
     clouds_outside: int = 0
     """Clouds left out: outside the odometry's time span, or empty."""
+    time_shift_s: float = 0.0
+    """Added to the sensor's stamps before anything was measured (its clock offset as known then):
+    the solver's offset for this sensor is relative to it."""
 
     @property
     def T_base_sensor_start(self) -> NDArray[np.float64]:
@@ -157,12 +160,21 @@ def _wheel_angles(
     return np.stack(cols, axis=1)
 
 
-def _clouds(log: Log, topic: str, odom: WheelOdometry, stats: dict[str, int]) -> Iterator[PointCloud]:
-    """The topic's clouds inside the odometry's time span (so every cloud has a base pose)."""
+def _clouds(
+    log: Log, topic: str, odom: WheelOdometry, stats: dict[str, int], shift_ns: int = 0
+) -> Iterator[PointCloud]:
+    """The topic's clouds inside the odometry's time span (so every cloud has a base pose).
+
+    shift_ns: added to every stamp (header and per point): the sensor's clock offset as far as it
+    is known, so that the clouds are stamped on the odometry's clock.
+    """
     t0, t1 = int(odom.stamps_ns[0]), int(odom.stamps_ns[-1])
     for rec in log.messages(topics=[topic]):
         if not isinstance(rec, PointCloud):
             continue
+        if shift_ns:
+            points_ns = None if rec.point_stamps_ns is None else rec.point_stamps_ns + shift_ns
+            rec = replace(rec, stamp_ns=rec.stamp_ns + shift_ns, point_stamps_ns=points_ns)
         stats["read"] += 1
         lo = hi = rec.stamp_ns
         if rec.point_stamps_ns is not None and len(rec.point_stamps_ns):
@@ -224,12 +236,15 @@ def measure_sensor(
     odom: WheelOdometry,
     rng: np.random.Generator,
     guess: NDArray[np.float64] | None = None,
+    time_shift_s: float = 0.0,
 ) -> SensorMeasurements:
     """KISS-ICP, keyframes, planes and the initial extrinsic of one sensor.
 
     guess: the extrinsic the front end works with (wheel-odometry seeding of kiss-icp, deskew
     fallback, floor gate, initialization); default the setup's. The prior stays on the setup's.
+    time_shift_s: the sensor's clock offset as known, added to its stamps before measuring.
     """
+    shift_ns = round(time_shift_s * 1e9)
     fe = cfg.frontend
     base_at = odom.pose_function()
     X0 = setup.T_base_sensor_init if guess is None else np.asarray(guess, float)
@@ -237,7 +252,7 @@ def measure_sensor(
     stamps: list[int] = []
 
     def tee() -> Iterator[PointCloud]:
-        for c in _clouds(log, setup.topic, odom, stats):
+        for c in _clouds(log, setup.topic, odom, stats, shift_ns):
             stamps.append(c.stamp_ns)
             yield c
 
@@ -261,7 +276,7 @@ def measure_sensor(
     wheel_sensor = sensor_pose_function(base_at, X0)
     own_at = traj.pose_function() if traj is not None else None
     plane_settings = fe.planes.rgbd if setup.type.value == "rgbd" else fe.planes.lidar
-    for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}):
+    for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}, shift_ns):
         if cloud.stamp_ns not in key_set:
             continue
         key_set.discard(cloud.stamp_ns)
@@ -278,8 +293,23 @@ def measure_sensor(
             f"{setup.name}: solved {1e3 * dt:.0f} mm / {np.degrees(dr):.1f} deg from the log's guess; "
             "measured again from the solution (frontend.reseed)"
         )
+    if shift_ns:
+        notes.append(
+            f"{setup.name}: clock offset {1e3 * time_shift_s:+.1f} ms found; its clouds were measured again "
+            "on the odometry's clock (frontend.reseed.time_offset_s)"
+        )
     return SensorMeasurements(
-        setup, traj, keys, planes, init, map_points, len(cloud_stamps), notes, reseeded, stats["outside"]
+        setup,
+        traj,
+        keys,
+        planes,
+        init,
+        map_points,
+        len(cloud_stamps),
+        notes,
+        reseeded,
+        stats["outside"],
+        time_shift_s,
     )
 
 

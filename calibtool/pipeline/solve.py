@@ -49,6 +49,7 @@ from calibtool.result import (
     build_provenance,
 )
 from calibtool.solver import problem as sp
+from calibtool.solver.calibration import TIME_OFFSET
 from calibtool.solver.results import SolveOutput
 
 Progress = Callable[[float, str], None]
@@ -83,11 +84,13 @@ def measure_logs(
     cfg: CalibConfig,
     progress: Progress = _noop,
     guesses: Mapping[str, NDArray[np.float64]] | None = None,
+    time_shifts_s: Mapping[str, float] | None = None,
 ) -> list[LogMeasurements]:
     """Run the front end on every log; the first log decides the sensors when the config has none.
 
     guesses: per sensor name, the extrinsic the front end works with instead of the log's guess
-    (see :func:`calibtool.pipeline.measure.measure_sensor`).
+    (see :func:`calibtool.pipeline.measure.measure_sensor`). time_shifts_s: per sensor name, the
+    clock offset its stamps are moved by before measuring.
     """
     rng = np.random.default_rng(cfg.seed)
     out: list[LogMeasurements] = []
@@ -104,7 +107,15 @@ def measure_logs(
             measured: dict[str, SensorMeasurements] = {}
             for j, s in enumerate(setup.sensors):
                 progress((k + j / max(len(setup.sensors), 1)) / len(paths), f"{name}: {s.name}")
-                measured[s.name] = measure_sensor(log, log_cfg, s, odom, rng, (guesses or {}).get(s.name))
+                measured[s.name] = measure_sensor(
+                    log,
+                    log_cfg,
+                    s,
+                    odom,
+                    rng,
+                    (guesses or {}).get(s.name),
+                    (time_shifts_s or {}).get(s.name, 0.0),
+                )
             origin = log.start_ns
         out.append(
             LogMeasurements(
@@ -132,6 +143,7 @@ class _LogIndex:
     obs_pose: NDArray[np.intp]
     motions_gated: dict[str, int] = field(default_factory=dict)
     """Per sensor, motion pairs the front end's gate against wheel odometry left out."""
+    time_shifts: sp.TimeShiftTable | None = None
 
 
 def _pose_stamps(m: LogMeasurements) -> NDArray[np.int64]:
@@ -186,10 +198,21 @@ def _associate(
     X: dict[str, NDArray[np.float64]],
     settings: AssociationSettings,
     cfg: CalibConfig,
+    time_offsets_s: Mapping[str, float] | None = None,
 ) -> PlaneAssociation:
-    T_ws = np.stack(
-        [T_odom_base[p] @ X[o.sensor] for o, p in zip(idx.observations, idx.obs_pose, strict=True)]
-    )
+    """Landmarks of a log's plane observations, each seen from ``T_odom_base[pose] @ X[sensor]``,
+    the base moved to the sensor's clock by its offset (relative to its clouds' stamps) when given."""
+    poses = T_odom_base[idx.obs_pose]
+    if time_offsets_s and idx.time_shifts is not None:
+        table = idx.time_shifts
+        shifted = []
+        for T, o, p in zip(poses, idx.observations, idx.obs_pose, strict=True):
+            (dx, dy, th), _ = table.at(int(p), time_offsets_s.get(o.sensor, 0.0))
+            c, s = np.cos(th), np.sin(th)
+            D = np.array([[c, -s, 0.0, dx], [s, c, 0.0, dy], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+            shifted.append(T @ D)
+        poses = np.stack(shifted)
+    T_ws = np.stack([T @ X[o.sensor] for T, o in zip(poses, idx.observations, strict=True)])
     return associate_planes(idx.observations, T_ws, settings, cfg.frontend.floor)
 
 
@@ -240,14 +263,14 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
             s.setup.prior_sigma_translation_m,
             s.setup.prior_sigma_rotation_rad,
             s.setup.T_base_sensor_init,  # the prior stays on the user's guess; the start is the init
-            s.setup.time_offset.initial_s,
+            s.setup.time_offset.initial_s - s.time_shift_s,  # relative to the clock the clouds are on
             s.setup.time_offset.prior_sigma_s,
             s.setup.time_offset.range_s,
             s.setup.time_offset.estimate,
         )
         for s in first.sensors.values()
     )
-    lo = min(s.time_offset_init_s - s.time_offset_range_s for s in sensors)
+    lo = min(s.time_offset_init_s - s.time_offset_range_s for s in sensors)  # relative offsets
     hi = max(s.time_offset_init_s + s.time_offset_range_s for s in sensors)
     oc = cfg.robot.odometry
     if oc.model == "twist_scale":
@@ -281,7 +304,7 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
         pose_of = {int(t): i for i, t in enumerate(stamps)}
         obs = [o for s in m.sensors.values() for o in s.planes if int(o.stamp_ns) in pose_of]
         idx = _LogIndex(
-            m.name, stamps, obs, np.array([pose_of[int(o.stamp_ns)] for o in obs], np.intp), gated
+            m.name, stamps, obs, np.array([pose_of[int(o.stamp_ns)] for o in obs], np.intp), gated, shifts
         )
         indices.append(idx)
         if obs:
@@ -307,13 +330,14 @@ def _reassociate(indices: list[_LogIndex], cfg: CalibConfig) -> Callable[[SolveO
 
     def estep(out: SolveOutput) -> sp.Association:
         X = {k: s.T_base_sensor for k, s in out.sensors.items()}
+        tau = {k: s.time_offset_s for k, s in out.sensors.items()}
         planes: list[sp.PlaneMeasurement] = []
         landmarks: dict[sp.LandmarkKey, sp.LandmarkInit] = {}
         for idx in indices:
             if not idx.observations:
                 continue
             T = out.trajectories[idx.name].T_odom_base
-            p, lms = _measurements(idx, _associate(idx, T, X, settings, cfg))
+            p, lms = _measurements(idx, _associate(idx, T, X, settings, cfg, tau))
             planes += p
             landmarks.update(lms)
         return sp.Association(tuple(planes), landmarks)
@@ -342,6 +366,23 @@ def far_from_guess(
         if dt > lim.translation_m or dr > lim.rotation_rad:
             far[name] = np.asarray(est.T_base_sensor, float)
     return far
+
+
+def time_offsets_to_remeasure(first: LogMeasurements, out: SolveOutput, cfg: CalibConfig) -> dict[str, float]:
+    """Per sensor, the clock offset (s, total) to measure it again with: those the data determine
+    that were solved farther than ``frontend.reseed.time_offset_s`` from the offset their clouds
+    were measured with. The solver models the offset through the base motion around each keyframe;
+    the front end (deskewing, sensor odometry against wheels, initialization) sees it only from
+    the clouds' stamps."""
+    lim = cfg.frontend.reseed.time_offset_s
+    out_shifts = {}
+    for name, m in first.sensors.items():
+        est = out.sensors.get(name)
+        if est is None or est.observability.get(TIME_OFFSET) != "observable":
+            continue
+        if abs(est.time_offset_s) > max(lim, 2.0 * est.sigma.get(TIME_OFFSET, 0.0)):
+            out_shifts[name] = m.time_shift_s + est.time_offset_s
+    return out_shifts
 
 
 # -- the result ----------------------------------------------------------------------------
@@ -421,7 +462,7 @@ def _result(
             est.covariance,
             {k: Observability(v) for k, v in est.observability.items()},
             s.T_base_sensor_init,
-            est.time_offset_s,
+            est.time_offset_s + logs[0].sensors[name].time_shift_s,
             s.time_offset.initial_s,
         )
     o = out.odometry
@@ -504,9 +545,9 @@ def solve_logs(
     timing = {"read": 0.0, "frontend": 0.0, "solve": 0.0}
 
     def measure_and_solve(
-        guesses: Mapping[str, NDArray[np.float64]] | None, what: str
+        guesses: Mapping[str, NDArray[np.float64]] | None, shifts: Mapping[str, float] | None, what: str
     ) -> tuple[list[LogMeasurements], sp.CalibProblem, SolveOutput, list[_LogIndex]]:
-        logs = measure_logs(log_paths, cfg, progress, guesses)
+        logs = measure_logs(log_paths, cfg, progress, guesses, shifts)
         t1 = time.perf_counter()
         progress(0.9, what)
         problem, indices = build_problem(logs, cfg)
@@ -516,11 +557,23 @@ def solve_logs(
         timing["solve"] += time.perf_counter() - t1
         return logs, problem, out, indices
 
-    logs, problem, out, indices = measure_and_solve(None, "solving")
+    logs, problem, out, indices = measure_and_solve(None, None, "solving")
     far = far_from_guess(logs[0], out, cfg) if out.status != "failed" else {}
-    if far:
-        progress(0.5, f"measuring again from the solution: {', '.join(sorted(far))}")
-        logs, problem, out, indices = measure_and_solve(far, "solving again")
+    max_rounds = cfg.frontend.reseed.max_time_offset_rounds
+    shifts = time_offsets_to_remeasure(logs[0], out, cfg) if out.status != "failed" and max_rounds else {}
+    rounds = 0
+    while far or shifts:
+        progress(0.5, f"measuring again from the solution: {', '.join(sorted({*far, *shifts}))}")
+        known = {n: s.time_shift_s for n, s in logs[0].sensors.items() if s.time_shift_s}
+        guesses = {n: s.guess for n, s in logs[0].sensors.items() if s.guess is not None}
+        logs, problem, out, indices = measure_and_solve(
+            {**guesses, **far}, {**known, **shifts}, "solving again"
+        )
+        rounds += 1
+        if out.status == "failed" or rounds >= max_rounds:
+            break
+        far = {}  # the extrinsic is measured again once (frontend.reseed)
+        shifts = time_offsets_to_remeasure(logs[0], out, cfg)
     timing["total"] = time.perf_counter() - t0
     progress(1.0, "done")
     return _result(logs, cfg, problem, out, timing, provenance, indices)
