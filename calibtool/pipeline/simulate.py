@@ -91,6 +91,7 @@ def _scenario_record(
     truth_rate_hz: float,
 ) -> dict[str, Any]:
     t_wo, rpy_wo = xyz_rpy_from_T(setup.T_world_odom)
+    faults = {"faults": setup.faults.record(setup.start_time_ns)} if setup.faults else {}
     return {
         "name": scenario_name,
         "world": refs["world"],
@@ -106,6 +107,7 @@ def _scenario_record(
             "rotation_rpy_rad": [float(x) for x in rpy_wo],
         },
         "floor_z_in_base_m": 0.0 - float(setup.robot.base_link_height_m),
+        **faults,
         "calibtool_version": calibtool.__version__,
         "effective": {
             "world": setup.world.spec.model_dump(mode="json"),
@@ -136,6 +138,7 @@ def simulate(
     duration_s: float | None = None,
     start_pose: StartPose | None = None,
     robot_overrides: dict[str, Any] | None = None,
+    world_overrides: dict[str, Any] | None = None,
     truth_rate_hz: float = 100.0,
     check_collisions: bool = True,
     scenario_name: str | None = None,
@@ -147,7 +150,8 @@ def simulate(
 
     Args:
         world, robot, motion: a built-in name (configs/sim/<kind>s/<name>.yaml), a YAML path, a
-            mapping or a model. ``robot_overrides`` is deep-merged into the robot before validation.
+            mapping or a model. ``robot_overrides`` and ``world_overrides`` are deep-merged into
+            the robot and the world before validation (e.g. sensor rates, walking people).
         out: the log path (rosbag2 directory for mcap/db3; ``.bag`` is appended for bag if missing).
         fmt: ``"mcap"`` (zstd chunks), ``"db3"`` (per-message zstd) or ``"bag"`` (ROS 1, lz4).
         seed: seeds every random draw (noise, dropout, nominal-extrinsic error); same seed, same bytes.
@@ -172,7 +176,7 @@ def simulate(
         raise SimulationError(f"format must be one of {', '.join(LOG_FORMATS)}, got {fmt!r}")
     if not isinstance(seed, int | np.integer) or seed < 0:
         raise SimulationError(f"seed must be a non-negative integer, got {seed!r}")
-    w = load_world(world, base_dir)
+    w = load_world(world, base_dir, world_overrides)
     r = load_robot(robot, robot_overrides, base_dir)
     m = load_motion(motion, base_dir)
     log_path = default_log_path(Path(out), fmt)
@@ -277,6 +281,7 @@ def simulate_scenario(
         duration_s=spec.duration_s,
         start_pose=spec.start_pose,
         robot_overrides=spec.robot_overrides or None,
+        world_overrides=spec.world_overrides or None,
         truth_rate_hz=spec.truth_rate_hz,
         check_collisions=spec.check_collisions,
         scenario_name=spec.name,

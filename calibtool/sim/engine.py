@@ -5,7 +5,9 @@ and the sensor models (all random draws come from per-purpose streams of one see
 sensor does not change the others' noise). :func:`write_messages` merges all streams by receive
 time and writes them through a :class:`calibtool.io.writer.LogWriter`; clouds are ray-cast on one
 worker thread a few frames ahead of the writer (same bytes as a serial run: each sensor's random
-stream is consumed in the same order).
+stream is consumed in the same order). Optional faults (walking people, wheel slip, lost messages)
+are decided in :func:`prepare` too (:class:`calibtool.sim.faults.Faults`); a lost cloud is still
+measured, so the clouds that are written do not depend on which ones were lost.
 """
 
 from __future__ import annotations
@@ -24,8 +26,10 @@ from numpy.typing import NDArray
 from calibtool.geometry import make_T, xyz_quat_from_T
 from calibtool.model import TransformStamped
 from calibtool.sim.extrinsics import SensorExtrinsics, sensor_extrinsics
+from calibtool.sim.faults import DroppedStream, Faults, drop_mask
 from calibtool.sim.motion import Trajectory, plan_trajectory
-from calibtool.sim.odometry import OdometryStream, simulate_odometry
+from calibtool.sim.odometry import OdometryStream, generate_slip_bursts, simulate_odometry
+from calibtool.sim.people import people_record, resolve_people
 from calibtool.sim.sensors import CloudFrame, DepthCameraSim, LidarSim, SensorSim
 from calibtool.sim.specs import LidarSpec, MotionSpec, RobotSpec, StartPose, WorldSpec
 from calibtool.sim.world import World
@@ -42,6 +46,10 @@ TWIST_COV_DIAG = (1e-3, 1e-3, 1e6, 1e6, 1e6, 3e-2)
 ProgressFn = Callable[[float], None]
 #: clouds measured ahead of the writer (bounded memory: a few frames)
 LOOKAHEAD_FRAMES = 4
+#: time step of the path checks (collisions, people on the footprint), ns
+PATH_CHECK_STEP_NS = 50_000_000
+#: the /tf topic of the odometry transforms
+TF_TOPIC = "/tf"
 
 
 def stream_rng(seed: int, purpose: str) -> np.random.Generator:
@@ -71,6 +79,7 @@ class SimulationSetup:
     sensors: dict[str, SensorSim]
     start_time_ns: int = START_TIME_NS
     meta: dict[str, object] = field(default_factory=dict)
+    faults: Faults = field(default_factory=Faults)
 
     @property
     def duration_ns(self) -> int:
@@ -85,13 +94,9 @@ class SimulationSetup:
 
     def world_poses(self, t_ns: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """True planar base_link poses in the world at times (K,) ns: yaw (K,) rad, position (K, 3) m."""
-        xyy = self.trajectory.sample(t_ns)
-        sp = self.start_pose
-        c, s = np.cos(sp.yaw_rad), np.sin(sp.yaw_rad)
-        x = sp.xy_m[0] + c * xyy[:, 0] - s * xyy[:, 1]
-        y = sp.xy_m[1] + s * xyy[:, 0] + c * xyy[:, 1]
-        z = np.full(len(x), self.robot.base_link_height_m)
-        return xyy[:, 2] + sp.yaw_rad, np.column_stack([x, y, z])
+        yaw, xy = _planar_in_world(self.trajectory, self.start_pose, t_ns)
+        z = np.full(len(xy), self.robot.base_link_height_m)
+        return yaw, np.column_stack([xy, z])
 
 
 def prepare(
@@ -104,11 +109,24 @@ def prepare(
     start_pose: StartPose | None = None,
     check_collisions: bool = True,
 ) -> SimulationSetup:
-    """Plan a run: true trajectory, odometry, extrinsics, sensors; check the path is collision-free."""
-    w = World(world)
+    """Plan a run: true trajectory, people, faults, odometry, extrinsics, sensors; check the path is
+    collision-free (people are not obstacles)."""
     sp = start_pose or world.start_pose
     traj = plan_trajectory(motion, duration_s)
-    odom = simulate_odometry(traj, robot.drive, stream_rng(seed, "drive"))
+    t_check = np.arange(0, traj.duration_ns + 1, PATH_CHECK_STEP_NS, dtype=np.int64)
+    robot_xy = _planar_in_world(traj, sp, t_check)[1]
+    crowd_seed = seed if world.crowd is None or world.crowd.seed is None else world.crowd.seed
+    people = resolve_people(
+        world, stream_rng(crowd_seed, "crowd"), robot_xy, t_check, robot.footprint_radius_m
+    )
+    w = World(world, people=people)
+    drive = robot.drive
+    bursts = list(drive.slip_bursts)
+    if drive.slip is not None:
+        slip_seed = seed if drive.slip.seed is None else drive.slip.seed
+        bursts += generate_slip_bursts(drive.slip, traj.duration_ns, stream_rng(slip_seed, "slip"))
+    bursts.sort(key=lambda b: b.start_s)
+    odom = simulate_odometry(traj, drive, stream_rng(seed, "drive"), slip_bursts=bursts)
     extr: dict[str, SensorExtrinsics] = {}
     sims: dict[str, SensorSim] = {}
     for name, spec in robot.sensors.items():
@@ -120,12 +138,46 @@ def prepare(
             if isinstance(spec, LidarSpec)
             else DepthCameraSim(name, spec, e.T_base_frame_true, rng)
         )
-    setup = SimulationSetup(w, robot, motion, sp, seed, traj, odom, extr, sims)
+    faults = Faults(
+        tuple(bursts),
+        _dropped_streams(robot, odom, sims, traj.duration_ns, seed),
+        tuple(people_record(people.persons, robot_xy, t_check, robot.footprint_radius_m)),
+    )
+    setup = SimulationSetup(w, robot, motion, sp, seed, traj, odom, extr, sims, faults=faults)
     if check_collisions:
-        t = np.arange(0, traj.duration_ns + 1, 50_000_000, dtype=np.int64)
-        _, pos = setup.world_poses(t)
-        w.check_path(pos[:, :2], t.astype(np.float64) * 1e-9, robot.footprint_radius_m)
+        w.check_path(robot_xy, t_check.astype(np.float64) * 1e-9, robot.footprint_radius_m)
     return setup
+
+
+def _planar_in_world(
+    traj: Trajectory, start_pose: StartPose, t_ns: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """True base_link yaw (K,) rad and position (K, 2) m in the world at times (K,) ns."""
+    xyy = traj.sample(t_ns)
+    c, s = np.cos(start_pose.yaw_rad), np.sin(start_pose.yaw_rad)
+    x = start_pose.xy_m[0] + c * xyy[:, 0] - s * xyy[:, 1]
+    y = start_pose.xy_m[1] + s * xyy[:, 0] + c * xyy[:, 1]
+    return xyy[:, 2] + start_pose.yaw_rad, np.column_stack([x, y])
+
+
+def _dropped_streams(
+    robot: RobotSpec, odom: OdometryStream, sims: dict[str, SensorSim], duration_ns: int, seed: int
+) -> dict[str, DroppedStream]:
+    """Lost-message masks of every topic whose drop_fraction is above 0 (one random stream per topic)."""
+    out: dict[str, DroppedStream] = {}
+    drive = robot.drive
+    if drive.drop_fraction > 0:
+        topics = [drive.odom_topic, *([TF_TOPIC] if drive.publish_tf else []), drive.joint_state_topic]
+        for topic in topics:
+            lost = drop_mask(len(odom.stamps_ns), drive.drop_fraction, stream_rng(seed, f"drop:{topic}"))
+            out[topic] = DroppedStream(topic, odom.stamps_ns, lost)
+    for sim in sims.values():
+        spec = sim.spec
+        if spec.drop_fraction > 0:
+            stamps = sim.frame_stamps_ns(duration_ns) + _stamp_error_ns(sim)
+            lost = drop_mask(len(stamps), spec.drop_fraction, stream_rng(seed, f"drop:{spec.topic}"))
+            out[spec.topic] = DroppedStream(spec.topic, stamps, lost)
+    return out
 
 
 def _quat_z(yaw: float) -> NDArray[np.float64]:
@@ -162,10 +214,25 @@ def _measured_in_order(setup: SimulationSetup, sensor_events: list[tuple[str, in
             yield frame
 
 
+def _write_cloud(writer: LogWriter, frame: CloudFrame, t0: int, err_ns: int) -> None:
+    """One cloud: header stamp shifted by the stamp error, received no earlier than stamped."""
+    writer.write_pointcloud(
+        frame.topic,
+        t0 + frame.stamp_ns + err_ns,
+        frame.frame_id,
+        frame.points_xyz,
+        point_time_offsets_ns=frame.t_offsets_ns,
+        intensity=frame.intensity,
+        organized_hw=frame.organized_hw,
+        log_time_ns=t0 + frame.log_ns + max(err_ns, 0),
+    )
+
+
 def write_messages(
     setup: SimulationSetup, writer: LogWriter, progress: ProgressFn | None = None
 ) -> dict[str, int]:
-    """Write /tf_static, odometry, /tf, joint states and every sensor cloud in receive-time order.
+    """Write /tf_static, odometry, /tf, joint states and every sensor cloud in receive-time order,
+    leaving out the messages ``setup.faults`` marks as lost.
 
     Returns the number of returns (valid points) written per sensor.
     """
@@ -199,6 +266,12 @@ def write_messages(
 
     sensor_events = [(stream, int(frame_stamps[stream][k])) for _, _, stream, k in events if stream]
     frames = _measured_in_order(setup, sensor_events)
+    faults = setup.faults
+    n_odom = len(setup.odometry.stamps_ns)
+    lost_odom = faults.lost(robot.drive.odom_topic, n_odom)
+    lost_tf = faults.lost(TF_TOPIC, n_odom)
+    lost_joints = faults.lost(robot.drive.joint_state_topic, n_odom)
+    lost_cloud = {n: faults.lost(setup.sensors[n].spec.topic, len(frame_stamps[n])) for n in sensor_order}
     points: dict[str, int] = dict.fromkeys(sensor_order, 0)
     pose_cov = np.diag(POSE_COV_DIAG)
     twist_cov = np.diag(TWIST_COV_DIAG)
@@ -211,43 +284,36 @@ def write_messages(
             st = t0 + int(od.stamps_ns[k])
             pos = np.array([od.x_m[k], od.y_m[k], 0.0])
             q = _quat_z(float(od.yaw_rad[k]))
-            writer.write_odometry(
-                drive.odom_topic,
-                st,
-                robot.odom_frame,
-                odom_child,
-                pos,
-                q,
-                [od.v_mps[k], 0.0, 0.0],
-                [0.0, 0.0, od.w_radps[k]],
-                pose_cov=pose_cov,
-                twist_cov=twist_cov,
-            )
-            if drive.publish_tf:
+            if not lost_odom[k]:
+                writer.write_odometry(
+                    drive.odom_topic,
+                    st,
+                    robot.odom_frame,
+                    odom_child,
+                    pos,
+                    q,
+                    [od.v_mps[k], 0.0, 0.0],
+                    [0.0, 0.0, od.w_radps[k]],
+                    pose_cov=pose_cov,
+                    twist_cov=twist_cov,
+                )
+            if drive.publish_tf and not lost_tf[k]:
                 writer.write_tf(
                     [TransformStamped(st, robot.odom_frame, odom_child, pos, q, False)], static=False
                 )
-            writer.write_joint_state(
-                drive.joint_state_topic,
-                st,
-                [drive.left_joint, drive.right_joint],
-                od.wheel_angle_rad[k],
-                od.wheel_rate_radps[k],
-            )
+            if not lost_joints[k]:
+                writer.write_joint_state(
+                    drive.joint_state_topic,
+                    st,
+                    [drive.left_joint, drive.right_joint],
+                    od.wheel_angle_rad[k],
+                    od.wheel_rate_radps[k],
+                )
         else:
-            frame = next(frames)
-            err_ns = _stamp_error_ns(setup.sensors[stream])
-            writer.write_pointcloud(
-                frame.topic,
-                t0 + frame.stamp_ns + err_ns,
-                frame.frame_id,
-                frame.points_xyz,
-                point_time_offsets_ns=frame.t_offsets_ns,
-                intensity=frame.intensity,
-                organized_hw=frame.organized_hw,
-                log_time_ns=t0 + frame.log_ns + max(err_ns, 0),
-            )
-            points[stream] += frame.n_valid
+            frame = next(frames)  # measured even when lost: the sensor's noise stream stays in step
+            if not lost_cloud[stream][k]:
+                _write_cloud(writer, frame, t0, _stamp_error_ns(setup.sensors[stream]))
+                points[stream] += frame.n_valid
         if progress is not None:
             frac = min(1.0, log_ns / total)
             if frac - last_report >= 0.01:

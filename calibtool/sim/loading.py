@@ -167,9 +167,13 @@ def _load(kind: Kind, ref: Any, base_dir: Path | None, overrides: dict[str, Any]
     return validate(kind, data, str(path)), str(ref)
 
 
-def load_world(ref: str | Path | WorldSpec | dict[str, Any], base_dir: Path | None = None) -> WorldSpec:
-    """A world by name, path, mapping or model."""
-    return _load("world", ref, base_dir, None)[0]  # type: ignore[no-any-return]
+def load_world(
+    ref: str | Path | WorldSpec | dict[str, Any],
+    base_dir: Path | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> WorldSpec:
+    """A world by name, path, mapping or model, with ``overrides`` deep-merged before validation."""
+    return _load("world", ref, base_dir, overrides)[0]  # type: ignore[no-any-return]
 
 
 def load_robot(

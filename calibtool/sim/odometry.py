@@ -5,19 +5,22 @@ true motion (``dphi_L = (v - w b/2) / r_L``, ``dphi_R = (v + w b/2) / r_R``). En
 wheel angles at ``rate_hz`` with a multiplicative noise on each increment (slip-like, accumulates)
 and quantization to ``ticks_per_rev``. The odometry integrates the quantized angles with the NOMINAL
 geometry (model ``diff_drive`` of docs/formats.md): ``ds = r (dphi_L + dphi_R) / 2``,
-``dtheta = r (dphi_R - dphi_L) / b``.
+``dtheta = r (dphi_R - dphi_L) / b``. During a wheel-slip burst a wheel's encoder increments are
+multiplied by ``1 + frac`` (the wheel spins on the floor) while the true motion is unchanged.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from calibtool.errors import SimulationError
 from calibtool.sim.motion import Trajectory, integrate
-from calibtool.sim.specs import DriveSpec
+from calibtool.sim.specs import DriveSpec, SlipBurstSpec, SlipSpec
 
 
 @dataclass(frozen=True)
@@ -107,16 +110,71 @@ def integrate_diff_drive(
     return tr.x_m, tr.y_m, tr.yaw_rad, np.concatenate([[0.0], v]), np.concatenate([[0.0], w])
 
 
-def simulate_odometry(traj: Trajectory, drive: DriveSpec, rng: np.random.Generator) -> OdometryStream:
-    """Encoders + nominal-model odometry at ``drive.rate_hz`` over the trajectory's span."""
+def generate_slip_bursts(slip: SlipSpec, duration_ns: int, rng: np.random.Generator) -> list[SlipBurstSpec]:
+    """``slip.count`` bursts, one starting uniformly inside each of ``count`` equal slots of the recording.
+
+    Raises SimulationError when a burst does not fit in its slot.
+    """
+    slot_s = duration_ns * 1e-9 / slip.count
+    if slip.duration_s >= slot_s:
+        raise SimulationError(
+            f"slip: {slip.count} bursts of duration_s {slip.duration_s} do not fit in a"
+            f" {duration_ns * 1e-9:.2f} s recording (one per {slot_s:.2f} s slot);"
+            " shorten duration_s or lower count"
+        )
+    out = []
+    for i in range(slip.count):
+        start = i * slot_s + rng.uniform(0.0, slot_s - slip.duration_s)
+        left, right = rng.uniform(0.0, slip.max_frac, size=2)
+        out.append(
+            SlipBurstSpec(
+                start_s=float(start),
+                duration_s=slip.duration_s,
+                left_frac=float(left),
+                right_frac=float(right),
+            )
+        )
+    return out
+
+
+def slip_factors(stamps_ns: NDArray[np.int64], bursts: Sequence[SlipBurstSpec]) -> NDArray[np.float64]:
+    """(N - 1, 2) factors on the [left, right] increments between samples stamps_ns (N,) ns.
+
+    An increment overlapping a burst by a fraction f of its interval is multiplied by ``1 + f * frac``
+    (so the angle gained inside the burst is exactly ``1 + frac`` times the true one).
+    """
+    t0 = stamps_ns[:-1].astype(np.float64) * 1e-9
+    t1 = stamps_ns[1:].astype(np.float64) * 1e-9
+    f = np.ones((len(t0), 2))
+    for b in bursts:
+        overlap = np.clip(np.minimum(t1, b.start_s + b.duration_s) - np.maximum(t0, b.start_s), 0.0, None)
+        share = overlap / np.maximum(t1 - t0, 1e-12)
+        f[:, 0] += share * b.left_frac
+        f[:, 1] += share * b.right_frac
+    return f
+
+
+def simulate_odometry(
+    traj: Trajectory,
+    drive: DriveSpec,
+    rng: np.random.Generator,
+    slip_bursts: Sequence[SlipBurstSpec] = (),
+) -> OdometryStream:
+    """Encoders + nominal-model odometry at ``drive.rate_hz`` over the trajectory's span.
+
+    ``slip_bursts``: the bursts to apply (``drive.slip_bursts`` plus generated ones; the caller
+    resolves them, see :func:`generate_slip_bursts`).
+    """
     period_ns = round(1e9 / drive.rate_hz)
     stamps = np.arange(0, traj.duration_ns + 1, period_ns, dtype=np.int64)
     phi_true = true_wheel_angles(traj, WheelGeometry.true(drive))
     s = traj.stamps_ns.astype(np.float64)
     phi = np.column_stack([np.interp(stamps.astype(np.float64), s, phi_true[:, k]) for k in range(2)])
-    d_true = np.diff(phi, axis=0)
+    d_turned = np.diff(phi, axis=0)  # what the encoders see turn: the true increments, slipping or not
+    if slip_bursts:
+        d_turned = d_turned * slip_factors(stamps, slip_bursts)
     sigma = drive.encoder.increment_noise_frac
-    d_meas = d_true * (1.0 + sigma * rng.standard_normal(d_true.shape)) if sigma > 0 else d_true
+    d_meas = d_turned * (1.0 + sigma * rng.standard_normal(d_turned.shape)) if sigma > 0 else d_turned
     phi_cont = np.vstack([np.zeros((1, 2)), np.cumsum(d_meas, axis=0)])
     q = 2 * math.pi / drive.encoder.ticks_per_rev
     phi_q = np.floor(phi_cont / q + 1e-9) * q

@@ -2,7 +2,8 @@
 
 Each sensor casts all rays of one message in a single ``World.cast`` call. Points are returned in
 the sensor's cloud frame (``frame_id``) at the time each ray was cast: LiDAR columns are cast from
-the pose at their own time, so a moving sweep is motion-distorted exactly as a real one.
+the pose at their own time, so a moving sweep is motion-distorted exactly as a real one, and meet
+the walking people where they are at that time.
 """
 
 from __future__ import annotations
@@ -120,7 +121,8 @@ class LidarSim:
         dirs_w = _rotate_z(self._dirs_base, yaw[:, None])  # (N, B, 3)
         t_ws = _rotate_z(self.T_base_sensor[:3, 3], yaw) + t_wb  # (N, 3)
         origins = np.broadcast_to(t_ws[:, None, :], dirs_w.shape)
-        hits = world.cast(origins.reshape(-1, 3), dirs_w.reshape(-1, 3))
+        ray_times_ns = stamp_ns + self._t_off.astype(np.int64)  # per ray (column-major), for the people
+        hits = world.cast(origins.reshape(-1, 3), dirs_w.reshape(-1, 3), times_ns=ray_times_ns)
         noise = self.rng.standard_normal(n_col * n_beam)
         drop = self.rng.random(n_col * n_beam) < spec.dropout
         r = hits.range_m.astype(np.float64) + spec.range_noise_m * noise
@@ -143,7 +145,7 @@ class LidarSim:
                 stamp_ns + self.period_ns,
                 pts_q[order],
                 inten[order],
-                t_off[order],
+                t_off[order] if spec.point_time_field else None,
                 (n_beam, n_col),
             )
         return CloudFrame(
@@ -154,7 +156,7 @@ class LidarSim:
             stamp_ns + self.period_ns,
             pts_q[valid],
             inten[valid],
-            t_off[valid],
+            t_off[valid] if spec.point_time_field else None,
             None,
         )
 
@@ -191,7 +193,7 @@ class DepthCameraSim:
         yaw, t_wb = poses(np.array([stamp_ns], dtype=np.int64))
         dirs_w = _rotate_z(self._dirs_base, yaw[0])
         t_ws = _rotate_z(self.T_base_frame[:3, 3], yaw[0]) + t_wb[0]
-        hits = world.cast(np.broadcast_to(t_ws, dirs_w.shape), dirs_w, with_surface=False)
+        hits = world.cast(np.broadcast_to(t_ws, dirs_w.shape), dirs_w, with_surface=False, times_ns=stamp_ns)
         n = len(self.dirs)
         noise = self.rng.standard_normal(n)
         drop = self.rng.random(n) < spec.dropout

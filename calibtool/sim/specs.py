@@ -10,9 +10,17 @@ wheel-axle centre); sensor mounts are ``T_base_body`` of the sensor body (x forw
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import Discriminator, Field, Tag, field_validator, model_validator
+from pydantic import (
+    Discriminator,
+    Field,
+    SerializerFunctionWrapHandler,
+    Tag,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from calibtool.config import Strict
 
@@ -37,6 +45,26 @@ def _check_interval(
             ]
         )
         raise ValueError(f"{name} must be [min, max] with {bounds}, got [{lo}, {hi}]")
+
+
+class _OptionalKeys(Strict):
+    """A model whose optional keys (people, faults) are left out of dumps while at their default.
+
+    The effective world and robot are recorded in every truth file; leaving unused optional keys
+    out keeps the records (and the committed samples) of runs without them as they were.
+    """
+
+    _OMIT_AT_DEFAULT: ClassVar[tuple[str, ...]] = ()
+
+    @model_serializer(mode="wrap")
+    def _omit_defaults(self, handler: SerializerFunctionWrapHandler) -> Any:
+        data = handler(self)
+        if isinstance(data, dict):
+            fields = type(self).model_fields
+            for key in self._OMIT_AT_DEFAULT:
+                if getattr(self, key) == fields[key].get_default(call_default_factory=True):
+                    data.pop(key, None)
+        return data
 
 
 # ---------------------------------------------------------------------------------------------- world
@@ -122,8 +150,78 @@ class StartPose(Strict):
     yaw_rad: float = 0.0
 
 
-class WorldSpec(Strict):
-    """A static indoor world of triangle meshes (floor at z = 0)."""
+class PersonSpec(Strict):
+    """A person walking back and forth on a floor segment: a vertical cylinder standing on the floor.
+
+    Stands at ``start_xy_m`` until ``start_s``, then walks to ``end_xy_m`` at ``speed_mps``, waits
+    ``pause_s``, walks back, waits ``pause_s``, and so on. Seen by every sensor (at each ray's own
+    time); not an obstacle for the collision check (a person passes through the robot if need be).
+    """
+
+    name: str = ""
+    start_xy_m: Vec2
+    end_xy_m: Vec2
+    speed_mps: PosFloat = 1.0
+    radius_m: PosFloat = 0.25
+    height_m: PosFloat = 1.75
+    start_s: NonNegFloat = 0.0
+    pause_s: NonNegFloat = 0.0
+    reflectivity: Reflectivity = 0.5
+
+    @model_validator(mode="after")
+    def _segment(self) -> PersonSpec:
+        if math.dist(self.start_xy_m, self.end_xy_m) < 1e-6:
+            raise ValueError("start_xy_m and end_xy_m must differ (a person walks a segment)")
+        return self
+
+
+class AreaSpec(Strict):
+    """An axis-aligned floor rectangle: corners ``min_xy_m`` and ``max_xy_m`` (world frame)."""
+
+    min_xy_m: Vec2
+    max_xy_m: Vec2
+
+    @model_validator(mode="after")
+    def _order(self) -> AreaSpec:
+        if not all(lo < hi for lo, hi in zip(self.min_xy_m, self.max_xy_m, strict=True)):
+            raise ValueError(
+                f"area min_xy_m {self.min_xy_m} must be below max_xy_m {self.max_xy_m} in x and y"
+            )
+        return self
+
+
+class CrowdSpec(Strict):
+    """``count`` people on random segments inside ``area`` (drawn from ``seed``; None = the scenario's).
+
+    Each person's segment end points are uniform in the area (at least ``min_segment_m`` apart), its
+    speed and pause uniform in ``speed_mps`` and ``pause_s``. A candidate whose walk comes onto the
+    robot's footprint (robot and person discs overlap) is drawn again, up to ``attempts`` times; the
+    candidate with the least such time is kept.
+    """
+
+    count: Annotated[int, Field(ge=1, le=100)]
+    seed: Annotated[int, Field(ge=0)] | None = None
+    area: AreaSpec
+    speed_mps: tuple[PosFloat, PosFloat] = (0.8, 1.4)
+    pause_s: tuple[NonNegFloat, NonNegFloat] = (0.0, 2.0)
+    min_segment_m: PosFloat = 1.0
+    radius_m: PosFloat = 0.25
+    height_m: PosFloat = 1.75
+    reflectivity: Reflectivity = 0.5
+    attempts: Annotated[int, Field(ge=1, le=1000)] = 30
+
+    @field_validator("speed_mps", "pause_s")
+    @classmethod
+    def _ranges(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if v[0] > v[1]:
+            raise ValueError(f"must be [min, max] with min <= max, got [{v[0]}, {v[1]}]")
+        return v
+
+
+class WorldSpec(_OptionalKeys):
+    """An indoor world of static triangle meshes (floor at z = 0) and optional walking people."""
+
+    _OMIT_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("people", "crowd")
 
     name: str
     description: str = ""
@@ -132,6 +230,8 @@ class WorldSpec(Strict):
     enclosure: EnclosureSpec | None = None
     objects: list[ObjectSpec] = Field(default_factory=list)
     start_pose: StartPose = StartPose()
+    people: list[PersonSpec] = Field(default_factory=list)
+    crowd: CrowdSpec | None = Field(default=None, description="generated people, added to 'people'")
 
 
 # ---------------------------------------------------------------------------------------------- robot
@@ -154,7 +254,9 @@ class NominalErrorSpec(Strict):
     rotation_deg: Annotated[float, Field(ge=0, le=90)] = 3.0
 
 
-class _SensorBase(Strict):
+class _SensorBase(_OptionalKeys):
+    _OMIT_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("drop_fraction",)
+
     topic: str
     frame_id: str
     mount: MountSpec
@@ -167,6 +269,9 @@ class _SensorBase(Strict):
     )
     range_m: tuple[float, float]
     dropout: Fraction = Field(default=0.01, description="probability a return is lost")
+    drop_fraction: Fraction = Field(
+        default=0.0, description="probability a whole message is lost (not written), seeded"
+    )
     quantum_m: NonNegFloat = Field(
         default=2.0**-10,
         description="coordinates are rounded to multiples of this (0 = off); a power of two keeps "
@@ -195,8 +300,11 @@ class LidarSpec(_SensorBase):
     ``beams`` elevations spread uniformly over ``elevation_deg``; ``azimuth_steps`` columns per
     360° sweep, each column cast from the sensor pose at its own time (motion distortion). One
     message per sweep, header stamp = sweep start, log time = sweep end; per-point field ``t`` is
-    the uint32 ns offset from the stamp. Range noise is Gaussian, sigma ``range_noise_m``.
+    the uint32 ns offset from the stamp (left out with ``point_time_field: false``, the sweep still
+    motion-distorted). Range noise is Gaussian, sigma ``range_noise_m``.
     """
+
+    _OMIT_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("drop_fraction", "point_time_field")
 
     type: Literal["lidar"]
     rate_hz: Annotated[float, Field(gt=0, le=100)] = 10.0
@@ -206,6 +314,7 @@ class LidarSpec(_SensorBase):
     azimuth_steps: Annotated[int, Field(ge=8, le=8192)] = 900
     range_noise_m: NonNegFloat = 0.012
     organized: bool = Field(default=False, description="beams x columns with NaN, else returns only")
+    point_time_field: bool = Field(default=True, description="write the per-point time field 't'")
 
     @field_validator("elevation_deg")
     @classmethod
@@ -255,8 +364,39 @@ class EncoderSpec(Strict):
     )
 
 
-class DriveSpec(Strict):
-    """Differential drive: nominal geometry (what the odometry uses), true bias, encoders, topics."""
+class SlipBurstSpec(Strict):
+    """A wheel-slip burst: for ``duration_s`` from ``start_s`` each wheel's encoder increments are
+    multiplied by ``1 + frac`` (a wheel spinning on the floor: > 0; skidding: < 0) while the true
+    motion is unchanged."""
+
+    start_s: NonNegFloat
+    duration_s: PosFloat
+    left_frac: Annotated[float, Field(ge=-1, le=10)] = 0.0
+    right_frac: Annotated[float, Field(ge=-1, le=10)] = 0.0
+
+
+class SlipSpec(Strict):
+    """``count`` generated slip bursts of ``duration_s``, drawn from ``seed`` (None = the scenario's).
+
+    The recording is cut into ``count`` equal slots and one burst starts uniformly inside each slot
+    (so bursts never overlap); each wheel's ``frac`` is uniform in [0, ``max_frac``].
+    """
+
+    count: Annotated[int, Field(ge=1, le=1000)]
+    duration_s: PosFloat
+    max_frac: Annotated[float, Field(gt=0, le=10)]
+    seed: Annotated[int, Field(ge=0)] | None = None
+
+
+class DriveSpec(_OptionalKeys):
+    """Differential drive: nominal geometry (what the odometry uses), true bias, encoders, topics.
+
+    Optional faults: ``slip_bursts`` (and generated ``slip``) corrupt the encoder readings, hence the
+    odometry, /tf and joint states; ``drop_fraction`` loses /odom, /tf and /joint_states messages,
+    each topic independently.
+    """
+
+    _OMIT_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("slip_bursts", "slip", "drop_fraction")
 
     wheel_radius_m: PosFloat = 0.2413
     track_width_m: PosFloat = 0.5382
@@ -268,6 +408,11 @@ class DriveSpec(Strict):
     odom_topic: str = "/odom"
     joint_state_topic: str = "/joint_states"
     publish_tf: bool = Field(default=True, description="odom -> base_link on /tf at rate_hz")
+    slip_bursts: list[SlipBurstSpec] = Field(default_factory=list)
+    slip: SlipSpec | None = Field(default=None, description="generated slip bursts, added to slip_bursts")
+    drop_fraction: Fraction = Field(
+        default=0.0, description="probability each /odom, /tf and /joint_states message is lost, seeded"
+    )
 
 
 class RobotSpec(Strict):
@@ -557,6 +702,9 @@ class ScenarioSpec(Strict):
     start_pose: StartPose | None = Field(default=None, description="None = the world's start_pose")
     robot_overrides: dict[str, Any] = Field(
         default_factory=dict, description="merged into the robot YAML before validation (e.g. sensor rates)"
+    )
+    world_overrides: dict[str, Any] = Field(
+        default_factory=dict, description="merged into the world YAML before validation (e.g. people)"
     )
     truth_rate_hz: Annotated[float, Field(gt=0, le=1000)] = 100.0
     check_collisions: bool = True
