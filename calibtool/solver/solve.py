@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
@@ -29,7 +29,7 @@ from calibtool.solver.lm import LMOutcome, levenberg_marquardt
 from calibtool.solver.observability import CalibParam, ObservabilityResult, analyse_observability
 from calibtool.solver.odometry import OdometryIntegrator, excitation
 from calibtool.solver.problem import Association, CalibProblem, PlaneMeasurement
-from calibtool.solver.results import ConvergenceStep, SolveOutput, Status
+from calibtool.solver.results import ConvergenceStep, SolveOutput, Status, Verdict
 from calibtool.solver.settings import EMSettings
 from calibtool.solver.validate import validate_problem
 
@@ -167,7 +167,10 @@ def solve_em(
     Stops when no observation changed landmark (the M-step would repeat the last one), or when at
     most ``max_association_changes`` changed and every calibration parameter moved by less than
     ``param_change_tol`` tolerances in the M-step that followed; the trace has one
-    'em' entry per round. Not converging within ``max_iterations`` rounds gives status 'failed'.
+    'em' entry per round. An E-step that returns the association of a round two or more rounds
+    back closes a cycle, which EM would repeat forever: it stops there and keeps the state of the
+    cycle with the lowest cost (see :func:`_settle_cycle`). Not converging within
+    ``max_iterations`` rounds gives status 'failed'.
     """
     validate_problem(problem)
     em = settings if settings is not None else problem.settings.em
@@ -175,6 +178,7 @@ def solve_em(
     current = problem
     out = _solve_from(problem, StartValues.from_problem(problem))
     trace = [ConvergenceStep(0, out.final_cost, 0.0, "em", 0)]
+    history = [_EMState(0, association_fingerprint(problem.planes), out)]
     for it in range(1, em.max_iterations + 1):
         if out.status == "failed":
             return replace(out, convergence=tuple(trace))
@@ -185,14 +189,91 @@ def solve_em(
         if changes == 0:  # the same problem again: the M-step would return the same optimum
             trace.append(ConvergenceStep(it, out.final_cost, 0.0, "em", 0))
             return replace(out, convergence=tuple(trace))
+        fingerprint = association_fingerprint(nxt.planes)
+        seen = [k for k, h in enumerate(history[:-1]) if h.fingerprint == fingerprint]
+        if seen:  # the E-step came back to an earlier association: EM would go round for ever
+            return _settle_cycle(history[seen[-1] :], params, trace, it, changes)
         new = _solve_from(nxt, _start_from(out, nxt))
         change = normalized_change(_user_vector(out), _user_vector(new), params)
         trace.append(ConvergenceStep(it, new.final_cost, change, "em", changes))
         out, current = new, nxt
+        history.append(_EMState(it, fingerprint, out))
         if changes <= em.max_association_changes and change <= em.param_change_tol:
             return replace(out, convergence=tuple(trace))
     msg = f"EM did not converge in {em.max_iterations} rounds"
     return replace(out, status="failed", message=msg, convergence=tuple(trace))
+
+
+# A cycle whose states differ by more than this many tolerances in a parameter leaves that parameter
+# undecided between them by at least its tolerance: by definition no better than 'weak'.
+_CYCLE_SPREAD_WEAK_TOLERANCES = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class _EMState:
+    """One EM round's state: the association its M-step used and that M-step's output."""
+
+    round: int
+    fingerprint: frozenset[tuple[tuple[str, int, str, bytes], int]]
+    out: SolveOutput
+
+
+def _settle_cycle(
+    cycle: list[_EMState],
+    params: list[CalibParam],
+    trace: list[ConvergenceStep],
+    it: int,
+    changes: int,
+) -> SolveOutput:
+    """Stop EM on a cycle of associations: keep its lowest-cost state (the latest on a tie).
+
+    The status stays the kept M-step's. Parameters that differ between the cycle's states by more
+    than their tolerance become at least 'weak', and the message names them with the spread.
+    """
+    costs = [s.out.final_cost for s in cycle]
+    best = max((k for k, c in enumerate(costs) if c == min(costs)), default=len(cycle) - 1)
+    kept = cycle[best].out
+    spread = _spread_in_tolerances([_user_vector(s.out) for s in cycle], params)
+    wide = [(p, d) for p, d in zip(params, spread, strict=True) if d > _CYCLE_SPREAD_WEAK_TOLERANCES]
+    rounds = ", ".join(str(s.round) for s in cycle)
+    note = (
+        f"EM settled a cycle of length {len(cycle)} between the associations of rounds {rounds}: "
+        f"round {it} came back to round {cycle[0].round}'s; kept round {cycle[best].round} "
+        f"(lowest cost {costs[best]:.6g})"
+    )
+    if wide:
+        note += (
+            "; the cycle's states differ by more than the tolerance in "
+            + ", ".join(f"{p.label} ({d:.3g} tolerances)" for p, d in wide)
+            + ", judged at most weak"
+        )
+        kept = _at_most_weak(kept, [p for p, _ in wide])
+    trace.append(ConvergenceStep(it, kept.final_cost, float(max(spread, default=0.0)), "em", changes))
+    message = "; ".join(m for m in (kept.message, note) if m)
+    diagnostics = {**kept.diagnostics, "em_cycle_length": float(len(cycle))}
+    return replace(kept, message=message, convergence=tuple(trace), diagnostics=diagnostics)
+
+
+def _spread_in_tolerances(vectors: list[np.ndarray], params: list[CalibParam]) -> np.ndarray:
+    """(n,) largest difference of each parameter between any two of ``vectors``, in tolerances."""
+    V = np.asarray(vectors, float)
+    d = V - V[0]
+    is_angle = np.array([p.group != "odometry" and p.name in ("roll", "pitch", "yaw") for p in params])
+    d[:, is_angle] = (d[:, is_angle] + np.pi) % (2 * np.pi) - np.pi
+    tol = np.array([p.tolerance for p in params])
+    return np.asarray((d.max(axis=0) - d.min(axis=0)) / tol)
+
+
+def _at_most_weak(out: SolveOutput, weak: list[CalibParam]) -> SolveOutput:
+    """``out`` with each of ``weak`` judged 'weak' unless it was already 'weak' or 'unobservable'."""
+
+    def demote(verdicts: dict[str, Verdict], group: str) -> dict[str, Verdict]:
+        names = {p.name for p in weak if p.group == group}
+        return {k: "weak" if k in names and v == "observable" else v for k, v in verdicts.items()}
+
+    sensors = {k: replace(s, observability=demote(s.observability, k)) for k, s in out.sensors.items()}
+    odometry = replace(out.odometry, observability=demote(out.odometry.observability, "odometry"))
+    return replace(out, sensors=sensors, odometry=odometry)
 
 
 def _start_from(out: SolveOutput, problem: CalibProblem) -> StartValues:
@@ -214,6 +295,13 @@ def _user_vector(out: SolveOutput) -> np.ndarray:
 
 def _measurement_key(p: PlaneMeasurement) -> tuple[str, int, str, bytes]:
     return (p.log, p.pose_index, p.sensor, np.round(np.asarray(p.coeffs, float), 9).tobytes())
+
+
+def association_fingerprint(
+    planes: tuple[PlaneMeasurement, ...],
+) -> frozenset[tuple[tuple[str, int, str, bytes], int]]:
+    """The association as a set of (measurement key, landmark) pairs; equal sets, equal problems."""
+    return frozenset((_measurement_key(p), p.landmark) for p in planes)
 
 
 def count_association_changes(

@@ -5,12 +5,21 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from calibtool.geometry import pose_error
+from calibtool.solver.calibration import calib_params
 from calibtool.solver.problem import Association, CalibProblem, LandmarkInit, PlaneMeasurement
 from calibtool.solver.results import SolveOutput
 from calibtool.solver.settings import EMSettings, RobustKernel, SolverConfig
-from calibtool.solver.solve import count_association_changes, solve, solve_em
+from calibtool.solver.solve import (
+    _EMState,
+    _settle_cycle,
+    association_fingerprint,
+    count_association_changes,
+    solve,
+    solve_em,
+)
 
 from . import scenes
 
@@ -83,19 +92,89 @@ def test_em_repairs_a_wrong_association() -> None:
     assert dt < 0.005 and dr < np.radians(0.1), (dt, np.degrees(dr))
 
 
-def test_em_stops_when_reassociation_keeps_failing() -> None:
-    """A callback that flips associations every round never converges: status 'failed', no raise."""
+def _corrupt_every(problem: CalibProblem, phase: int) -> CalibProblem:
+    """``problem`` with the lidar's observations of WRONG_FROM at poses ``phase`` mod 4 mislabelled."""
+    planes = [
+        replace(p, landmark=WRONG_TO)
+        if p.sensor == "lidar" and p.landmark == WRONG_FROM and p.pose_index % 4 == phase
+        else p
+        for p in problem.planes
+    ]
+    return replace(problem, planes=tuple(planes))
+
+
+def test_em_stops_when_reassociation_keeps_changing() -> None:
+    """A callback that returns a new association every round never converges: 'failed', no raise."""
     problem, _ = scenes.make_problem({"spin": [(0.0, 0.8, 4.0)]}, seed=7, sensor_names=("lidar",))
-    bad, _ = _corrupt(problem)
-    rounds = [problem.planes, bad.planes]
+    phases = iter(range(1, 4))
+
+    def drift(out: SolveOutput) -> Association:
+        return Association(_corrupt_every(problem, next(phases)).planes, problem.landmarks)
+
+    out = solve_em(problem, drift, EMSettings(max_iterations=3))
+    assert out.status == "failed" and "EM did not converge in 3 rounds" in out.message
+    assert [c.association_changes > 0 for c in out.convergence if c.kind == "em"] == [False, True, True, True]
+    assert "em_cycle_length" not in out.diagnostics
+
+
+def _alternating(problem: CalibProblem, other: CalibProblem):  # type: ignore[no-untyped-def]
+    """A callback returning ``other``'s association, then ``problem``'s, then ``other``'s, ..."""
+    rounds = [problem.planes, other.planes]
+    calls: list[int] = []
 
     def flip(out: SolveOutput) -> Association:
+        calls.append(1)
         rounds.reverse()
         return Association(rounds[0], problem.landmarks)
 
-    out = solve_em(problem, flip, EMSettings(max_iterations=2))
-    assert out.status == "failed" and "EM did not converge" in out.message
-    assert [c.association_changes > 0 for c in out.convergence if c.kind == "em"] == [False, True, True]
+    return flip, calls
+
+
+def test_em_settles_a_two_state_cycle_at_its_lowest_cost() -> None:
+    """E-steps alternating between two associations: EM stops when the first comes back (round 2),
+    well before its round limit, keeps the lower-cost state and says so; the status stays the
+    M-step's. Without a robust kernel the two states differ by centimetres: the parameters the
+    wrong labels pull on are judged at most 'weak' and named in the message."""
+    cfg = SolverConfig(robust=RobustKernel(kind="none"))
+    problem, _ = scenes.make_problem({"fig8": scenes.figure_eight_and_spins()}, seed=6, settings=cfg)
+    bad, n_bad = _corrupt(problem)
+    flip, calls = _alternating(problem, bad)
+    out = solve_em(problem, flip, EMSettings(max_iterations=10))
+    em_steps = [c for c in out.convergence if c.kind == "em"]
+    assert len(calls) == 2 and len(em_steps) == 3
+    assert [c.association_changes for c in em_steps] == [0, n_bad, n_bad]
+    assert out.diagnostics["em_cycle_length"] == 2.0
+    assert "EM settled a cycle of length 2" in out.message and "rounds 0, 1" in out.message
+    first, corrupted = solve(problem), solve(bad)
+    assert first.final_cost < corrupted.final_cost
+    assert out.final_cost == pytest.approx(first.final_cost, rel=1e-6)  # the correct labels cost less
+    assert out.status == first.status
+    named = [p for p in out.calib_param_names if f" {p} (" in out.message]
+    assert named, out.message
+    for label in named:
+        owner, name = label.split(".")
+        verdicts = out.odometry.observability if owner == "odometry" else out.sensors[owner].observability
+        assert verdicts[name] in ("weak", "unobservable"), label
+    assert any(first.sensors[o].observability[n] == "observable" for o, n in (x.split(".") for x in named))
+
+
+def test_settling_a_cycle_keeps_the_lowest_cost_and_the_latest_on_a_tie() -> None:
+    problem, _ = scenes.make_problem({"spin": [(0.0, 0.8, 4.0)]}, seed=7, sensor_names=("lidar",))
+    base = solve(problem)
+    params = calib_params(problem)
+    fp = association_fingerprint(problem.planes)
+
+    def state(k: int, cost: float) -> _EMState:
+        return _EMState(k, fp, replace(base, final_cost=cost, diagnostics={"round": float(k)}))
+
+    for costs, kept in (([5.0, 3.0, 4.0], 1), ([2.0, 3.0, 2.0], 2), ([4.0, 4.0], 1)):
+        cycle = [state(k, c) for k, c in enumerate(costs)]
+        out = _settle_cycle(cycle, params, [], len(costs), 7)
+        assert out.diagnostics["round"] == kept and out.final_cost == costs[kept]
+        assert f"kept round {kept}" in out.message and f"length {len(costs)}" in out.message
+        assert out.convergence[-1].association_changes == 7 and out.convergence[-1].param_change == 0.0
+        assert "differ by more than the tolerance" not in out.message  # identical states
+        assert out.sensors["lidar"].observability == base.sensors["lidar"].observability
 
 
 def test_count_association_changes() -> None:
