@@ -17,7 +17,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from calibtool import __version__
-from calibtool.errors import CalibtoolError, one_line
+from calibtool.errors import EXIT_DEGENERATE, EXIT_FAILED, CalibtoolError, one_line
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -356,6 +356,11 @@ def solve_cmd(
     nav_msgs/Odometry topic, the initial guesses its /tf_static. Writes result.json,
     calibration.yaml, a URDF snippet, a ROS 2 launch file, TUM trajectories and report.html.
 
+    Exit status: 0 ok (deploy the run's files); 6 degenerate (some parameter is not
+    determined by the data: calibration.yaml, the URDF and the launch file hold it at its initial
+    guess, marked as such); 7 failed (no calibration.yaml, URDF or launch file; result.json and
+    report.html say why); 2-5 an error before a result (config, log, front end or solver, output).
+
     Examples:
       calibtool solve sample_logs/jeeves_room_fig8 --out runs/fig8
       calibtool solve day1.bag day2.bag --config configs/jeeves.yaml --out runs/both --em
@@ -363,19 +368,21 @@ def solve_cmd(
     from calibtool.config import load_config
     from calibtool.pipeline.solve import solve_logs
     from calibtool.report import write_run_dir
-    from calibtool.report.run_dir import check_target
+    from calibtool.report.deploy import plan_deployment
+    from calibtool.report.run_dir import check_target, run_json_dict
     from calibtool.result import format_quantity
 
-    def body() -> None:
+    def body() -> str:
         cfg = load_config(config)
         check_target(out, force)  # refuse before minutes of work, not after
         with _Bar("solve", quiet or as_json) as bar:
             result = solve_logs(logs, cfg, em=em, command=["calibtool", *sys.argv[1:]], progress=bar.fraction)
             bar.fraction(1.0, "writing")
             write_run_dir(result, out, force=force, html=not no_html)
+        dep = plan_deployment(result)
         if as_json:
-            _print_json(result.to_json_dict())
-            return
+            _print_json(run_json_dict(result, dep))
+            return result.status.value
         rows = [
             [
                 p.label,
@@ -390,8 +397,13 @@ def solve_cmd(
         )
         for line in result.unobservable_directions:
             typer.echo(f"  note: {line}")
+        typer.echo(dep.reason)
+        return result.status.value
 
-    _run(body)
+    status = _run(body)
+    code = {"degenerate": EXIT_DEGENERATE, "failed": EXIT_FAILED}.get(status, 0)
+    if code:
+        raise typer.Exit(code)
 
 
 @app.command("compare")

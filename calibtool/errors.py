@@ -61,6 +61,14 @@ class GrrError(CalibtoolError):
     exit_code = 2
 
 
+# Exit codes of ``calibtool solve`` when it ran to the end but the result is not a full calibration
+# (errors above use 1-5; 70 is an internal error, 130 an interrupt). ``ok`` exits 0.
+EXIT_DEGENERATE = 6
+"""Some parameter is not determined by the data: the deployable files hold it at its initial guess."""
+EXIT_FAILED = 7
+"""The solve failed: no deployable files were written; result.json and report.html say why."""
+
+
 def one_line(text: str) -> str:
     """Collapse whitespace so an error message stays on one line."""
     return " ".join(str(text).split())

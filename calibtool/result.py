@@ -222,6 +222,7 @@ class OdometryEstimate(_Record):
 
     params: value per parameter (scales unitless, lengths in metres, names ending ``_m``).
     covariance: (P, P) in ``param_names`` order, or None. param_names: empty = the order of ``params``.
+    initial_params: the starting values of the same parameters (empty when not recorded).
     """
 
     model: str
@@ -229,6 +230,7 @@ class OdometryEstimate(_Record):
     covariance: NDArray[np.float64] | None = None
     param_names: tuple[str, ...] = ()
     observable: dict[str, Observability] = field(default_factory=dict)
+    initial_params: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         names = tuple(self.param_names) or tuple(self.params)
@@ -238,6 +240,7 @@ class OdometryEstimate(_Record):
         self._set("params", {k: float(self.params[k]) for k in names})
         self._set("covariance", _covariance(self.covariance, len(names), "odometry.covariance"))
         self._set("observable", _verdicts(self.observable, names, "odometry.observable"))
+        self._set("initial_params", _initial_params(self.initial_params, names))
 
     @property
     def sigma(self) -> dict[str, float] | None:
@@ -324,6 +327,12 @@ class ParameterValue:
         return f"{self.owner}.{self.name}"
 
 
+def _initial_params(value: Mapping[str, Any], names: Sequence[str]) -> dict[str, float]:
+    if value and sorted(value) != sorted(names):
+        raise ValueError(f"odometry initial_params {sorted(value)} do not match params {sorted(names)}")
+    return {k: float(value[k]) for k in names} if value else {}
+
+
 def _sigma_dict(cov: NDArray[np.float64] | None, names: Sequence[str]) -> dict[str, float] | None:
     if cov is None:
         return None
@@ -364,6 +373,8 @@ class CalibrationResult(_Record):
     """Everything one ``solve`` produced; ``to_json_dict`` gives ``result.json`` (docs/formats.md).
 
     sensors: by sensor name. unobservable_directions: plain-words notes ("yaw coupled with y: ...").
+    decided_by_prior: labels (``<sensor>.<param>``, ``odometry.<param>``) of the parameters their
+    prior decided rather than the data (posterior sigma near the prior sigma).
     timing_s: seconds per stage. convergence: one dict per iteration (``iteration``, ``cost``,
     ``param_change``, ...). provenance: see :func:`build_provenance`. effective_config: the config as
     plain data (``model_dump(mode="json")``). trajectories and report_data are rendered into the run
@@ -381,9 +392,11 @@ class CalibrationResult(_Record):
     effective_config: dict[str, Any] = field(default_factory=dict)
     trajectories: tuple[TrajectoryOut, ...] = ()
     report_data: ReportData | None = None
+    decided_by_prior: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         self._set("status", ResultStatus(self.status))
+        self._set("decided_by_prior", tuple(self.decided_by_prior))
         bad = [k for k, s in self.sensors.items() if k != s.name]
         if bad:
             raise ValueError(f"sensors must be keyed by their name; mismatched keys: {bad}")
@@ -428,6 +441,7 @@ class CalibrationResult(_Record):
             "sensors": {k: _sensor_to_json(s) for k, s in self.sensors.items()},
             "odometry": None if self.odometry is None else _odometry_to_json(self.odometry),
             "unobservable_directions": list(self.unobservable_directions),
+            "decided_by_prior": list(self.decided_by_prior),
             "timing_s": _plain(self.timing_s),
             "convergence": _plain(list(self.convergence)),
             "provenance": _plain(self.provenance),
@@ -463,6 +477,9 @@ class CalibrationResult(_Record):
             convergence=tuple(doc.mapping(c, "convergence[]") for c in doc.sequence(d, "convergence")),
             provenance=doc.mapping(d.get("provenance", {}), "provenance"),
             effective_config=doc.mapping(d.get("effective_config", {}), "effective_config"),
+            decided_by_prior=tuple(
+                doc.text(x, "decided_by_prior[]") for x in doc.sequence(d, "decided_by_prior")
+            ),
         )
 
     def to_calibration(self) -> Calibration:
@@ -579,6 +596,7 @@ def _odometry_to_json(o: OdometryEstimate) -> dict[str, Any]:
         "observable": _plain(o.observable),
         "param_names": list(o.param_names),
         "covariance": _plain(o.covariance),
+        "initial": {"params": dict(o.initial_params)} if o.initial_params else None,
     }
 
 
@@ -596,6 +614,7 @@ def _odometry_from_json(doc: _Doc, value: Any) -> OdometryEstimate:
         covariance=doc.covariance(d, names, "odometry"),
         param_names=names,
         observable=doc.mapping(d.get("observable", {}), "odometry.observable"),
+        initial_params={} if d.get("initial") is None else doc.params(d["initial"], "odometry.initial"),
     )
 
 

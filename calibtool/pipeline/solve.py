@@ -341,6 +341,7 @@ def _result(
         o.covariance,
         tuple(o.params),
         {k: Observability(v) for k, v in o.observability.items()},
+        dict(o.initial_params),
     )
     trajs, before, after = [], {}, {}
     for m in logs:
@@ -385,6 +386,7 @@ def _result(
         effective_config=cfg.model_dump(mode="json"),
         trajectories=tuple(trajs),
         report_data=report,
+        decided_by_prior=out.prior_dominated,
     )
 
 

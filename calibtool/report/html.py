@@ -31,9 +31,11 @@ code { font-size: 0.9em; } .missing { color: #777; font-style: italic; }
 """
 
 
-def _status_section(result: CalibrationResult) -> str:
+def _status_section(result: CalibrationResult, deployment: str = "") -> str:
     status = result.status.value
     parts = [f"<p><b>Status: {escape(status)}</b>: {escape(STATUS_WORDS[result.status])}.</p>"]
+    if deployment:
+        parts.append(f"<p><b>Deployment</b>: {escape(deployment)}.</p>")
     if result.unobservable_directions:
         items = "".join(f"<li>{escape(d)}</li>" for d in result.unobservable_directions)
         parts.append(f"<p>Not determined by these logs:</p><ul>{items}</ul>")
@@ -139,14 +141,17 @@ def report_html(
     figures: Mapping[str, bytes | None],
     captions: Mapping[str, str],
     files: Sequence[str] = (),
+    deployment: str = "",
 ) -> str:
-    """The report page; ``figures`` maps a figure key to PNG bytes (None: no data), in page order."""
+    """The report page; ``figures`` maps a figure key to PNG bytes (None: no data), in page order.
+
+    deployment: what the run's status means for its deployable files, shown with the status."""
     sensors = ", ".join(f"{s.name} ({s.type.value}, {s.topic})" for s in result.sensors.values())
     body = [
         "<h1>Calibration report</h1>",
         f"<p>calibtool {escape(__version__)}; base frame <code>{escape(result.base_frame)}</code>; "
         f"sensors: {escape(sensors or 'none')}.</p>",
-        _status_section(result),
+        _status_section(result, deployment),
         _parameter_table(result),
         *(_figure_html(k, captions.get(k, k), png) for k, png in figures.items()),
         _provenance_section(result, files),

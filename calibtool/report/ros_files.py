@@ -3,11 +3,14 @@
 Both give ``T_parent_sensor`` (REP-103) of every sensor: the URDF with ``origin xyz rpy`` (URDF
 fixed-axis roll, pitch, yaw, radians), the launch file with ``tf2_ros static_transform_publisher``
 new-style arguments and a quaternion. Numbers are written with ``repr`` so they read back exactly.
+A sensor parameter held at its initial guess or judged weak (:mod:`calibtool.report.deploy`) is
+named in a comment beside that sensor's joint or node.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping, Sequence
 from xml.sax.saxutils import quoteattr
 
 from calibtool import __version__
@@ -29,11 +32,27 @@ def _sigma_note(s: SensorEstimate) -> str:
     return "sigma " + ", ".join(f"{k} {format_quantity(v, param_unit(k))}" for k, v in s.sigma.items())
 
 
-def urdf_xacro_text(result: CalibrationResult) -> str:
+Marks = Mapping[str, Sequence[str]]
+
+
+def _marks(name: str, held: Marks, weak: Marks) -> list[str]:
+    """Comment texts for the held and weak parameters of sensor ``name`` (none when it has neither)."""
+    out = []
+    if held.get(name):
+        out.append(
+            f"{', '.join(held[name])} held at the initial guess: not determined by the data of this run"
+        )
+    if weak.get(name):
+        out.append(f"{', '.join(weak[name])} weak: the estimate, determined to more than one tolerance")
+    return out
+
+
+def urdf_xacro_text(result: CalibrationResult, held: Marks | None = None, weak: Marks | None = None) -> str:
     """A ``sensors.urdf.xacro`` snippet: one fixed joint per sensor, ``parent_frame`` to ``frame_id``.
 
     Include it in a robot description whose links already exist (``<xacro:include>``), or copy each
-    joint's ``<origin>`` over the existing joint to that sensor frame.
+    joint's ``<origin>`` over the existing joint to that sensor frame. held / weak: parameter names
+    per sensor, written as XML comments before the joint.
     """
     lines = [
         '<?xml version="1.0"?>',
@@ -48,6 +67,7 @@ def urdf_xacro_text(result: CalibrationResult) -> str:
         rpy = " ".join(number_text(v) for v in s.rotation_rpy_rad)
         lines += [
             "  " + _xml_comment(f"sensor {s.name} ({s.type.value}, {s.topic}): {_sigma_note(s)}"),
+            *("  " + _xml_comment(f"sensor {s.name}: {m}") for m in _marks(s.name, held or {}, weak or {})),
             f'  <joint name={quoteattr(s.frame_id + "_joint")} type="fixed">',
             f"    <parent link={quoteattr(s.parent_frame)}/>",
             f"    <child link={quoteattr(s.frame_id)}/>",
@@ -62,7 +82,7 @@ def _node_name(sensor: str) -> str:
     return "calibtool_tf_" + re.sub(r"[^A-Za-z0-9_]", "_", sensor)
 
 
-def _node_lines(s: SensorEstimate) -> list[str]:
+def _node_lines(s: SensorEstimate, marks: Sequence[str]) -> list[str]:
     values = [*s.translation_m, *s.quaternion_xyzw]
     keys = ("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw")
     args = [f"{k!r}, {number_text(v)!r}," for k, v in zip(keys, values, strict=True)]
@@ -70,6 +90,7 @@ def _node_lines(s: SensorEstimate) -> list[str]:
     return [
         f"            # {s.name} ({s.type.value}, {s.topic!r})",
         f"            # {_sigma_note(s)}",
+        *(f"            # {m}" for m in marks),
         "            Node(",
         "                package='tf2_ros',",
         "                executable='static_transform_publisher',",
@@ -81,8 +102,11 @@ def _node_lines(s: SensorEstimate) -> list[str]:
     ]
 
 
-def launch_py_text(result: CalibrationResult) -> str:
-    """A ROS 2 Python launch file with one ``static_transform_publisher`` Node per sensor."""
+def launch_py_text(result: CalibrationResult, held: Marks | None = None, weak: Marks | None = None) -> str:
+    """A ROS 2 Python launch file with one ``static_transform_publisher`` Node per sensor.
+
+    held / weak: parameter names per sensor, written as comments above its Node.
+    """
     lines = [
         f'"""Static transforms of the sensors calibrated by calibtool {__version__} '
         f"(status: {result.status.value}).",
@@ -100,6 +124,6 @@ def launch_py_text(result: CalibrationResult) -> str:
         "        [",
     ]
     for s in result.sensors.values():
-        lines += _node_lines(s)
+        lines += _node_lines(s, _marks(s.name, held or {}, weak or {}))
     lines += ["        ]", "    )"]
     return "\n".join(lines) + "\n"

@@ -1,7 +1,9 @@
 """Write a run directory atomically: everything goes into a temporary sibling, which is then renamed.
 
 A killed or failed run leaves no half-written result and never touches an existing directory;
-with ``force`` an existing run directory is replaced only once the new one is complete.
+with ``force`` an existing run directory is replaced only once the new one is complete. The
+deployable files (calibration.yaml, URDF, launch) follow :func:`calibtool.report.deploy.plan_deployment`:
+held parameters at their initial guess for a degenerate solve, none at all for a failed one.
 """
 
 from __future__ import annotations
@@ -10,9 +12,10 @@ import os
 import shutil
 import uuid
 from pathlib import Path
+from typing import Any
 
-from calibtool import __version__
 from calibtool.errors import OutputError, one_line
+from calibtool.report.deploy import Deployment, calibration_yaml_text, plan_deployment
 from calibtool.report.html import report_html
 from calibtool.report.plots import FIGURES, render_figures
 from calibtool.report.ros_files import launch_py_text, urdf_xacro_text
@@ -46,19 +49,31 @@ def _write(path: Path, content: str) -> None:
     path.write_text(content, encoding="utf-8")
 
 
+def run_json_dict(result: CalibrationResult, dep: Deployment | None = None) -> dict[str, Any]:
+    """``result.json``: the result's own layout plus ``deployment`` (what the deployable files hold)."""
+    return {**result.to_json_dict(), "deployment": (dep or plan_deployment(result)).to_json_dict()}
+
+
+def _deployable_files(dep: Deployment) -> dict[str, str]:
+    """calibration.yaml, the URDF snippet and the launch file of ``dep`` (none for a failed solve)."""
+    if dep.result is None:
+        return {}
+    return {
+        "calibration.yaml": calibration_yaml_text(dep),
+        "sensors.urdf.xacro": urdf_xacro_text(dep.result, dep.held, dep.weak),
+        "static_transforms.launch.py": launch_py_text(dep.result, dep.held, dep.weak),
+    }
+
+
 def render_into(result: CalibrationResult, run_dir: Path, *, html: bool = True) -> list[str]:
     """Write every file of a run into the existing empty ``run_dir``; returns the file names."""
     tum = {tum_filename(t): t for t in result.trajectories}
     if len(tum) != len(result.trajectories):
         raise OutputError("two trajectories share a log name and label; give each (name, label) pair once")
-    header = (
-        f"# calibtool {__version__} calibration (status: {result.status.value}); layout: docs/formats.md\n"
-    )
+    dep = plan_deployment(result)
     files = {
-        "result.json": dumps_json(result.to_json_dict()),
-        "calibration.yaml": header + dumps_yaml(result.to_calibration().to_yaml_dict()),
-        "sensors.urdf.xacro": urdf_xacro_text(result),
-        "static_transforms.launch.py": launch_py_text(result),
+        "result.json": dumps_json(run_json_dict(result, dep)),
+        **_deployable_files(dep),
         "config.yaml": "# effective configuration of this run\n" + dumps_yaml(result.effective_config),
         **{name: tum_text(t) for name, t in tum.items()},
     }
@@ -67,7 +82,10 @@ def render_into(result: CalibrationResult, run_dir: Path, *, html: bool = True) 
     names = list(files)
     if html:
         captions = {key: caption for key, caption, _ in FIGURES}
-        _write(run_dir / "report.html", report_html(result, render_figures(result), captions, names))
+        _write(
+            run_dir / "report.html",
+            report_html(result, render_figures(result), captions, names, deployment=dep.reason),
+        )
         names.append("report.html")
     return names
 
@@ -95,8 +113,9 @@ def write_run_dir(
 ) -> Path:
     """Write ``result`` as a fresh run directory ``out_dir`` and return its path.
 
-    Files: result.json, calibration.yaml, sensors.urdf.xacro, static_transforms.launch.py,
-    config.yaml, trajectory_<log>_<label>.tum per trajectory and (``html``) report.html.
+    Files: result.json, calibration.yaml, sensors.urdf.xacro, static_transforms.launch.py (these
+    three not for a failed solve), config.yaml, trajectory_<log>_<label>.tum per trajectory and
+    (``html``) report.html.
     Raises :class:`OutputError` when ``out_dir`` exists without ``force`` or cannot be written.
     """
     out_dir = Path(out_dir)

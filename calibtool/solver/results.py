@@ -97,6 +97,8 @@ class SolveOutput:
     alone, priors on extrinsics and bias removed, user units). data_sigma: sigma the data alone
     would give each parameter (inf where unobservable). unobservable_directions: words per
     unobservable direction, then per weak one (marked '(weak, k tolerances)').
+    prior_dominated: labels of the parameters whose posterior sigma stayed above
+    ``prior_dominance_ratio`` of their prior sigma (decided by their prior, not the data).
     """
 
     status: Status
@@ -113,6 +115,7 @@ class SolveOutput:
     data_information: NDArray[np.float64]
     data_sigma: dict[str, float]
     diagnostics: dict[str, float] = field(default_factory=dict)
+    prior_dominated: tuple[str, ...] = ()
 
     def landmark_coeffs(self) -> dict[LandmarkKey, NDArray[np.float64]]:
         """All landmarks keyed (log, id), planes (4,) in their log's odom frame."""

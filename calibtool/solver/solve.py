@@ -135,6 +135,7 @@ def _output(
             "gated_motions": float(index.gated_motions),
             "lm_iterations": float(max(len(trace) - 1, 0)),
         },
+        prior_dominated=tuple(p.label for p, d in zip(params, obs.prior_dominated, strict=True) if d),
     )
 
 

@@ -11,6 +11,7 @@ import yaml
 from calibtool.errors import CalibtoolError
 from calibtool.geometry import T_from_xyz_rpy
 from calibtool.model import Extrinsic
+from calibtool.report.deploy import plan_deployment
 from calibtool.result import (
     Calibration,
     CalibrationResult,
@@ -22,18 +23,22 @@ from calibtool.result import (
 
 
 def test_written_calibration_loads_back_equal(written: tuple[CalibrationResult, Path]) -> None:
+    """What calibration.yaml holds is the deployable plan (lidar z, unobservable, at its initial guess)."""
     result, run = written
+    deployed = plan_deployment(result).result
+    assert deployed is not None
     cal = load_calibration(run / "calibration.yaml")
     assert cal.base_frame == "base_link"
     assert list(cal.sensors) == list(result.sensors)
-    for name, s in result.sensors.items():
+    for name, s in deployed.sensors.items():
         e = cal.sensors[name]
         assert (e.frame_id, e.parent_frame) == (s.frame_id, s.parent_frame)
         assert np.allclose(e.T_base_sensor, s.T_base_sensor, rtol=0, atol=1e-12)
     assert cal.odometry == OdometryParams("twist_scale", {"linear_scale": 1.0123, "angular_scale": 0.9876})
     raw = yaml.safe_load((run / "calibration.yaml").read_text())
     assert raw["schema_version"] == 1
-    assert raw["sensors"]["lidar"]["translation_m"] == [0.31234567891, -0.0123, 0.85]
+    assert raw["sensors"]["lidar"]["translation_m"] == [0.31234567891, -0.0123, 0.8]
+    assert raw["sensors"]["lidar"]["held_at_initial_guess"] == ["z"]
 
 
 def _truth() -> Calibration:

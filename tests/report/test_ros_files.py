@@ -1,4 +1,4 @@
-"""sensors.urdf.xacro and static_transforms.launch.py reproduce every T_base_sensor."""
+"""sensors.urdf.xacro and static_transforms.launch.py reproduce every deployable T_base_sensor."""
 
 from __future__ import annotations
 
@@ -9,15 +9,18 @@ from pathlib import Path
 import numpy as np
 
 from calibtool.geometry import T_from_xyz_quat, T_from_xyz_rpy
+from calibtool.report.deploy import plan_deployment
 from calibtool.result import CalibrationResult
 
 
 def test_urdf_joints_reproduce_transforms(written: tuple[CalibrationResult, Path]) -> None:
     result, run = written
+    deployed = plan_deployment(result).result
+    assert deployed is not None
     root = ET.parse(run / "sensors.urdf.xacro").getroot()
     joints = {j.find("child").get("link"): j for j in root.findall("joint")}
     assert len(joints) == len(result.sensors)
-    for s in result.sensors.values():
+    for s in deployed.sensors.values():
         joint = joints[s.frame_id]
         assert joint.get("type") == "fixed"
         assert joint.find("parent").get("link") == "base_link"
@@ -58,7 +61,9 @@ def test_launch_file_reproduces_transforms(written: tuple[CalibrationResult, Pat
             "--child-frame-id",
         }
         by_child[pairs["--child-frame-id"]] = pairs
-    for s in result.sensors.values():
+    deployed = plan_deployment(result).result
+    assert deployed is not None
+    for s in deployed.sensors.values():
         p = by_child[s.frame_id]
         assert p["--frame-id"] == "base_link"
         t = [float(p[k]) for k in ("--x", "--y", "--z")]
