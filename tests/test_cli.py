@@ -1,10 +1,15 @@
 """The command line: every command runs, bad input gives one line and a non-zero exit, no traceback."""
 
+import json
 from pathlib import Path
 
+import numpy as np
+import pytest
+import yaml
 from typer.testing import CliRunner
 
 from calibtool.cli import app
+from calibtool.errors import EXIT_DEGENERATE, EXIT_FAILED
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
@@ -111,22 +116,117 @@ def test_inspect_reports_what_a_calibration_lacks():
 
 
 STRAIGHT = ROOT / "sample_logs" / "jeeves_room_straight"
+DEPLOYABLE = ("calibration.yaml", "sensors.urdf.xacro", "static_transforms.launch.py")
 
 
-def test_solve_and_compare_end_to_end(tmp_path):
-    out = tmp_path / "run"
-    res = runner.invoke(app, ["solve", str(STRAIGHT), "--out", str(out), "--no-html", "-q"])
-    assert res.exit_code == 0, res.output
+@pytest.fixture(scope="module")
+def straight_run(tmp_path_factory):
+    """`solve` on the straight-line sample log, degenerate on purpose (x, y of every sensor unseen)."""
+    out = tmp_path_factory.mktemp("straight") / "run"
+    return runner.invoke(app, ["solve", str(STRAIGHT), "--out", str(out), "--no-html", "-q"]), out
+
+
+@pytest.fixture(scope="module")
+def fig8_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fig8") / "run"
+    return runner.invoke(app, ["solve", str(SAMPLE), "--out", str(out), "--no-html", "-q"]), out
+
+
+@pytest.fixture(scope="module")
+def failed_run(tmp_path_factory):
+    """`solve --json` with one LM iteration allowed: the solve cannot converge, status 'failed'."""
+    tmp = tmp_path_factory.mktemp("failed")
+    cfg = tmp / "one_iteration.yaml"
+    cfg.write_text("solver:\n  optimizer:\n    max_iterations: 1\n")
+    out = tmp / "run"
+    args = ["solve", str(STRAIGHT), "--config", str(cfg), "--out", str(out), "--json", "-q"]
+    return runner.invoke(app, args), out
+
+
+def test_solve_and_compare_end_to_end(straight_run):
+    res, out = straight_run
+    assert res.exit_code == EXIT_DEGENERATE == 6, res.output
     assert "calibration (degenerate)" in res.output and "re05.z" in res.output
     assert (out / "result.json").is_file() and not (out / "report.html").exists()
     res = runner.invoke(app, ["solve", str(STRAIGHT), "--out", str(out), "-q"])
     assert res.exit_code == 5 and "--force" in res.output
     res = runner.invoke(app, ["compare", "--json", str(out), f"{STRAIGHT}.truth.yaml"])
     assert res.exit_code == 0, res.output
-    import json
-
     data = json.loads(res.output)
     assert {p["parameter"] for p in data["parameters"]} >= {"re05.x", "kinect.yaw", "odometry.linear_scale"}
+
+
+def test_degenerate_summary_says_what_is_held_and_what_it_means(straight_run):
+    res, _ = straight_run
+    last = res.output.strip().splitlines()[-1]
+    assert last.startswith("degenerate: ") and "re05 x, y" in last
+    assert "not determined by this data, held at the initial guess in calibration.yaml" in last
+    assert "record a log that determines them" in last
+
+
+def test_degenerate_deployables_hold_undetermined_parameters_at_the_tf_static_guess(straight_run):
+    """calibration.yaml, URDF and launch file: unseen x, y at the log's /tf_static guess (the truth
+    file's `nominal`), determined parameters at the estimate; result.json keeps the estimate."""
+    _, out = straight_run
+    from calibtool.geometry import vec6_from_T
+    from calibtool.result import load_calibration, load_result
+
+    assert all((out / f).is_file() for f in DEPLOYABLE)
+    result = load_result(out)
+    deployment = json.loads((out / "result.json").read_text())["deployment"]
+    held = deployment["held_at_initial_guess"]
+    assert held and all(set(v) >= {"x", "y"} for k, v in held.items() if k != "odometry")
+    nominal = load_calibration(f"{STRAIGHT}.truth.yaml").nominal
+    assert nominal is not None
+    cal = load_calibration(out / "calibration.yaml")
+    raw = yaml.safe_load((out / "calibration.yaml").read_text())
+    names = ("x", "y", "z", "roll", "pitch", "yaw")
+    for name, s in result.sensors.items():
+        assert raw["sensors"][name]["held_at_initial_guess"] == list(held[name])
+        deployed = vec6_from_T(cal.sensors[name].T_base_sensor)
+        guess, estimate = vec6_from_T(nominal[name].T_base_sensor), vec6_from_T(s.T_base_sensor)
+        for k, p in enumerate(names):
+            want = guess[k] if p in held[name] else estimate[k]
+            assert abs(deployed[k] - want) < 1e-9, (name, p)
+        assert np.abs(estimate[:2] - guess[:2]).max() > 1e-3, name  # the estimate drifted; files did not
+    urdf = (out / "sensors.urdf.xacro").read_text()
+    launch = (out / "static_transforms.launch.py").read_text()
+    for name in result.sensors:
+        marked = f"{', '.join(held[name])} held at the initial guess"
+        assert f"sensor {name}: {marked}" in urdf and f"# {marked}" in launch
+    if "odometry" in held:
+        assert result.odometry is not None
+        for p in held["odometry"]:
+            assert cal.odometry is not None and cal.odometry.params[p] == result.odometry.initial_params[p]
+
+
+def test_ok_solve_exits_0_and_deploys_the_estimate(fig8_run):
+    res, out = fig8_run
+    assert res.exit_code == 0, res.output
+    assert res.output.strip().splitlines()[-1].startswith("ok: every parameter determined")
+    assert all((out / f).is_file() for f in DEPLOYABLE)
+    assert "held_at_initial_guess" not in (out / "calibration.yaml").read_text()
+
+
+def test_failed_solve_exits_7_and_writes_no_deployable_files(failed_run):
+    res, out = failed_run
+    assert res.exit_code == EXIT_FAILED == 7, res.output
+    data = json.loads(res.output)
+    assert data["status"] == "failed" and data["deployment"]["files"] == []
+    assert "do not deploy" in data["deployment"]["reason"]
+    assert not any((out / f).exists() for f in DEPLOYABLE)
+    assert json.loads((out / "result.json").read_text())["status"] == "failed"
+    html = (out / "report.html").read_text()
+    assert "Status: failed" in html and "no deployable files were written" in html
+    assert any("did not converge" in n for n in data["unobservable_directions"])
+
+
+def test_solve_help_documents_the_exit_codes():
+    res = runner.invoke(app, ["solve", "--help"], terminal_width=200)
+    assert res.exit_code == 0
+    text = " ".join(res.output.split())
+    assert f"{EXIT_DEGENERATE} degenerate" in text and f"{EXIT_FAILED} failed" in text
+    assert "0 ok" in text
 
 
 def test_solve_rejects_a_config_typo_before_reading(tmp_path):
