@@ -58,8 +58,8 @@ def _rigid(tf: TfBuffer, target: str, source: str) -> NDArray[np.float64] | None
     except TransformError:
         return None
     edges = {(e.parent, e.child): e for e in tf.edges()}
-    dynamic = [edges.get((a, b)) or edges.get((b, a)) for a, b in pairwise(path)]
-    dynamic = [e for e in dynamic if e is not None and not e.is_static]
+    on_path = [edges.get((a, b)) or edges.get((b, a)) for a, b in pairwise(path)]
+    dynamic = [e for e in on_path if e is not None and not e.is_static]
     if not dynamic:
         return tf.lookup(target, source)
     lo, hi = max(e.start_ns for e in dynamic), min(e.end_ns for e in dynamic)

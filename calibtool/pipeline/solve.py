@@ -472,6 +472,7 @@ def _result(
         o.covariance,
         tuple(o.params),
         {k: Observability(v) for k, v in o.observability.items()},
+        {k: float(v) for k, v in problem.odometry.initial_params.items()},
     )
     trajs, before, after = [], {}, {}
     for m in logs:
@@ -519,6 +520,7 @@ def _result(
         effective_config=with_floor(cfg, setup).model_dump(mode="json"),
         trajectories=tuple(trajs),
         report_data=report,
+        decided_by_prior=out.prior_dominated,
         floor=floor,
         data_sigma=dict(out.data_sigma),
         rejections=_rejections(logs, indices, out),

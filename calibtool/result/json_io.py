@@ -37,6 +37,7 @@ def result_to_json_dict(result: CalibrationResult) -> dict[str, Any]:
         "data_sigma": {k: (v if math.isfinite(v) else None) for k, v in result.data_sigma.items()},
         "rejections": to_plain(result.rejections),
         "unobservable_directions": list(result.unobservable_directions),
+        "decided_by_prior": list(result.decided_by_prior),
         "timing_s": to_plain(result.timing_s),
         "convergence": to_plain(list(result.convergence)),
         "provenance": to_plain(result.provenance),
@@ -91,6 +92,9 @@ def result_from_json_dict(data: Any, source: str = "result.json") -> Calibration
         convergence=tuple(doc.mapping(c, "convergence[]") for c in doc.sequence(d, "convergence")),
         provenance=doc.mapping(d.get("provenance", {}), "provenance"),
         effective_config=doc.mapping(d.get("effective_config", {}), "effective_config"),
+        decided_by_prior=tuple(
+            doc.text(x, "decided_by_prior[]") for x in doc.sequence(d, "decided_by_prior")
+        ),
         floor=floor,
         data_sigma=data_sigma,
         rejections=rejections,
@@ -161,6 +165,7 @@ def _odometry_to_json(o: OdometryEstimate) -> dict[str, Any]:
         "observable": to_plain(o.observable),
         "param_names": list(o.param_names),
         "covariance": to_plain(o.covariance),
+        "initial": {"params": dict(o.initial_params)} if o.initial_params else None,
     }
 
 
@@ -178,6 +183,7 @@ def _odometry_from_json(doc: Doc, value: Any) -> OdometryEstimate:
         covariance=doc.covariance(d, names, "odometry"),
         param_names=names,
         observable=doc.mapping(d.get("observable", {}), "odometry.observable"),
+        initial_params={} if d.get("initial") is None else doc.params(d["initial"], "odometry.initial"),
     )
 
 

@@ -217,6 +217,7 @@ class OdometryEstimate(_Record):
 
     params: value per parameter (scales unitless, lengths in metres, names ending ``_m``).
     covariance: (P, P) in ``param_names`` order, or None. param_names: empty = the order of ``params``.
+    initial_params: the starting values of the same parameters (empty when not recorded).
     """
 
     model: str
@@ -224,6 +225,7 @@ class OdometryEstimate(_Record):
     covariance: NDArray[np.float64] | None = None
     param_names: tuple[str, ...] = ()
     observable: dict[str, Observability] = field(default_factory=dict)
+    initial_params: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         names = tuple(self.param_names) or tuple(self.params)
@@ -233,6 +235,7 @@ class OdometryEstimate(_Record):
         self._set("params", {k: float(self.params[k]) for k in names})
         self._set("covariance", _covariance(self.covariance, len(names), "odometry.covariance"))
         self._set("observable", _verdicts(self.observable, names, "odometry.observable"))
+        self._set("initial_params", _initial_params(self.initial_params, names))
 
     @property
     def sigma(self) -> dict[str, float] | None:
@@ -319,6 +322,12 @@ class ParameterValue:
         return f"{self.owner}.{self.name}"
 
 
+def _initial_params(value: Mapping[str, Any], names: Sequence[str]) -> dict[str, float]:
+    if value and sorted(value) != sorted(names):
+        raise ValueError(f"odometry initial_params {sorted(value)} do not match params {sorted(names)}")
+    return {k: float(value[k]) for k in names} if value else {}
+
+
 def _sigma_dict(cov: NDArray[np.float64] | None, names: Sequence[str]) -> dict[str, float] | None:
     if cov is None:
         return None
@@ -352,6 +361,8 @@ class CalibrationResult(_Record):
     """Everything one ``solve`` produced; ``json_io.result_to_json_dict`` gives ``result.json``.
 
     sensors: by sensor name. unobservable_directions: plain-words notes ("yaw coupled with y: ...").
+    decided_by_prior: labels (``<sensor>.<param>``, ``odometry.<param>``) of the parameters their
+    prior decided rather than the data (posterior sigma near the prior sigma).
     timing_s: seconds per stage. convergence: one dict per iteration (``iteration``, ``cost``,
     ``param_change``, ...). provenance: see :func:`build_provenance`. effective_config: the config as
     plain data (``model_dump(mode="json")``). trajectories and report_data are rendered into the run
@@ -372,12 +383,14 @@ class CalibrationResult(_Record):
     effective_config: dict[str, Any] = field(default_factory=dict)
     trajectories: tuple[TrajectoryOut, ...] = ()
     report_data: ReportData | None = None
+    decided_by_prior: tuple[str, ...] = ()
     floor: FloorInfo | None = None
     data_sigma: dict[str, float] = field(default_factory=dict)
     rejections: dict[str, dict[str, int]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._set("status", ResultStatus(self.status))
+        self._set("decided_by_prior", tuple(self.decided_by_prior))
         bad = [k for k, s in self.sensors.items() if k != s.name]
         if bad:
             raise ValueError(f"sensors must be keyed by their name; mismatched keys: {bad}")
