@@ -27,6 +27,7 @@ from calibtool.frontend.motion import (
     sensor_pose_function,
 )
 from calibtool.frontend.planes import deskew_points, extract_planes
+from calibtool.frontend.sweep_times import azimuth_point_times
 from calibtool.geometry import (
     PARAM_NAMES_6DOF,
     T_from_vec6,
@@ -160,18 +161,44 @@ def _wheel_angles(
     return np.stack(cols, axis=1)
 
 
+def _sweep_period_ns(log: Log, setup: SensorSetup) -> int:
+    """A LiDAR topic's sweep period, when its clouds carry no time field (0 otherwise): the median
+    step of its header stamps, which lost messages do not lengthen as they would the mean."""
+    stamps: list[int] = []
+    for rec in log.messages(topics=[setup.topic]):
+        if not isinstance(rec, PointCloud):
+            continue
+        if rec.point_stamps_ns is not None:
+            return 0
+        stamps.append(rec.stamp_ns)
+    steps = np.diff(np.unique(np.asarray(stamps, np.int64)))
+    return int(np.median(steps)) if len(steps) else 0
+
+
 def _clouds(
-    log: Log, topic: str, odom: WheelOdometry, stats: dict[str, int], shift_ns: int = 0
+    log: Log,
+    topic: str,
+    odom: WheelOdometry,
+    stats: dict[str, int],
+    shift_ns: int = 0,
+    sweep_ns: int = 0,
 ) -> Iterator[PointCloud]:
     """The topic's clouds inside the odometry's time span (so every cloud has a base pose).
 
     shift_ns: added to every stamp (header and per point): the sensor's clock offset as far as it
-    is known, so that the clouds are stamped on the odometry's clock.
+    is known, so that the clouds are stamped on the odometry's clock. sweep_ns: a spinning LiDAR's
+    sweep period; a cloud without a time field then gets times from its azimuths
+    (:func:`calibtool.frontend.sweep_times.azimuth_point_times`), counted in ``stats``.
     """
     t0, t1 = int(odom.stamps_ns[0]), int(odom.stamps_ns[-1])
     for rec in log.messages(topics=[topic]):
         if not isinstance(rec, PointCloud):
             continue
+        if sweep_ns and rec.point_stamps_ns is None:
+            times = azimuth_point_times(rec.points_xyz, rec.stamp_ns, sweep_ns)
+            if times is not None:
+                rec = replace(rec, point_stamps_ns=times)
+                stats["azimuth_times"] = stats.get("azimuth_times", 0) + 1
         if shift_ns:
             points_ns = None if rec.point_stamps_ns is None else rec.point_stamps_ns + shift_ns
             rec = replace(rec, stamp_ns=rec.stamp_ns + shift_ns, point_stamps_ns=points_ns)
@@ -245,6 +272,7 @@ def measure_sensor(
     time_shift_s: the sensor's clock offset as known, added to its stamps before measuring.
     """
     shift_ns = round(time_shift_s * 1e9)
+    sweep_ns = _sweep_period_ns(log, setup) if setup.type.value == "lidar" else 0
     fe = cfg.frontend
     base_at = odom.pose_function()
     X0 = setup.T_base_sensor_init if guess is None else np.asarray(guess, float)
@@ -252,7 +280,7 @@ def measure_sensor(
     stamps: list[int] = []
 
     def tee() -> Iterator[PointCloud]:
-        for c in _clouds(log, setup.topic, odom, stats, shift_ns):
+        for c in _clouds(log, setup.topic, odom, stats, shift_ns, sweep_ns):
             stamps.append(c.stamp_ns)
             yield c
 
@@ -276,7 +304,7 @@ def measure_sensor(
     wheel_sensor = sensor_pose_function(base_at, X0)
     own_at = traj.pose_function() if traj is not None else None
     plane_settings = fe.planes.rgbd if setup.type.value == "rgbd" else fe.planes.lidar
-    for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}, shift_ns):
+    for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}, shift_ns, sweep_ns):
         if cloud.stamp_ns not in key_set:
             continue
         key_set.discard(cloud.stamp_ns)
@@ -292,6 +320,12 @@ def measure_sensor(
         notes.append(
             f"{setup.name}: solved {1e3 * dt:.0f} mm / {np.degrees(dr):.1f} deg from the log's guess; "
             "measured again from the solution (frontend.reseed)"
+        )
+    if stats.get("azimuth_times"):
+        notes.append(
+            f"{setup.name}: clouds without a per-point time field; times taken from each point's azimuth "
+            f"over a {1e3 * sweep_ns / 1e9:.0f} ms sweep starting at the header stamp "
+            f"({stats['azimuth_times']} of {stats['read']} clouds)"
         )
     if shift_ns:
         notes.append(

@@ -410,7 +410,8 @@ DOWNWEIGHTED = 0.5
 def _rejections(
     logs: list[LogMeasurements], indices: list[_LogIndex], out: SolveOutput
 ) -> dict[str, dict[str, int]]:
-    """Per sensor, how many measurements were left out or down-weighted, by reason."""
+    """Per sensor (and for the odometry), how many measurements were left out or down-weighted, by
+    reason."""
     rej: dict[str, dict[str, int]] = {}
     for m, idx in zip(logs, indices, strict=True):
         for name, s in m.sensors.items():
@@ -434,6 +435,9 @@ def _rejections(
         r["motions_downweighted"] = (
             0 if motion is None else int(np.count_nonzero(motion.weights < DOWNWEIGHTED))
         )
+    odometry = out.residuals.get("odometry")
+    if odometry is not None:  # wheel slip, a bump: intervals the robust kernel set aside
+        rej["odometry"] = {"intervals_downweighted": int(np.count_nonzero(odometry.weights < DOWNWEIGHTED))}
     return rej
 
 

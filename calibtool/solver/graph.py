@@ -196,6 +196,8 @@ def _add_trajectory(
         noise = pose_noise(
             x_m=sig[i, 0], y_m=sig[i, 1], z_m=oop_m, roll_rad=oop_rad, pitch_rad=oop_rad, yaw_rad=sig[i, 2]
         )
+        if cfg.odometry_noise.robust:
+            noise = robust(noise, cfg.robust)
         f = factors.odometry_factor(int(keys[i]), int(keys[i + 1]), BIAS_KEY, integrator, i, noise)
         index.add(graph, "odometry", f)
     ff = cfg.flat_floor

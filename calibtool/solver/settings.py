@@ -116,6 +116,11 @@ class OdometryNoise(Strict):
     out_of_plane_sigma_rad: PositiveFloat = Field(
         default=math.radians(0.3), description="roll / pitch of each relative motion"
     )
+    robust: bool = Field(
+        default=True,
+        description="the sensor factors' robust kernel on every odometry interval too: a wheel slipping "
+        "on the floor for half a second otherwise pulls both scales by about a percent",
+    )
 
 
 class FlatFloorPrior(Strict):

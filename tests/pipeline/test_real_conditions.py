@@ -75,3 +75,39 @@ def test_result_json_carries_offsets_floor_data_sigma_and_rejections(rep120_run)
     assert load_result(out).sensors.keys() == result.sensors.keys()
     calib = (out / "calibration.yaml").read_text()
     assert calib.count("time_offset_s") == len(result.sensors)
+
+
+CROWD = ROOT / "configs" / "sim" / "scenarios" / "jeeves_room_fig8_crowd.yaml"
+
+
+@pytest.fixture(scope="module")
+def crowd_run(tmp_path_factory):
+    """People walking through, three wheel-slip bursts, lost messages, a LiDAR without point times."""
+    tmp = tmp_path_factory.mktemp("crowd")
+    log = tmp / "fig8_crowd"
+    simulate_scenario(CROWD, log)
+    out = tmp / "run"
+    result = solve_logs([log], config_from_dict({}))
+    write_run_dir(result, out)
+    return log, result, out
+
+
+def test_people_slips_and_lost_messages_leave_every_parameter_within_3_sigma(crowd_run):
+    log, result, out = crowd_run
+    assert result.status.value == "ok"
+    truth = load_calibration(f"{log}.truth.yaml")
+    for name, s in result.sensors.items():
+        dt, dr = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)
+        assert dt < 0.005 and dr < np.radians(0.2), (name, dt, np.degrees(dr))
+    cmp = compare(out, f"{log}.truth.yaml")
+    assert cmp.summary()["all_within_3sigma"] is True, cmp.pretty_str()
+    eq = truth.odometry_in("twist_scale")
+    assert eq is not None and result.odometry is not None
+    for k in ("linear_scale", "angular_scale"):  # the slip bursts do not pull the scales
+        assert abs(result.odometry.params[k] - eq.params[k]) < 0.003, k
+
+
+def test_the_slips_are_set_aside_and_the_lidar_gets_times_from_its_azimuths(crowd_run):
+    _, result, _ = crowd_run
+    assert result.rejections["odometry"]["intervals_downweighted"] >= 3
+    assert any("re05: clouds without a per-point time field" in n for n in result.unobservable_directions)
