@@ -396,6 +396,8 @@ def solve_cmd(
             f"calibration ({result.status.value}) -> {out}", ["parameter", "value", "sigma", "verdict"], rows
         )
         for line in result.unobservable_directions:
+            typer.echo(f"  not determined: {line}")
+        for line in result.notes:
             typer.echo(f"  note: {line}")
         if result.floor is not None:
             typer.echo(f"  z: {result.floor.statement}")

@@ -218,7 +218,7 @@ def test_failed_solve_exits_7_and_writes_no_deployable_files(failed_run):
     assert json.loads((out / "result.json").read_text())["status"] == "failed"
     html = (out / "report.html").read_text()
     assert "Status: failed" in html and "no deployable files were written" in html
-    assert any("did not converge" in n for n in data["unobservable_directions"])
+    assert any("did not converge" in n for n in data["notes"])
 
 
 def test_solve_help_documents_the_exit_codes():

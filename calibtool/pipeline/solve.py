@@ -508,7 +508,8 @@ def _result(
         base_frame=setup.base_frame,
         sensors=sensors,
         odometry=odometry,
-        unobservable_directions=tuple(out.unobservable_directions) + tuple(message) + tuple(notes),
+        unobservable_directions=tuple(out.unobservable_directions),
+        notes=tuple(message) + tuple(notes),
         timing_s=timing,
         convergence=tuple(
             {

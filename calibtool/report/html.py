@@ -43,6 +43,16 @@ def _status_section(result: CalibrationResult, deployment: str = "") -> str:
         parts.append("<p>No direction was found undetermined by these logs.</p>")
     if result.floor is not None:
         parts.append(f"<p>Heights: {escape(result.floor.statement)}.</p>")
+    if result.notes:
+        items = "".join(f"<li>{escape(n)}</li>" for n in result.notes)
+        parts.append(f"<p>Notes:</p><ul>{items}</ul>")
+    rejected = {
+        owner: ", ".join(f"{n} {why.replace('_', ' ')}" for why, n in r.items() if n)
+        for owner, r in result.rejections.items()
+    }
+    if any(rejected.values()):
+        items = "".join(f"<li>{escape(o)}: {escape(t)}</li>" for o, t in rejected.items() if t)
+        parts.append(f"<p>Measurements left out or down-weighted:</p><ul>{items}</ul>")
     params = result.parameters()
     for verdict, words in (
         (Observability.WEAK, "only weakly determined"),

@@ -41,6 +41,7 @@ def result_summary_text(result: CalibrationResult) -> str:
     """A plain-text summary: status, unobservable directions and every parameter with sigma."""
     lines = [f"status: {result.status.value} ({STATUS_WORDS[result.status]})"]
     lines += [f"  not determined: {d}" for d in result.unobservable_directions]
+    lines += [f"  note: {n}" for n in result.notes]
     if result.floor is not None:
         lines.append(f"  z: {result.floor.statement}")
     lines.append(f"{'parameter':<28} {'value':>16} {'sigma':>14}  verdict")

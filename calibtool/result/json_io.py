@@ -37,6 +37,7 @@ def result_to_json_dict(result: CalibrationResult) -> dict[str, Any]:
         "data_sigma": {k: (v if math.isfinite(v) else None) for k, v in result.data_sigma.items()},
         "rejections": to_plain(result.rejections),
         "unobservable_directions": list(result.unobservable_directions),
+        "notes": list(result.notes),
         "decided_by_prior": list(result.decided_by_prior),
         "timing_s": to_plain(result.timing_s),
         "convergence": to_plain(list(result.convergence)),
@@ -82,6 +83,7 @@ def result_from_json_dict(data: Any, source: str = "result.json") -> Calibration
         base_frame=base,
         sensors={str(k): _sensor_from_json(doc, v, str(k), base) for k, v in sensors.items()},
         odometry=None if odom is None else _odometry_from_json(doc, odom),
+        notes=tuple(doc.text(x, "notes[]") for x in doc.sequence(d, "notes")),
         unobservable_directions=tuple(
             doc.text(x, "unobservable_directions[]") for x in doc.sequence(d, "unobservable_directions")
         ),

@@ -360,7 +360,9 @@ class FloorInfo:
 class CalibrationResult(_Record):
     """Everything one ``solve`` produced; ``json_io.result_to_json_dict`` gives ``result.json``.
 
-    sensors: by sensor name. unobservable_directions: plain-words notes ("yaw coupled with y: ...").
+    sensors: by sensor name. unobservable_directions: the directions the data leave undetermined, in
+    words ("yaw coupled with y: ..."). notes: the solver's message and what the front end did
+    (measured again, clouds left out, data lost in a damaged log).
     decided_by_prior: labels (``<sensor>.<param>``, ``odometry.<param>``) of the parameters their
     prior decided rather than the data (posterior sigma near the prior sigma).
     timing_s: seconds per stage. convergence: one dict per iteration (``iteration``, ``cost``,
@@ -377,6 +379,7 @@ class CalibrationResult(_Record):
     sensors: dict[str, SensorEstimate]
     odometry: OdometryEstimate | None = None
     unobservable_directions: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
     timing_s: dict[str, float] = field(default_factory=dict)
     convergence: tuple[dict[str, Any], ...] = ()
     provenance: dict[str, Any] = field(default_factory=dict)
@@ -396,6 +399,7 @@ class CalibrationResult(_Record):
             raise ValueError(f"sensors must be keyed by their name; mismatched keys: {bad}")
         self._set("sensors", dict(self.sensors))
         self._set("unobservable_directions", tuple(self.unobservable_directions))
+        self._set("notes", tuple(self.notes))
         self._set("timing_s", {k: float(v) for k, v in self.timing_s.items()})
         self._set("convergence", tuple(dict(c) for c in self.convergence))
         self._set("trajectories", tuple(self.trajectories))

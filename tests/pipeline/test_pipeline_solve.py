@@ -151,7 +151,7 @@ def test_converges_from_20_cm_and_10_degrees_off():
         assert dt < 0.005 and dr < np.radians(0.1), (name, dt, np.degrees(dr))
     # every sensor was measured again from the first solution (its guess was > 10 cm / 5 deg off),
     # after which the sigmas cover the errors again
-    again = [n for n in result.unobservable_directions if "measured again from the solution" in n]
+    again = [n for n in result.notes if "measured again from the solution" in n]
     assert sorted(n.split(":")[0] for n in again) == sorted(TOPICS)
     out = Path(tempfile.mkdtemp()) / "run"
     write_run_dir(result, out)

@@ -110,4 +110,4 @@ def test_people_slips_and_lost_messages_leave_every_parameter_within_3_sigma(cro
 def test_the_slips_are_set_aside_and_the_lidar_gets_times_from_its_azimuths(crowd_run):
     _, result, _ = crowd_run
     assert result.rejections["odometry"]["intervals_downweighted"] >= 3
-    assert any("re05: clouds without a per-point time field" in n for n in result.unobservable_directions)
+    assert any("re05: clouds without a per-point time field" in n for n in result.notes)
