@@ -7,18 +7,21 @@ sensors:
     translation_m: [0.05, 0.0, 1.15]
     rotation_rpy_rad: [0.0, 0.0, 0.0]
     quaternion_xyzw: [0.0, 0.0, 0.0, 1.0]
+    time_offset_s: 0.0
   kinect:
     frame_id: kinect_depth_optical_frame
     parent_frame: base_link
     translation_m: [0.3, 0.0, 0.85]
     rotation_rpy_rad: [-1.9207963267948962, 0.0, -1.5707963267948966]
     quaternion_xyzw: [-0.5794173382492648, 0.5794173382492647, -0.4053092006556688, 0.4053092006556688]
+    time_offset_s: 0.0
   xtion:
     frame_id: xtion_depth_optical_frame
     parent_frame: base_link
     translation_m: [-0.15, 0.2, 0.7]
     rotation_rpy_rad: [-1.8707963267948964, 2.220446049250313e-16, 0.0]
     quaternion_xyzw: [-0.8048354510896435, 6.897205031923346e-17, -5.1729037739425095e-17, 0.5934980174097721]
+    time_offset_s: 0.0
 odometry:
   model: diff_drive
   params: {left_wheel_radius_m: 0.24250649999999996, right_wheel_radius_m: 0.2405761, track_width_m: 0.543582}
@@ -112,6 +115,7 @@ scenario:
       base_frame: base_link
       odom_frame: odom
       base_link_height_m: 0.0
+      footprint_frame: null
       footprint_radius_m: 0.4
       drive:
         wheel_radius_m: 0.2413
@@ -134,6 +138,7 @@ scenario:
             rotation_rpy_rad: [0.0, 0.0, 0.0]
           rate_hz: 4.0
           time_offset_s: 0.0
+          stamp_error_s: 0.0
           range_m: [0.3, 30.0]
           dropout: 0.01
           quantum_m: 0.001953125
@@ -153,6 +158,7 @@ scenario:
             rotation_rpy_rad: [0.0, 0.35, 0.0]
           rate_hz: 5.0
           time_offset_s: 0.013
+          stamp_error_s: 0.0
           range_m: [0.5, 4.5]
           dropout: 0.02
           quantum_m: 0.0009765625
@@ -171,6 +177,7 @@ scenario:
             rotation_rpy_rad: [0.0, 0.3, 1.5707963267948966]
           rate_hz: 5.0
           time_offset_s: 0.037
+          stamp_error_s: 0.0
           range_m: [0.8, 3.5]
           dropout: 0.02
           quantum_m: 0.0009765625

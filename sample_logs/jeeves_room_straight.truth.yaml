@@ -7,18 +7,21 @@ sensors:
     translation_m: [0.05, 0.0, 1.15]
     rotation_rpy_rad: [0.0, 0.0, 0.0]
     quaternion_xyzw: [0.0, 0.0, 0.0, 1.0]
+    time_offset_s: 0.0
   kinect:
     frame_id: kinect_depth_optical_frame
     parent_frame: base_link
     translation_m: [0.3, 0.0, 0.85]
     rotation_rpy_rad: [-1.9207963267948962, 0.0, -1.5707963267948966]
     quaternion_xyzw: [-0.5794173382492648, 0.5794173382492647, -0.4053092006556688, 0.4053092006556688]
+    time_offset_s: 0.0
   xtion:
     frame_id: xtion_depth_optical_frame
     parent_frame: base_link
     translation_m: [-0.15, 0.2, 0.7]
     rotation_rpy_rad: [-1.8707963267948964, 2.220446049250313e-16, 0.0]
     quaternion_xyzw: [-0.8048354510896435, 6.897205031923346e-17, -5.1729037739425095e-17, 0.5934980174097721]
+    time_offset_s: 0.0
 odometry:
   model: diff_drive
   params: {left_wheel_radius_m: 0.24250649999999996, right_wheel_radius_m: 0.2405761, track_width_m: 0.543582}
@@ -31,7 +34,7 @@ nominal:
     parent_frame: base_link
     translation_m: [0.07768888551607538, 0.02272369654400466, 1.1678033489617448]
     rotation_rpy_rad: [-0.01565476179406764, -0.034361916717769336, 0.03654566479603253]
-    quaternion_xyzw: [-0.0075109369795807734, -0.01731971668839757, 0.018134107704419096, 0.9996573249755574]
+    quaternion_xyzw: [-0.007510936979580773, -0.01731971668839757, 0.018134107704419096, 0.9996573249755574]
   kinect:
     frame_id: kinect_depth_optical_frame
     parent_frame: base_link
@@ -125,6 +128,7 @@ scenario:
       base_frame: base_link
       odom_frame: odom
       base_link_height_m: 0.0
+      footprint_frame: null
       footprint_radius_m: 0.4
       drive:
         wheel_radius_m: 0.2413
@@ -147,6 +151,7 @@ scenario:
             rotation_rpy_rad: [0.0, 0.0, 0.0]
           rate_hz: 4.0
           time_offset_s: 0.0
+          stamp_error_s: 0.0
           range_m: [0.3, 30.0]
           dropout: 0.01
           quantum_m: 0.001953125
@@ -166,6 +171,7 @@ scenario:
             rotation_rpy_rad: [0.0, 0.35, 0.0]
           rate_hz: 5.0
           time_offset_s: 0.013
+          stamp_error_s: 0.0
           range_m: [0.5, 4.5]
           dropout: 0.02
           quantum_m: 0.0009765625
@@ -184,6 +190,7 @@ scenario:
             rotation_rpy_rad: [0.0, 0.3, 1.5707963267948966]
           rate_hz: 5.0
           time_offset_s: 0.037
+          stamp_error_s: 0.0
           range_m: [0.8, 3.5]
           dropout: 0.02
           quantum_m: 0.0009765625

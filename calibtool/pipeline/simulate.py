@@ -216,7 +216,7 @@ def simulate(
         trajectory_tum=tum_path.name,
         scenario=scen,
         seed=int(seed),
-        time_offsets_s={n: -float(sim.spec.stamp_error_s) for n, sim in setup.sensors.items()},
+        time_offsets_s={n: 0.0 - float(sim.spec.stamp_error_s) for n, sim in setup.sensors.items()},
     )
     period_ns = round(1e9 / truth_rate_hz)
     t_rel = np.arange(0, setup.duration_ns + 1, period_ns, dtype=np.int64)
