@@ -70,8 +70,10 @@ def test_result_json_carries_offsets_floor_data_sigma_and_rejections(rep120_run)
         assert s["initial"]["time_offset_s"] == 0.0
     assert doc["floor"]["source"] == "tf" and "0.120 m above" in doc["floor"]["statement"]
     assert set(doc["data_sigma"]) >= {f"{n}.time_offset_s" for n in doc["sensors"]}
-    for r in doc["rejections"].values():
+    for name in doc["sensors"]:
+        r = doc["rejections"][name]
         assert set(r) >= {"clouds_outside_odometry", "motions_gated_against_wheels", "planes_downweighted"}
+    assert set(doc["rejections"]["odometry"]) == {"intervals_downweighted"}
     assert load_result(out).sensors.keys() == result.sensors.keys()
     calib = (out / "calibration.yaml").read_text()
     assert calib.count("time_offset_s") == len(result.sensors)

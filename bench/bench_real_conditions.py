@@ -1,0 +1,251 @@
+"""`calibtool solve` under the conditions of real robots, as a user runs it (whole processes).
+
+Simulated room figure-eights, each with its own seed and, drawn from it: a clock offset per sensor
+in [-80, +80] ms, base_link 0 to 0.3 m above the floor (REP-120: base_footprint -> base_link in
+/tf_static, odometry for base_footprint), three people walking through the room, three wheel-slip
+bursts, 2 % of the clouds and 1 % of the odometry messages lost, and (odd seeds) a LiDAR without
+the per-point time field. Each log is solved zero-config by `calibtool solve` in its own process
+and compared with its truth. Then:
+
+- the straight sample log must stay `degenerate`, with its exit code;
+- the clean figure-eight sample is solved by this code and by a baseline revision (default: the
+  last commit before clock offsets were estimated), alternating, to measure the speed change.
+
+Usage (from the project root):
+    .venv/bin/python bench/bench_real_conditions.py                  # 4 reduced logs + 1 full resolution
+    .venv/bin/python bench/bench_real_conditions.py --seeds 6 --full 0 --baseline none
+Targets (issue "solve on real robots' logs"): LiDAR within 5 mm / 0.1 deg, RGB-D within 1 cm /
+0.2 deg, time offsets within 2 ms, truth inside 3 sigma for every parameter, status ok; speed on a
+clean log within 10 % of the baseline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import ROOT, SAMPLE_LOGS, finish, machine, table
+
+BASELINE = "e0a3316"
+REDUCED = {  # the sample logs' rates and resolutions (small logs, quick solves)
+    "re05": {"rate_hz": 4.0, "azimuth_steps": 200, "quantum_m": 0.001953125},
+    "kinect": {"rate_hz": 5.0, "resolution": [40, 30]},
+    "xtion": {"rate_hz": 5.0, "resolution": [32, 24]},
+}
+
+
+def scenario(seed: int, full: bool) -> dict[str, Any]:
+    """A figure-eight scenario with the conditions of the module doc, drawn from ``seed``."""
+    rng = np.random.default_rng(1000 + seed)
+    sensors: dict[str, dict[str, Any]] = {n: ({} if full else dict(v)) for n, v in REDUCED.items()}
+    for s in sensors.values():
+        s["stamp_error_s"] = round(float(rng.uniform(-0.08, 0.08)), 4)
+        s["drop_fraction"] = 0.02
+    if seed % 2:
+        sensors["re05"]["point_time_field"] = False
+    height = round(float(rng.uniform(0.0, 0.3)), 3)
+    robot: dict[str, Any] = {
+        "base_link_height_m": height,
+        "drive": {"drop_fraction": 0.01, "slip": {"count": 3, "duration_s": 0.6, "max_frac": 0.3}},
+        "sensors": sensors,
+    }
+    if height > 0:
+        robot["footprint_frame"] = "base_footprint"
+    crowd = {"count": 3, "area": {"min_xy_m": [-3.2, -2.8], "max_xy_m": [3.2, 2.8]}}
+    return {
+        "name": f"fig8_real_{seed}{'_full' if full else ''}",
+        "description": "figure-eight with clock offsets, base_link above the floor, people, slips, drops",
+        "world": "room",
+        "robot": "jeeves",
+        "motion": "room_fig8",
+        "seed": int(seed),
+        "formats": ["mcap"],
+        "truth_rate_hz": 50.0,
+        "world_overrides": {"crowd": crowd},
+        "robot_overrides": robot,
+    }
+
+
+def calibtool(*args: str, pythonpath: str | None = None) -> tuple[int, float]:
+    """Run ``python -m calibtool ARGS`` in a fresh process; (exit code, wall seconds)."""
+    env = dict(os.environ)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = pythonpath
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "calibtool", *args], env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode not in (0, 6, 7):
+        sys.stderr.write(proc.stderr)
+    return proc.returncode, wall
+
+
+def judge(run: Path, truth: Path) -> dict[str, Any]:
+    """Errors per sensor and the 3-sigma check, from `calibtool compare --json`."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "calibtool", "compare", str(run), str(truth), "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    cmp = json.loads(proc.stdout)
+    result = json.loads((run / "result.json").read_text())
+    params = {p["parameter"]: p for p in cmp["parameters"]}
+    out: dict[str, Any] = {"status": result["status"], "outside_3sigma": [], "sensors": {}}
+    out["outside_3sigma"] = [k for k, p in params.items() if p["within_3sigma"] is False]
+    for s in cmp["sensors"]:
+        name = s["sensor"]
+        dt = params.get(f"{name}.time_offset_s")
+        out["sensors"][name] = {
+            "type": result["sensors"][name]["type"],
+            "translation_mm": 1e3 * s["translation_error_m"],
+            "rotation_deg": math.degrees(s["rotation_error_rad"]),
+            "time_offset_error_ms": None if dt is None else 1e3 * dt["error"],
+            "time_offset_true_ms": None if dt is None else 1e3 * dt["truth"],
+        }
+    out["floor"] = result.get("floor")
+    return out
+
+
+def meets(j: dict[str, Any]) -> bool:
+    ok = j["status"] == "ok" and not j["outside_3sigma"]
+    for s in j["sensors"].values():
+        lim_t, lim_r = (5.0, 0.1) if s["type"] == "lidar" else (10.0, 0.2)
+        ok &= s["translation_mm"] <= lim_t and s["rotation_deg"] <= lim_r
+        ok &= s["time_offset_error_ms"] is not None and abs(s["time_offset_error_ms"]) <= 2.0
+    return bool(ok)
+
+
+def speed(work: Path, baseline: str, rounds: int) -> dict[str, Any]:
+    """Clean figure-eight sample: this code against ``baseline``, alternating, medians."""
+    base_tree = work / "baseline"
+    subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "add", "-q", "--detach", str(base_tree), baseline], check=True
+    )
+    try:
+        for so in (ROOT / "calibtool" / "io").glob("_pointcloud2*.so"):
+            shutil.copy(so, base_tree / "calibtool" / "io" / so.name)
+        log = SAMPLE_LOGS / "jeeves_room_fig8"
+        times: dict[str, list[float]] = {"this": [], "baseline": []}
+        for r in range(rounds):
+            for who, path in (("this", str(ROOT)), ("baseline", str(base_tree)))[:: 1 if r % 2 == 0 else -1]:
+                rc, wall = calibtool(
+                    "solve",
+                    str(log),
+                    "--out",
+                    str(work / f"speed_{who}"),
+                    "--force",
+                    "--quiet",
+                    pythonpath=path,
+                )
+                if rc not in (0, 6):
+                    raise SystemExit(f"{who} solve of the clean sample exited {rc}")
+                times[who].append(wall)
+        med = {k: float(np.median(v)) for k, v in times.items()}
+        return {
+            "baseline": baseline,
+            "rounds": times,
+            "median_s": med,
+            "ratio": med["this"] / med["baseline"],
+        }
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)], check=False)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=4, help="reduced-resolution logs (default 4)")
+    ap.add_argument("--full", type=int, default=1, help="full-resolution logs (default 1)")
+    ap.add_argument("--baseline", default=BASELINE, help="git revision for the speed check; 'none' skips it")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating rounds of the speed check")
+    args = ap.parse_args()
+    t_start = time.perf_counter()
+    out: dict[str, Any] = {"machine": machine(), "logs": {}}
+    rows = []
+    from calibtool.pipeline.simulate import simulate_scenario
+
+    with tempfile.TemporaryDirectory(prefix="bench_real_") as tmp:
+        work = Path(tmp)
+        cases = [(s, False) for s in range(args.seeds)] + [(100 + s, True) for s in range(args.full)]
+        for seed, full in cases:
+            spec = scenario(seed, full)
+            log = work / spec["name"]
+            print(f"simulating {spec['name']} ...", flush=True)
+            simulate_scenario(spec, log)
+            rc, wall = calibtool("solve", str(log), "--out", str(work / f"{spec['name']}_run"), "--quiet")
+            j = judge(work / f"{spec['name']}_run", Path(f"{log}.truth.yaml"))
+            j.update(exit_code=rc, wall_s=wall, meets_targets=meets(j), spec=spec["robot_overrides"])
+            out["logs"][spec["name"]] = j
+            for name, s in j["sensors"].items():
+                rows.append(
+                    [
+                        spec["name"],
+                        name,
+                        f"{s['time_offset_true_ms']:+.1f}",
+                        f"{s['time_offset_error_ms']:+.2f}",
+                        f"{s['translation_mm']:.2f}",
+                        f"{s['rotation_deg']:.3f}",
+                        j["status"],
+                        rc,
+                        len(j["outside_3sigma"]),
+                        f"{wall:.0f}",
+                    ]
+                )
+            print(
+                f"  {spec['name']}: status {j['status']}, exit {rc}, outside 3 sigma: "
+                f"{j['outside_3sigma'] or 'none'}, {wall:.0f} s",
+                flush=True,
+            )
+        straight = SAMPLE_LOGS / "jeeves_room_straight"
+        rc, _ = calibtool("solve", str(straight), "--out", str(work / "straight_run"), "--quiet")
+        status = json.loads((work / "straight_run" / "result.json").read_text())["status"]
+        out["straight"] = {"status": status, "exit_code": rc}
+        if args.baseline != "none":
+            out["speed"] = speed(work, args.baseline, args.rounds)
+    print(
+        table(
+            [
+                "log",
+                "sensor",
+                "true dt ms",
+                "dt error ms",
+                "trans mm",
+                "rot deg",
+                "status",
+                "exit",
+                "out 3s",
+                "wall s",
+            ],
+            rows,
+            "solve under clock offsets, base_link above the floor, people, slips and lost messages",
+        )
+    )
+    print(
+        f"straight sample: status {out['straight']['status']}, exit {out['straight']['exit_code']} "
+        "(expected degenerate, 6)"
+    )
+    if "speed" in out:
+        sp = out["speed"]
+        print(
+            f"clean sample, whole process: {sp['median_s']['this']:.1f} s against "
+            f"{sp['median_s']['baseline']:.1f} s at {sp['baseline']}: "
+            f"ratio {sp['ratio']:.2f} (target <= 1.10)"
+        )
+    met = sum(j["meets_targets"] for j in out["logs"].values())
+    print(f"logs meeting every target: {met} of {len(out['logs'])}")
+    return finish("real_conditions", out, t_start)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
