@@ -160,3 +160,16 @@ class ScanLosses:
                 )
             )
         return out
+
+
+@dataclass(frozen=True)
+class Damage:
+    """What a scan of a damaged file found: ``length`` unreadable bytes at ``offset``;
+    ``cut_short`` when the file ends inside them; ``index_only`` when it ends in a ROS 1 bag's
+    index section (connection / chunk info records), where no message is lost."""
+
+    offset: int
+    length: int
+    reason: str
+    cut_short: bool = False
+    index_only: bool = False

@@ -20,6 +20,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel as McapChannel
 from mcap.records import Schema
 
+from calibtool.io.loss import Damage
 from calibtool.io.source import READ_ERRORS, describe
 
 _U32 = struct.Struct("<I")
@@ -40,16 +41,6 @@ class Batch:
     chunk: bool
     compression: str = ""
     uncompressed_size: int = 0
-
-
-@dataclass(frozen=True)
-class Damage:
-    """``length`` unreadable bytes at ``offset``; ``cut_short`` when the file ends inside them."""
-
-    offset: int
-    length: int
-    reason: str
-    cut_short: bool = False
 
 
 def decompress(compression: str, data: bytes | memoryview, size: int) -> memoryview:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from rosbags.rosbag1.reader import decompressors
 
 from calibtool.io.detect import ROS1_V2_MAGIC
+from calibtool.io.loss import Damage
 from calibtool.io.source import READ_ERRORS, describe
 
 _U32 = struct.Struct("<I")
@@ -47,17 +48,6 @@ class ChunkScan:
     compression: str
     messages: list[tuple[int, int, int]]
 
-
-@dataclass(frozen=True)
-class Damage:
-    """``length`` unreadable bytes at ``offset``; ``cut_short`` when the file ends inside them."""
-
-    offset: int
-    length: int
-    reason: str
-    cut_short: bool = False
-    #: The file ends in its index section (connection / chunk info records): no message is lost.
-    index_only: bool = False
 
 
 def header_fields(header: memoryview) -> dict[str, bytes]:

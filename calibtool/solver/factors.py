@@ -42,14 +42,27 @@ def plane_error(
         return measured.errorVector(lm.transform(x.compose(phi)))
     Hc_x, Hc_e = _zeros(6, 6), _zeros(6, 6)
     T_odom_sensor = x.compose(phi, Hc_x, Hc_e)
+    return _plane_error_seen_from(measured, lm, T_odom_sensor, H, [(0, Hc_x), (1, Hc_e)], 2)
+
+
+def _plane_error_seen_from(
+    measured: gtsam.OrientedPlane3,
+    lm: gtsam.OrientedPlane3,
+    T_odom_sensor: gtsam.Pose3,
+    H: list[NDArray[np.float64]],
+    pose_jacobians: list[tuple[int, NDArray[np.float64]]],
+    landmark_slot: int,
+) -> NDArray[np.float64]:
+    """The plane error of ``lm`` seen from ``T_odom_sensor``; fills ``H[slot] = dE/dT @ J`` for
+    each ``(slot, J = dT/dkey)`` and the landmark's Jacobian at ``landmark_slot``."""
     Ht_l, Ht_T = _zeros(3, 3), _zeros(3, 6)
     predicted = lm.transform(T_odom_sensor, Ht_l, Ht_T)
     He_m, He_p = _zeros(3, 3), _zeros(3, 3)
     err = measured.errorVector(predicted, He_m, He_p)
     A = He_p @ Ht_T
-    H[0] = A @ Hc_x
-    H[1] = A @ Hc_e
-    H[2] = He_p @ Ht_l
+    for slot, J in pose_jacobians:
+        H[slot] = A @ J
+    H[landmark_slot] = He_p @ Ht_l
     return err
 
 
@@ -91,16 +104,7 @@ def shifted_plane_error(
     T, J = _sensor_pose(x, phi, table, i, tau, H is not None)
     if H is None:
         return measured.errorVector(lm.transform(T))
-    Ht_l, Ht_T = _zeros(3, 3), _zeros(3, 6)
-    predicted = lm.transform(T, Ht_l, Ht_T)
-    He_m, He_p = _zeros(3, 3), _zeros(3, 3)
-    err = measured.errorVector(predicted, He_m, He_p)
-    A = He_p @ Ht_T
-    H[0] = A @ J[0]
-    H[1] = A @ J[1]
-    H[2] = He_p @ Ht_l
-    H[3] = A @ J[2]
-    return err
+    return _plane_error_seen_from(measured, lm, T, H, [(0, J[0]), (1, J[1]), (3, J[2])], 2)
 
 
 def shifted_motion_error(

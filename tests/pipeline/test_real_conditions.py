@@ -23,15 +23,19 @@ ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "configs" / "sim" / "scenarios" / "jeeves_room_fig8_rep120.yaml"
 
 
-@pytest.fixture(scope="module")
-def rep120_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("rep120")
-    log = tmp / "fig8_rep120"
-    simulate_scenario(SCENARIO, log)
+def _simulate_and_solve(tmp: Path, scenario: Path):
+    """(log, result, run directory) of a zero-config solve of a log simulated from ``scenario``."""
+    log = tmp / scenario.stem
+    simulate_scenario(scenario, log)
     out = tmp / "run"
     result = solve_logs([log], config_from_dict({}))
     write_run_dir(result, out)
     return log, result, out
+
+
+@pytest.fixture(scope="module")
+def rep120_run(tmp_path_factory):
+    return _simulate_and_solve(tmp_path_factory.mktemp("rep120"), SCENARIO)
 
 
 def test_clock_offsets_are_recovered_within_3_ms_and_3_sigma(rep120_run):
@@ -85,13 +89,7 @@ CROWD = ROOT / "configs" / "sim" / "scenarios" / "jeeves_room_fig8_crowd.yaml"
 @pytest.fixture(scope="module")
 def crowd_run(tmp_path_factory):
     """People walking through, three wheel-slip bursts, lost messages, a LiDAR without point times."""
-    tmp = tmp_path_factory.mktemp("crowd")
-    log = tmp / "fig8_crowd"
-    simulate_scenario(CROWD, log)
-    out = tmp / "run"
-    result = solve_logs([log], config_from_dict({}))
-    write_run_dir(result, out)
-    return log, result, out
+    return _simulate_and_solve(tmp_path_factory.mktemp("crowd"), CROWD)
 
 
 def test_people_slips_and_lost_messages_leave_every_parameter_within_3_sigma(crowd_run):
@@ -113,3 +111,23 @@ def test_the_slips_are_set_aside_and_the_lidar_gets_times_from_its_azimuths(crow
     _, result, _ = crowd_run
     assert result.rejections["odometry"]["intervals_downweighted"] >= 3
     assert any("re05: clouds without a per-point time field" in n for n in result.notes)
+
+
+def test_a_log_cut_short_by_a_power_loss_is_solved_on_what_was_recorded(tmp_path):
+    """The figure-eight sample's MCAP cut at 75 %: no footer, the last chunk torn."""
+    src = ROOT / "sample_logs" / "jeeves_room_fig8"
+    log = tmp_path / "fig8_cut"
+    log.mkdir()
+    mcap = src / "jeeves_room_fig8.mcap"
+    data = mcap.read_bytes()
+    (log / mcap.name).write_bytes(data[: int(0.75 * len(data))])
+    (log / "metadata.yaml").write_text((src / "metadata.yaml").read_text())
+    result = solve_logs([log], config_from_dict({}))
+    assert result.status.value in ("ok", "degenerate")
+    lost = [n for n in result.notes if "cut short" in n and "solved on the rest" in n]
+    assert len(lost) == 1, result.notes
+    truth = load_calibration(ROOT / "sample_logs" / "jeeves_room_fig8.truth.yaml")
+    for name, s in result.sensors.items():
+        dt, dr = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)
+        assert dt < 0.01 and dr < np.radians(0.3), (name, dt, np.degrees(dr))
+    assert mcap.read_bytes() == data  # the input is never modified
