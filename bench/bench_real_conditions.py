@@ -115,7 +115,20 @@ def judge(run: Path, truth: Path) -> dict[str, Any]:
             "time_offset_true_ms": None if dt is None else 1e3 * dt["truth"],
         }
     out["floor"] = result.get("floor")
+    out["error_over_sigma"] = {
+        k: p["error"] / p["sigma"] for k, p in params.items() if p["sigma"] and p["sigma"] > 0
+    }
     return out
+
+
+def kind(label: str) -> str:
+    """translation, rotation, time offset or odometry, for the error/sigma statistics."""
+    owner, name = label.split(".", 1)
+    if owner == "odometry":
+        return "odometry"
+    return {"x": "translation", "y": "translation", "z": "translation", "time_offset_s": "time offset"}.get(
+        name, "rotation"
+    )
 
 
 def meets(j: dict[str, Any]) -> bool:
@@ -242,6 +255,21 @@ def main() -> int:
             f"{sp['median_s']['baseline']:.1f} s at {sp['baseline']}: "
             f"ratio {sp['ratio']:.2f} (target <= 1.10)"
         )
+    ratios: dict[str, list[float]] = {}
+    for j in out["logs"].values():
+        for label, r in j["error_over_sigma"].items():
+            ratios.setdefault(kind(label), []).append(r)
+    out["rms_error_over_sigma"] = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in ratios.items()}
+    print(
+        table(
+            ["kind", "estimates", "RMS error/sigma", "max |error|/sigma"],
+            [
+                [k, len(v), f"{out['rms_error_over_sigma'][k]:.2f}", f"{np.max(np.abs(v)):.2f}"]
+                for k, v in ratios.items()
+            ],
+            "are the sigmas honest? (1 = as claimed; < 1 conservative; > 1 optimistic)",
+        )
+    )
     met = sum(j["meets_targets"] for j in out["logs"].values())
     print(f"logs meeting every target: {met} of {len(out['logs'])}")
     return finish("real_conditions", out, t_start)

@@ -49,7 +49,6 @@ class ChunkScan:
     messages: list[tuple[int, int, int]]
 
 
-
 def header_fields(header: memoryview) -> dict[str, bytes]:
     """The ``name=value`` fields of a record header (raises ValueError when malformed)."""
     out = {}

@@ -204,14 +204,13 @@ def _associate(
     the base moved to the sensor's clock by its offset (relative to its clouds' stamps) when given."""
     poses = T_odom_base[idx.obs_pose]
     if time_offsets_s and idx.time_shifts is not None:
-        table = idx.time_shifts
-        shifted = []
-        for T, o, p in zip(poses, idx.observations, idx.obs_pose, strict=True):
-            (dx, dy, th), _ = table.at(int(p), time_offsets_s.get(o.sensor, 0.0))
-            c, s = np.cos(th), np.sin(th)
-            D = np.array([[c, -s, 0.0, dx], [s, c, 0.0, dy], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-            shifted.append(T @ D)
-        poses = np.stack(shifted)
+        tau = np.array([time_offsets_s.get(o.sensor, 0.0) for o in idx.observations])
+        dx, dy, th = idx.time_shifts.at_many(idx.obs_pose, tau).T
+        D = np.zeros((len(tau), 4, 4))
+        D[:, 0, 0] = D[:, 1, 1] = np.cos(th)
+        D[:, 1, 0], D[:, 0, 1] = np.sin(th), -np.sin(th)
+        D[:, 0, 3], D[:, 1, 3], D[:, 2, 2], D[:, 3, 3] = dx, dy, 1.0, 1.0
+        poses = poses @ D
     T_ws = np.stack([T @ X[o.sensor] for T, o in zip(poses, idx.observations, strict=True)])
     return associate_planes(idx.observations, T_ws, settings, cfg.frontend.floor)
 

@@ -9,6 +9,7 @@ Frames: ``x`` = T_odom_base (Pose3), ``phi`` = T_base_sensor (Pose3), ``l`` = pl
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from functools import partial
 
@@ -66,26 +67,34 @@ def _plane_error_seen_from(
     return err
 
 
-def _shift(table: TimeShiftTable, i: int, tau_s: float) -> tuple[gtsam.Pose3, NDArray[np.float64]]:
-    """``Delta_i(tau)`` as a Pose3 and its right-tangent derivative (6, 1) ``[rot, trans]`` per second."""
+_EYE6 = np.eye(6)
+
+
+def _shift(
+    table: TimeShiftTable, i: int, tau_s: float, with_derivative: bool = True
+) -> tuple[gtsam.Pose3, NDArray[np.float64] | None]:
+    """``Delta_i(tau)`` as a Pose3 and its right-tangent derivative (6, 1) ``[rot, trans]`` per
+    second (None unless ``with_derivative``)."""
     (dx, dy, th), (vx, vy, w) = table.at(i, tau_s)
-    c, s = np.cos(th), np.sin(th)
-    xi = np.array([[0.0], [0.0], [w], [c * vx + s * vy], [-s * vx + c * vy], [0.0]])
-    return gtsam.Pose3(gtsam.Rot3.Rz(th), np.array([dx, dy, 0.0])), xi
+    delta = gtsam.Pose3(gtsam.Rot3.Rz(th), np.array([dx, dy, 0.0]))
+    if not with_derivative:
+        return delta, None
+    c, s = math.cos(th), math.sin(th)
+    return delta, np.array([0.0, 0.0, w, c * vx + s * vy, -s * vx + c * vy, 0.0]).reshape(6, 1)
 
 
 def _sensor_pose(
     x: gtsam.Pose3, phi: gtsam.Pose3, table: TimeShiftTable, i: int, tau_s: float, H: bool
 ) -> tuple[gtsam.Pose3, list[NDArray[np.float64]]]:
     """T_odom_sensor = x * Delta_i(tau) * phi, with its Jacobians (x: 6x6, phi: 6x6, tau: 6x1)."""
-    delta, xi = _shift(table, i, tau_s)
-    if not H:
-        return x.compose(delta).compose(phi), []
-    Hy_x, Hy_d = _zeros(6, 6), _zeros(6, 6)
-    y = x.compose(delta, Hy_x, Hy_d)
-    Ht_y, Ht_e = _zeros(6, 6), _zeros(6, 6)
-    T = y.compose(phi, Ht_y, Ht_e)
-    return T, [Ht_y @ Hy_x, Ht_e, Ht_y @ Hy_d @ xi]
+    delta, xi = _shift(table, i, tau_s, H)
+    d_phi = delta.compose(phi)
+    T = x.compose(d_phi)
+    if not H or xi is None:
+        return T, []
+    # right tangents: T(x Exp(e)) = T Exp(Ad(d_phi^-1) e); T(phi Exp(e)) = T Exp(e);
+    # T(tau + e) = x Delta Exp(xi e) phi = T Exp(Ad(phi^-1) xi e)
+    return T, [d_phi.inverse().AdjointMap(), _EYE6, phi.inverse().AdjointMap() @ xi]
 
 
 def shifted_plane_error(

@@ -193,7 +193,7 @@ def _add_trajectory(
         sig = interval_sigmas(integrator.integrate(problem.odometry.initial_vector()), cfg.odometry_noise)
     oop_m, oop_rad = cfg.odometry_noise.out_of_plane_sigma_m, cfg.odometry_noise.out_of_plane_sigma_rad
     for i in range(traj.n_poses - 1):
-        noise = pose_noise(
+        noise: gtsam.noiseModel.Base = pose_noise(
             x_m=sig[i, 0], y_m=sig[i, 1], z_m=oop_m, roll_rad=oop_rad, pitch_rad=oop_rad, yaw_rad=sig[i, 2]
         )
         if cfg.odometry_noise.robust:

@@ -155,7 +155,8 @@ class TrajectoryData:
 class TimeShiftTable:
     """The base's planar motion from each keyframe to nearby times, from wheel odometry.
 
-    grid_s: (G,) increasing shifts tau in seconds, covering every sensor's offset range.
+    grid_s: (G,) evenly spaced increasing shifts tau in seconds (G >= 2), covering every sensor's
+        offset range.
     motion: (M, G, 3) ``[dx_m, dy_m, dtheta_rad]`` of ``T_base(t_i)^-1 T_base(t_i + tau)`` in the
     base frame at keyframe i (clamped at the ends of the odometry). A sensor with clock offset
     tau sees the world from ``T_odom_base(t_i) * Delta_i(tau) * T_base_sensor``.
@@ -164,17 +165,37 @@ class TimeShiftTable:
     grid_s: NDArray[np.float64]
     motion: NDArray[np.float64]
 
-    def at(self, i: int, tau_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(3,) planar motion of keyframe ``i`` at shift ``tau_s`` and its derivative (3,) per second
-        (linear interpolation between grid nodes; the slope of the cell, central at a node)."""
-        g = self.grid_s
-        tau = float(np.clip(tau_s, g[0], g[-1]))
-        k = int(np.clip(np.searchsorted(g, tau, side="right") - 1, 0, len(g) - 2))
-        w = (tau - g[k]) / (g[k + 1] - g[k])
-        row = self.motion[i]
-        value = (1.0 - w) * row[k] + w * row[k + 1]
-        slope = (row[k + 1] - row[k]) / (g[k + 1] - g[k])
-        return value, slope
+    def __post_init__(self) -> None:
+        g = np.asarray(self.grid_s, float)
+        step = (g[-1] - g[0]) / (len(g) - 1) if len(g) >= 2 else 0.0
+        if len(g) < 2 or step <= 0 or not np.allclose(np.diff(g), step, rtol=1e-9, atol=1e-12):
+            raise ValueError("TimeShiftTable.grid_s must hold >= 2 evenly spaced increasing shifts")
+        object.__setattr__(self, "_start", float(g[0]))
+        object.__setattr__(self, "_step", float(step))
+        object.__setattr__(self, "_last_cell", len(g) - 2)
+
+    def at_many(self, rows: NDArray[np.intp], tau_s: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(K, 3) ``(dx, dy, dtheta)`` of keyframes ``rows`` (K,) at shifts ``tau_s`` (K,), as
+        :meth:`at` does one at a time."""
+        u = (np.asarray(tau_s, float) - self._start) / self._step  # type: ignore[attr-defined]
+        k = np.clip(np.floor(np.nan_to_num(u)).astype(np.intp), 0, self._last_cell)  # type: ignore[attr-defined]
+        w = np.clip(u - k, 0.0, 1.0)[:, None]
+        a, b = self.motion[rows, k], self.motion[rows, k + 1]
+        return a + w * (b - a)
+
+    def at(self, i: int, tau_s: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """``(dx, dy, dtheta)`` of keyframe ``i`` at shift ``tau_s`` and its derivative per second
+        (linear interpolation between grid nodes, held beyond the ends; the slope of the cell).
+
+        Called for every time-shifted factor at every linearization: plain float arithmetic on
+        the even grid, no numpy search or array arithmetic."""
+        step: float = self._step  # type: ignore[attr-defined]
+        u = (tau_s - self._start) / step  # type: ignore[attr-defined]
+        k = min(max(int(u), 0), self._last_cell) if u == u else 0  # type: ignore[attr-defined]
+        w = min(max(u - k, 0.0), 1.0)
+        a0, a1, a2, b0, b1, b2 = self.motion[i, k : k + 2].ravel().tolist()
+        d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
+        return (a0 + w * d0, a1 + w * d1, a2 + w * d2), (d0 / step, d1 / step, d2 / step)
 
 
 @dataclass(frozen=True, eq=False)

@@ -212,3 +212,16 @@ def test_time_shift_table_interpolates_and_clamps() -> None:
     np.testing.assert_allclose(value, [0.025, 0.005, 0.05])
     np.testing.assert_allclose(slope, [0.5, 0.1, 1.0])
     np.testing.assert_allclose(table.at(0, 0.3)[0], motion[0, 2])  # beyond the grid: held at its end
+
+
+def test_time_shift_table_at_many_agrees_with_at() -> None:
+    rng = np.random.default_rng(7)
+    table = TimeShiftTable(np.linspace(-0.2, 0.2, 201), rng.normal(size=(5, 201, 3)))
+    rows, tau = rng.integers(0, 5, 50), rng.uniform(-0.3, 0.3, 50)  # some beyond the grid
+    one_by_one = np.array([table.at(int(r), float(t))[0] for r, t in zip(rows, tau, strict=True)])
+    np.testing.assert_allclose(table.at_many(rows, tau), one_by_one, atol=1e-12)
+
+
+def test_time_shift_table_needs_an_even_grid() -> None:
+    with pytest.raises(ValueError, match="evenly spaced"):
+        TimeShiftTable(np.array([0.0, 0.1, 0.3]), np.zeros((1, 3, 3)))
