@@ -130,7 +130,8 @@ def plan_deployment(result: CalibrationResult) -> Deployment:
     elif result.status is ResultStatus.DEGENERATE:
         reason = "degenerate (see the notes); the deployable files hold the estimate"
     else:
-        reason = "ok: every parameter determined by this data; the deployable files hold the estimate"
+        some = ", some only weakly (to more than one tolerance)" if weak else ""
+        reason = f"ok: every parameter determined by this data{some}; the deployable files hold the estimate"
     if weak:
         reason += f"; weak (deployed at the estimate, marked weak): {groups_text(weak)}"
     return Deployment(result.status, _held_values(result, held), held, weak, reason)
