@@ -32,6 +32,18 @@ def _sigma_note(s: SensorEstimate) -> str:
     return "sigma " + ", ".join(f"{k} {format_quantity(v, param_unit(k))}" for k, v in s.sigma.items())
 
 
+def _clock_note(s: SensorEstimate) -> list[str]:
+    """The sensor's clock offset, which no transform carries (empty when it was not estimated)."""
+    if "time_offset_s" not in s.param_names:
+        return []
+    by = format_quantity(abs(s.time_offset_s), "s", 1)
+    way = "late" if s.time_offset_s < 0 else "early"
+    return [
+        f"clock offset {format_quantity(s.time_offset_s, 's', 1)}: its stamps run {by} {way} against the "
+        "odometry; a transform cannot carry that: correct the driver's stamps (a time offset parameter)"
+    ]
+
+
 Marks = Mapping[str, Sequence[str]]
 
 
@@ -68,6 +80,7 @@ def urdf_xacro_text(result: CalibrationResult, held: Marks | None = None, weak: 
         lines += [
             "  " + _xml_comment(f"sensor {s.name} ({s.type.value}, {s.topic}): {_sigma_note(s)}"),
             *("  " + _xml_comment(f"sensor {s.name}: {m}") for m in _marks(s.name, held or {}, weak or {})),
+            *("  " + _xml_comment(f"sensor {s.name}: {m}") for m in _clock_note(s)),
             f'  <joint name={quoteattr(s.frame_id + "_joint")} type="fixed">',
             f"    <parent link={quoteattr(s.parent_frame)}/>",
             f"    <child link={quoteattr(s.frame_id)}/>",
@@ -124,6 +137,6 @@ def launch_py_text(result: CalibrationResult, held: Marks | None = None, weak: M
         "        [",
     ]
     for s in result.sensors.values():
-        lines += _node_lines(s, _marks(s.name, held or {}, weak or {}))
+        lines += _node_lines(s, [*_marks(s.name, held or {}, weak or {}), *_clock_note(s)])
     lines += ["        ]", "    )"]
     return "\n".join(lines) + "\n"

@@ -69,3 +69,22 @@ def test_launch_file_reproduces_transforms(written: tuple[CalibrationResult, Pat
         t = [float(p[k]) for k in ("--x", "--y", "--z")]
         q = [float(p[k]) for k in ("--qx", "--qy", "--qz", "--qw")]
         assert np.allclose(T_from_xyz_quat(t, q), s.T_base_sensor, rtol=0, atol=1e-9)
+
+
+
+def test_a_clock_offset_is_named_beside_its_joint_and_node(result: CalibrationResult) -> None:
+    from dataclasses import replace
+
+    from calibtool.report.ros_files import launch_py_text, urdf_xacro_text
+
+    lidar = result.sensors["lidar"]
+    assert lidar.covariance is not None and lidar.covariance.shape == (6, 6)
+    assert "clock offset" not in urdf_xacro_text(result)  # an older result: no offset estimated
+    cov = np.zeros((7, 7))
+    cov[:6, :6], cov[6, 6] = lidar.covariance, 0.0013**2
+    late = replace(lidar, covariance=cov, time_offset_s=-0.035)
+    shown = replace(result, sensors={**result.sensors, "lidar": late})
+    line = "lidar: clock offset -35.0 ms: its stamps run 35.0 ms late against the odometry"
+    assert line in urdf_xacro_text(shown)
+    assert "clock offset -35.0 ms: its stamps run 35.0 ms late" in launch_py_text(shown)
+    ET.fromstring(urdf_xacro_text(shown))  # still well-formed
