@@ -71,7 +71,6 @@ def test_launch_file_reproduces_transforms(written: tuple[CalibrationResult, Pat
         assert np.allclose(T_from_xyz_quat(t, q), s.T_base_sensor, rtol=0, atol=1e-9)
 
 
-
 def test_a_clock_offset_is_named_beside_its_joint_and_node(result: CalibrationResult) -> None:
     from dataclasses import replace
 
