@@ -250,6 +250,8 @@ def inspect_cmd(
             console.print(f"missing for a calibration (base frame {r.base_frame}):")
             for m in r.missing or ("nothing",):
                 console.print(f"  - {m}")
+            if r.floor:
+                console.print(f"heights: {r.floor['statement']}", markup=False)
             for w in r.warnings:
                 console.print(f"  [yellow]warning[/yellow]: {w}")
 

@@ -178,3 +178,13 @@ def test_cut_short_log_shows_what_was_lost(tmp_path: Path) -> None:
 def _many_chunks() -> list[object]:
     """400 clouds of 2000 points: many MCAP chunks."""
     return clouds(F.store(2), "/lidar/points", "lidar", 400, [2000])
+
+
+def test_inspect_says_where_heights_are_measured_from(tmp_path) -> None:
+    """base_footprint below base_link in /tf_static: heights from it; without: the assumption."""
+    from calibtool.pipeline.inspect import inspect_logs
+
+    sample = Path(__file__).resolve().parents[1] / "sample_logs" / "jeeves_room_fig8"
+    report = inspect_logs(sample)
+    assert report.floor["source"] == "assumed" and "assuming base_link lies on it" in report.to_text()
+    assert report.to_dict()["floor"]["z_base_m"] == 0.0

@@ -109,6 +109,9 @@ class InspectReport:
     losses: tuple[Loss, ...] = field(default=())
     #: One line per loss, times in s since the log's start (as in ``warnings``).
     loss_lines: tuple[str, ...] = field(default=())
+    #: Where a solve would measure heights from (``pipeline.floor_frame``): ``z_base_m``,
+    #: ``source`` ('tf' or 'assumed'; 'error' when the TF tree contradicts itself) and ``statement``.
+    floor: dict[str, Any] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -154,6 +157,8 @@ class InspectReport:
             lines += ["", f"{title}:", *_format_table(columns, rows)]
         lines += ["", f"missing for a calibration (base frame {self.base_frame}):"]
         lines += [f"  - {m}" for m in self.missing] or ["  nothing"]
+        if self.floor:
+            lines += ["", f"heights: {self.floor['statement']}"]
         if self.losses:
             lines += ["", "lost data (damaged regions skipped):", *[f"  - {w}" for w in self.loss_lines]]
         others = [w for w in self.warnings if w not in self.loss_lines]
@@ -174,6 +179,7 @@ def inspect_logs(
         warnings: list[str] = []
         topics = tuple(_summarize(log, info, cloud_sample, warnings) for info in log.topics.values())
         missing = _missing(topics, tf, base_frame)
+        floor = _floor(log, tf, base_frame)
         warnings = [*log.warnings, *tf.warnings, *warnings]
         losses = tuple(log.losses)  # after the reads above: they find damaged chunks of indexed files
         return InspectReport(
@@ -191,7 +197,24 @@ def inspect_logs(
             warnings=tuple(warnings),
             losses=losses,
             loss_lines=tuple(loss.describe(log.start_ns) for loss in losses),
+            floor=floor,
         )
+
+
+def _floor(log: Any, tf: TfBuffer, base_frame: str) -> dict[str, Any]:
+    """How a zero-config solve would place the floor in ``base_frame`` (see ``floor_frame``)."""
+    from calibtool.config import config_from_dict
+    from calibtool.pipeline.floor_frame import resolve_floor
+
+    odom = log.topics_of_type(ODOMETRY)
+    first = log.first_message(odom[0]) if len(odom) == 1 else None
+    child = str(getattr(first, "child_frame_id", "") or "")
+    cfg = config_from_dict({"robot": {"base_frame": base_frame}})
+    try:
+        f = resolve_floor(cfg, tf, base_frame, child)
+    except LogError as err:
+        return {"z_base_m": None, "source": "error", "statement": str(err)}
+    return {"z_base_m": f.z_base_m, "source": f.source, "statement": f.statement}
 
 
 def _seconds(ns: int | None) -> float | None:
