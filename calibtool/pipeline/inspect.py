@@ -201,7 +201,7 @@ def inspect_logs(
         )
 
 
-def _floor(log: Any, tf: TfBuffer, base_frame: str) -> dict[str, Any]:
+def _floor(log: Log, tf: TfBuffer, base_frame: str) -> dict[str, Any]:
     """How a zero-config solve would place the floor in ``base_frame`` (see ``floor_frame``)."""
     from calibtool.config import config_from_dict
     from calibtool.pipeline.floor_frame import resolve_floor

@@ -234,18 +234,21 @@ TIME_SHIFT_STEP_S = 0.002
 
 
 def time_shift_table(
-    odom: WheelOdometry, stamps_ns: NDArray[np.int64], lo_s: float, hi_s: float
+    odom: WheelOdometry,
+    stamps_ns: NDArray[np.int64],
+    T_odom_base: NDArray[np.float64],
+    lo_s: float,
+    hi_s: float,
 ) -> sp.TimeShiftTable:
     """The base's planar motion from each keyframe to ``t_i + tau`` for tau on a 2 ms grid over
-    ``[lo_s, hi_s]`` (times clamped to the odometry's span), from wheel odometry."""
+    ``[lo_s, hi_s]`` (times clamped to the odometry's span), from wheel odometry; ``T_odom_base``
+    (M, 4, 4) the odometry's poses at the keyframes ``stamps_ns`` (M,)."""
     n = max(int(np.ceil((hi_s - lo_s) / TIME_SHIFT_STEP_S)), 1)
     grid = np.linspace(lo_s, lo_s + n * TIME_SHIFT_STEP_S, n + 1)
     t = stamps_ns[:, None] + np.round(grid * 1e9).astype(np.int64)[None, :]
     t = np.clip(t, odom.stamps_ns[0], odom.stamps_ns[-1])
-    at = odom.pose_function()
-    Ti = at(stamps_ns)
-    Tq = at(t.reshape(-1)).reshape(len(stamps_ns), len(grid), 4, 4)
-    rel = relative_motions(np.repeat(Ti, len(grid), axis=0), Tq.reshape(-1, 4, 4))
+    Tq = odom.pose_function()(t.reshape(-1))
+    rel = relative_motions(np.repeat(T_odom_base, len(grid), axis=0), Tq)
     motion = np.stack([rel[:, 0, 3], rel[:, 1, 3], np.arctan2(rel[:, 1, 0], rel[:, 0, 0])], axis=1)
     return sp.TimeShiftTable(grid, motion.reshape(len(stamps_ns), len(grid), 3))
 
@@ -296,7 +299,7 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
         inc = planar_increments if oc.model == "twist_scale" else wheel_increments
         increments = tuple(inc(m.odometry, int(a), int(b)) for a, b in pairwise(stamps))
         T0 = m.odometry.pose_function()(stamps)
-        shifts = time_shift_table(m.odometry, stamps, lo, hi)
+        shifts = time_shift_table(m.odometry, stamps, T0, lo, hi)
         trajectories.append(sp.TrajectoryData(m.name, stamps, T0, increments, time_shifts=shifts))
         gated: dict[str, int] = {}
         motions += _motions(m, stamps, cfg, gated)

@@ -164,6 +164,9 @@ class TimeShiftTable:
 
     grid_s: NDArray[np.float64]
     motion: NDArray[np.float64]
+    _start: float = field(init=False, repr=False)
+    _step: float = field(init=False, repr=False)
+    _last_cell: int = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         g = np.asarray(self.grid_s, float)
@@ -177,8 +180,8 @@ class TimeShiftTable:
     def at_many(self, rows: NDArray[np.intp], tau_s: NDArray[np.float64]) -> NDArray[np.float64]:
         """(K, 3) ``(dx, dy, dtheta)`` of keyframes ``rows`` (K,) at shifts ``tau_s`` (K,), as
         :meth:`at` does one at a time."""
-        u = (np.asarray(tau_s, float) - self._start) / self._step  # type: ignore[attr-defined]
-        k = np.clip(np.floor(np.nan_to_num(u)).astype(np.intp), 0, self._last_cell)  # type: ignore[attr-defined]
+        u = (np.asarray(tau_s, float) - self._start) / self._step
+        k = np.clip(np.floor(np.nan_to_num(u)).astype(np.intp), 0, self._last_cell)
         w = np.clip(u - k, 0.0, 1.0)[:, None]
         a, b = self.motion[rows, k], self.motion[rows, k + 1]
         return a + w * (b - a)
@@ -189,9 +192,9 @@ class TimeShiftTable:
 
         Called for every time-shifted factor at every linearization: plain float arithmetic on
         the even grid, no numpy search or array arithmetic."""
-        step: float = self._step  # type: ignore[attr-defined]
-        u = (tau_s - self._start) / step  # type: ignore[attr-defined]
-        k = min(max(int(u), 0), self._last_cell) if u == u else 0  # type: ignore[attr-defined]
+        step = self._step
+        u = (tau_s - self._start) / step
+        k = min(max(int(u), 0), self._last_cell) if u == u else 0
         w = min(max(u - k, 0.0), 1.0)
         a0, a1, a2, b0, b1, b2 = self.motion[i, k : k + 2].ravel().tolist()
         d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
