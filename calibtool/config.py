@@ -14,6 +14,7 @@ from pydantic import BaseModel, Field, ValidationError, field_validator, model_v
 
 from calibtool.errors import ConfigError, one_line
 from calibtool.frontend.settings import FrontendConfig
+from calibtool.planning.settings import PlanningConfig
 from calibtool.solver.settings import SolverConfig
 from calibtool.strict import Strict
 
@@ -122,6 +123,7 @@ class CalibConfig(Strict):
     sensors: list[SensorConfig] = Field(default_factory=list, description="empty = guessed from the log")
     frontend: FrontendConfig = Field(default_factory=FrontendConfig)
     solver: SolverConfig = Field(default_factory=SolverConfig)
+    planning: PlanningConfig = Field(default_factory=PlanningConfig)
     seed: int = Field(default=0, description="seed of every random choice (RANSAC, sampling)")
 
     @field_validator("sensors")

@@ -1,0 +1,1 @@
+"""Belief-space planning of the next calibration drive (``calibtool plan-next``)."""

@@ -1,0 +1,55 @@
+"""The ``planning`` section of the configuration (``calibtool plan-next``); pydantic only."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from calibtool.strict import Strict
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+CostName = Literal["worst", "det", "trace"]
+COST_NAMES: tuple[str, ...] = ("worst", "det", "trace")
+
+
+class PlanningLimits(Strict):
+    """Velocity and acceleration limits of base_link (absolute values), the motion file's keys."""
+
+    v_max_mps: PositiveFloat = Field(default=0.5, description="largest forward / backward speed, m/s")
+    w_max_radps: PositiveFloat = Field(default=0.8, description="largest turn rate, rad/s")
+    a_max_mps2: PositiveFloat = Field(default=0.5, description="largest linear acceleration, m/s^2")
+    alpha_max_radps2: PositiveFloat = Field(default=1.0, description="largest angular acceleration, rad/s^2")
+
+
+class PlanningConfig(Strict):
+    """How ``plan-next`` searches for the next drive."""
+
+    footprint_radius_m: PositiveFloat = Field(default=0.35, description="radius of a circle around the robot")
+    clearance_m: Annotated[float, Field(ge=0)] = Field(
+        default=0.10, description="free space kept between the footprint and any obstacle or unknown cell"
+    )
+    limits: PlanningLimits = PlanningLimits()
+    horizon: Annotated[int, Field(ge=1, le=6)] = Field(
+        default=3, description="primitives per plan (look-ahead L)"
+    )
+    budget_s: PositiveFloat = Field(default=120.0, description="longest plan to drive, seconds")
+    cost: CostName = Field(
+        default="worst",
+        description="worst: largest tolerance-normalized sigma; det: log-determinant of the "
+        "tolerance-normalized covariance (the original proposal); trace: its mean variance",
+    )
+    time_weight_per_s: Annotated[float, Field(ge=0)] = Field(
+        default=0.002, description="cost added per second of driving (in units of the cost)"
+    )
+    beam_width: Annotated[int, Field(ge=1, le=64)] = Field(default=6, description="prefixes kept per step")
+    grid_resolution_m: PositiveFloat = Field(default=0.05, description="cell size of the occupancy grid")
+
+    @model_validator(mode="after")
+    def _clearance(self) -> PlanningConfig:
+        if self.grid_resolution_m > self.footprint_radius_m:
+            raise ValueError(
+                f"grid_resolution_m {self.grid_resolution_m} is coarser than footprint_radius_m "
+                f"{self.footprint_radius_m}; use cells smaller than the robot"
+            )
+        return self
