@@ -17,7 +17,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from calibtool import __version__
-from calibtool.errors import EXIT_DEGENERATE, EXIT_FAILED, CalibtoolError, one_line
+from calibtool.errors import EXIT_DEGENERATE, EXIT_FAILED, EXIT_NO_GAIN, CalibtoolError, one_line
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -410,6 +410,90 @@ def solve_cmd(
     code = {"degenerate": EXIT_DEGENERATE, "failed": EXIT_FAILED}.get(status, 0)
     if code:
         raise typer.Exit(code)
+
+
+@app.command("plan-next")
+def plan_next_cmd(
+    run: Annotated[Path, typer.Argument(help="Run directory of a `calibtool solve` (holds belief.npz).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="PLAN.yaml to write (plan.png beside it).")],
+    config: Annotated[
+        Path | None,
+        typer.Option(
+            "--config", "-c", help="YAML config whose planning section to use (default: the run's)."
+        ),
+    ] = None,
+    horizon: Annotated[
+        int | None, typer.Option("--horizon", help="Primitives per plan, 1-6 (planning.horizon).")
+    ] = None,
+    budget_s: Annotated[
+        float | None, typer.Option("--budget-s", help="Longest drive to plan, s (planning.budget_s).")
+    ] = None,
+    cost: Annotated[
+        str | None,
+        typer.Option("--cost", help="worst (default), det (the proposal's determinant) or trace."),
+    ] = None,
+    no_plot: Annotated[bool, typer.Option("--no-plot", help="Skip plan.png.")] = False,
+    as_json: JsonOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Plan the next drive that most reduces the calibration's uncertainty, from a solved run.
+
+    Searches sequences of diff-drive primitives (straights, spins, arcs, figure-eight,
+    back-and-forth, squares) that stay in the mapped free space, predicts the belief each would
+    give, and writes the best as PLAN.yaml: status plan / converged (every sigma within its
+    tolerance: stop recording) / no_gain (nothing reachable helps; `bottleneck` says why), the
+    motion as primitives and as a [t_s, v_mps, w_radps] schedule, and the predicted sigmas.
+    `calibtool simulate --motion PLAN.yaml` drives it.
+
+    Exit status: 0 a plan, 0 converged, 9 no_gain; 8 cannot plan (no belief, failed solve, no free
+    space around the start); 2 a bad config or option.
+
+    Examples:
+      calibtool plan-next runs/fig8 --out runs/fig8/PLAN.yaml
+      calibtool plan-next runs/short --out plan.yaml --horizon 2 --budget-s 60 --cost det
+    """
+    from calibtool.pipeline.plan import plan_next
+    from calibtool.planning.plan_file import write_plan_file
+
+    def body() -> str:
+        with _Bar("plan-next", quiet or as_json) as bar:
+            outcome = plan_next(
+                run, config=config, horizon=horizon, budget_s=budget_s, cost=cost, progress=bar.fraction
+            )
+            write_plan_file(out, outcome.plan)
+            if not no_plot:
+                from calibtool.pipeline.plan import write_plan_png
+
+                write_plan_png(outcome, out.with_name("plan.png"))
+        plan = outcome.plan
+        if as_json:
+            _print_json(
+                {**plan.model_dump(mode="json"), "time_s": outcome.time_s, "candidates": outcome.candidates}
+            )
+            return plan.status
+        typer.echo(
+            f"{plan.status}: {len(plan.steps)} primitive(s), {plan.duration_s:.1f} s, {plan.distance_m:.2f} m "
+            f"-> {out} ({outcome.candidates} candidates in {outcome.time_s:.1f} s)"
+        )
+        now, then = plan.current.labels(), plan.predicted.labels()
+        rows = [
+            [k, f"{now[k] / tol:.2f}", f"{then[k] / tol:.2f}"]
+            for k, tol in plan.tolerances.items()
+            if k in now and now[k] / tol > 1.0
+        ]
+        if rows:
+            _table(
+                "sigma / tolerance of the parameters not yet within it", ["parameter", "now", "after"], rows
+            )
+        for step in plan.steps:
+            typer.echo(f"  {step.end_s:6.1f} s  {step.primitive}")
+        if plan.bottleneck is not None:
+            typer.echo(f"  bottleneck: {plan.bottleneck.parameter}: {plan.bottleneck.reason}")
+        return plan.status
+
+    status = _run(body)
+    if status == "no_gain":
+        raise typer.Exit(EXIT_NO_GAIN)
 
 
 @app.command("compare")

@@ -61,12 +61,21 @@ class GrrError(CalibtoolError):
     exit_code = 2
 
 
+class PlanningError(CalibtoolError):
+    """``plan-next`` cannot plan: no belief in the run directory, a failed solve, no free space
+    around the start, a footprint wider than every passage, impossible limits."""
+
+    exit_code = 8
+
+
 # Exit codes of ``calibtool solve`` when it ran to the end but the result is not a full calibration
 # (errors above use 1-5; 70 is an internal error, 130 an interrupt). ``ok`` exits 0.
 EXIT_DEGENERATE = 6
 """Some parameter is not determined by the data: the deployable files hold it at its initial guess."""
 EXIT_FAILED = 7
 """The solve failed: no deployable files were written; result.json and report.html say why."""
+EXIT_NO_GAIN = 9
+"""``plan-next`` found no reachable drive that reduces the uncertainty (PLAN.yaml says why)."""
 
 
 def one_line(text: str) -> str:

@@ -531,7 +531,35 @@ def _result(
         floor=floor,
         data_sigma=dict(out.data_sigma),
         rejections=_rejections(logs, indices, out),
+        belief_npz=_belief_npz(logs, cfg, problem, out),
     )
+
+
+def _belief_npz(
+    logs: list[LogMeasurements], cfg: CalibConfig, problem: sp.CalibProblem, out: SolveOutput
+) -> bytes | None:
+    """The belief for ``plan-next`` (None for a failed solve)."""
+    from calibtool.pipeline.belief import build_belief
+    from calibtool.planning.belief import belief_bytes
+    from calibtool.solver.calibration import calib_params
+    from calibtool.solver.solve import _user_vector
+
+    if out.status == "failed":
+        return None
+    params = calib_params(problem)
+    shifts = {n: s.time_shift_s for n, s in logs[0].sensors.items()}
+    belief = build_belief(
+        logs,
+        problem,
+        out,
+        cfg,
+        [p.label for p in params],
+        np.array([p.tolerance for p in params]),
+        np.array([not p.fixed for p in params]),
+        _user_vector(out),
+        shifts,
+    )
+    return None if belief is None else belief_bytes(belief)
 
 
 def solve_logs(

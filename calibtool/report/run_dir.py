@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from calibtool.errors import OutputError, one_line
+from calibtool.planning.belief import BELIEF_FILE
 from calibtool.report.deploy import Deployment, calibration_yaml_text, plan_deployment
 from calibtool.report.html import report_html
 from calibtool.report.plots import FIGURES, render_figures
@@ -85,6 +86,9 @@ def render_into(result: CalibrationResult, run_dir: Path, *, html: bool = True) 
     for name, text in files.items():
         _write(run_dir / name, text)
     names = list(files)
+    if result.belief_npz is not None:
+        (run_dir / BELIEF_FILE).write_bytes(result.belief_npz)
+        names.append(BELIEF_FILE)
     if html:
         captions = {key: caption for key, caption, _ in FIGURES}
         _write(

@@ -390,6 +390,8 @@ class CalibrationResult(_Record):
     floor: FloorInfo | None = None
     data_sigma: dict[str, float] = field(default_factory=dict)
     rejections: dict[str, dict[str, int]] = field(default_factory=dict)
+    belief_npz: bytes | None = None
+    """``belief.npz`` for ``plan-next`` (``calibtool.planning.belief``); not part of result.json."""
 
     def __post_init__(self) -> None:
         self._set("status", ResultStatus(self.status))

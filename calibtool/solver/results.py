@@ -13,12 +13,15 @@ angles (``tangent.py``). The odometry covariance is in the model's parameter ord
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from calibtool.solver.problem import LandmarkKey
+
+if TYPE_CHECKING:
+    from calibtool.solver.belief import JointBelief
 
 Verdict = Literal["observable", "weak", "unobservable", "not_estimated"]
 Status = Literal["ok", "degenerate", "failed"]
@@ -119,6 +122,8 @@ class SolveOutput:
     data_sigma: dict[str, float]
     diagnostics: dict[str, float] = field(default_factory=dict)
     prior_dominated: tuple[str, ...] = ()
+    belief: JointBelief | None = None
+    """The joint belief over calibration, last poses and landmarks (None when the solve failed)."""
 
     def landmark_coeffs(self) -> dict[LandmarkKey, NDArray[np.float64]]:
         """All landmarks keyed (log, id), planes (4,) in their log's odom frame."""

@@ -18,6 +18,7 @@ import numpy as np
 from calibtool.errors import one_line
 from calibtool.geometry import vec6_from_T
 from calibtool.solver import assemble
+from calibtool.solver.belief import JointBelief, joint_belief
 from calibtool.solver.calibration import (
     calib_params,
     calib_vector,
@@ -136,7 +137,18 @@ def _output(
             "lm_iterations": float(max(len(trace) - 1, 0)),
         },
         prior_dominated=tuple(p.label for p, d in zip(params, obs.prior_dominated, strict=True) if d),
+        belief=_belief(graph, values, problem, index) if status != "failed" else None,
     )
+
+
+def _belief(
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, problem: CalibProblem, index: GraphIndex
+) -> JointBelief | None:
+    """The joint belief for planning; None when its marginals fail numerically (the solve stands)."""
+    try:
+        return joint_belief(graph, values, problem, index)
+    except _NUMERICAL_ERRORS:
+        return None
 
 
 def _degenerate_message(params: list[CalibParam], obs: ObservabilityResult) -> str:

@@ -1,0 +1,288 @@
+"""``plan-next``: the next best drive from a solved run directory (belief, map, config), as PLAN.yaml.
+
+The planner reads only the run directory: ``belief.npz`` (``planning.belief``), ``result.json``'s
+status and ``config.yaml`` (the solve's effective configuration: the front end's and solver's
+settings the predicted measurements must share). The ``planning`` section comes from ``--config``
+when given, else from the run's config; command-line options override it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calibtool.config import CalibConfig, load_config
+from calibtool.errors import ConfigError, PlanningError
+from calibtool.planning.belief import Belief, load_belief
+from calibtool.planning.candidates import (
+    Primitive,
+    Rollout,
+    limits_spec,
+    primitive_library,
+    rollout,
+    schedule_rows,
+)
+from calibtool.planning.grid import OccupancyGrid, clear_samples, clearance_map
+from calibtool.planning.plan_file import (
+    SCHEMA_VERSION,
+    Bottleneck,
+    OdometrySigma,
+    PlanFile,
+    PlanStart,
+    PlanStep,
+    SensorSigma,
+    SigmaSet,
+)
+from calibtool.planning.predict import DrivePath, MeasurementModel
+from calibtool.planning.search import Candidate, SearchResult, normalized_sigma, search
+from calibtool.planning.settings import COST_NAMES, PlanningConfig
+
+ROLLOUT_DT_S = 0.05
+"""Sampling of candidate paths for prediction and collision checks."""
+
+
+@dataclass(frozen=True, eq=False)
+class PlanOutcome:
+    """A plan with what made it: the search, the grid, the full rollout (None when nothing to drive)."""
+
+    plan: PlanFile
+    search: SearchResult
+    grid: OccupancyGrid
+    rollout: Rollout | None
+    belief: Belief
+    time_s: float
+    candidates: int
+
+
+def _run_status(run_dir: Path) -> str:
+    path = run_dir / "result.json"
+    try:
+        return str(json.loads(path.read_text(encoding="utf-8"))["status"])
+    except (OSError, ValueError, KeyError) as err:
+        raise PlanningError(
+            f"{path} is missing or unreadable ({err}); pass the --out directory of a `calibtool solve`"
+        ) from err
+
+
+def planning_config(run_dir: Path, config: Path | None) -> tuple[CalibConfig, PlanningConfig]:
+    """The run's effective config, and the planning section (from ``config`` when given)."""
+    run_cfg_path = run_dir / "config.yaml"
+    if not run_cfg_path.is_file():
+        raise PlanningError(f"{run_dir} has no config.yaml; pass the --out directory of a `calibtool solve`")
+    try:
+        run_cfg = load_config(run_cfg_path)
+    except ConfigError as err:
+        raise PlanningError(f"{run_cfg_path} does not match this calibtool ({err})") from err
+    planning = load_config(config).planning if config is not None else run_cfg.planning
+    return run_cfg, planning
+
+
+def plan_next(
+    run_dir: Path | str,
+    *,
+    config: Path | None = None,
+    horizon: int | None = None,
+    budget_s: float | None = None,
+    cost: str | None = None,
+    progress: Callable[[float, str], None] | None = None,
+) -> PlanOutcome:
+    """Plan the next drive from ``run_dir``; raises :class:`PlanningError` (one line) when it cannot."""
+    t0 = time.perf_counter()
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise PlanningError(
+            f"run directory {run_dir} not found; pass the --out directory of a `calibtool solve`"
+        )
+    status = _run_status(run_dir)
+    if status == "failed":
+        raise PlanningError(
+            f"the solve in {run_dir} failed: there is no calibration to plan from; "
+            "fix what its result.json notes say and solve again"
+        )
+    cfg, pc = planning_config(run_dir, config)
+    updates = {
+        k: v for k, v in (("horizon", horizon), ("budget_s", budget_s), ("cost", cost)) if v is not None
+    }
+    if "cost" in updates and updates["cost"] not in COST_NAMES:
+        raise PlanningError(f"unknown cost {updates['cost']!r}; use one of {', '.join(COST_NAMES)}")
+    if "horizon" in updates and not 1 <= int(updates["horizon"]) <= 6:
+        raise PlanningError(f"--horizon must be 1 to 6 primitives, got {updates['horizon']}")
+    if "budget_s" in updates and not float(updates["budget_s"]) > 0:
+        raise PlanningError(f"--budget-s must be > 0 s, got {updates['budget_s']}")
+    pc = PlanningConfig.model_validate({**pc.model_dump(), **updates})
+    belief = load_belief(run_dir)
+    log = belief.logs[-1]
+    grid = OccupancyGrid(
+        np.asarray(log.grid.origin_xy_m, float), float(log.grid.resolution_m), log.grid.cells
+    )
+    clearance = clearance_map(grid)
+    T_start = np.asarray(log.T_odom_last, float)
+    start_xy = T_start[:2, 3]
+    need = pc.footprint_radius_m + pc.clearance_m
+    if not clear_samples(grid, start_xy[None], pc.footprint_radius_m, pc.clearance_m, clearance)[0]:
+        i, j = grid.cell_index(start_xy[None])[0]
+        have = float(clearance[i, j]) if grid.contains(np.array([[i, j]]))[0] else 0.0
+        raise PlanningError(
+            f"the robot stopped at ({start_xy[0]:.2f}, {start_xy[1]:.2f}) m in {log.name}'s odom frame with "
+            f"{have:.2f} m of mapped free space around it; the footprint needs {need:.2f} m "
+            "(planning.footprint_radius_m + clearance_m): drive into open, mapped space and solve again, or "
+            "lower the footprint if it is smaller"
+        )
+    library = primitive_library(pc.limits)
+    local = {p.label: rollout((0.0, 0.0), 0.0, p.motion_items(), pc.limits, ROLLOUT_DT_S) for p in library}
+    fits = [p for p in library if local[p.label].duration_s <= pc.budget_s]
+    if not fits:
+        shortest = min(r.duration_s for r in local.values())
+        raise PlanningError(
+            f"no primitive fits in budget_s {pc.budget_s:g} s under these limits (the shortest takes "
+            f"{shortest:.1f} s); raise planning.budget_s or the limits"
+        )
+    if progress:
+        progress(0.05, "calibrating the measurement model")
+    model = MeasurementModel.of(belief, cfg)
+    counter = [0]
+
+    def expand(T_end: NDArray[np.float64], t_done: float) -> list[Candidate]:
+        out = []
+        c, s = T_end[0, 0], T_end[1, 0]
+        yaw0 = float(np.arctan2(s, c))
+        for p in fits:
+            r = local[p.label]
+            xy = r.xy_m @ np.array([[c, s], [-s, c]]) + T_end[:2, 3]
+            if not clear_samples(grid, xy, pc.footprint_radius_m, pc.clearance_m, clearance).all():
+                continue
+            counter[0] += 1
+            out.append(Candidate(p.label, p.items, DrivePath(r.t_s, xy, r.yaw_rad + yaw0), r.distance_m))
+        if progress:
+            progress(
+                min(0.95, 0.1 + 0.85 * counter[0] / max(len(fits) * pc.horizon * pc.beam_width, 1)), "search"
+            )
+        return out
+
+    result = search(
+        model,
+        expand,
+        cost=pc.cost,
+        horizon=pc.horizon,
+        beam_width=pc.beam_width,
+        budget_s=pc.budget_s,
+        time_weight_per_s=pc.time_weight_per_s,
+    )
+    plan, ro = _plan_file(belief, pc, result, T_start, log.name, library)
+    return PlanOutcome(plan, result, grid, ro, belief, time.perf_counter() - t0, counter[0])
+
+
+def _sigma_set(belief: Belief, sigma: NDArray[np.float64]) -> SigmaSet:
+    sensors: dict[str, dict[str, float]] = {}
+    odo: dict[str, float] = {}
+    for label, v in zip(belief.param_labels, sigma, strict=True):
+        group, name = label.split(".", 1)
+        if group == "odometry":
+            odo[name] = float(v)
+        else:
+            sensors.setdefault(group, {})[name] = float(v)
+    return SigmaSet(
+        sensors={k: SensorSigma(sigma=v) for k, v in sensors.items()},
+        odometry=OdometrySigma(sigma=odo) if odo else None,
+    )
+
+
+def _labels(belief: Belief, sigma: NDArray[np.float64]) -> dict[str, float]:
+    return {k: float(v) for k, v in zip(belief.param_labels, sigma, strict=True)}
+
+
+def _bottleneck(belief: Belief, result: SearchResult) -> Bottleneck | None:
+    """The parameter furthest from its tolerance after the plan, and what the world lacks for it."""
+    r = normalized_sigma(np.diag(result.best.sigma_user**2), belief.tolerances)
+    r = np.where(belief.estimated, r, 0.0)
+    k = int(np.argmax(r))
+    if r[k] <= 1.0:
+        return None
+    label = belief.param_labels[k]
+    group, name = label.split(".", 1)
+    now = result.root.sigma_user[k] / belief.tolerances[k]
+    seen = {s for node in result.nodes for (s, _) in node.state.seen}
+    if group != "odometry" and group not in seen:
+        s = belief.sensors[belief.sensor_index(group)]
+        reason = (
+            f"no drive within reach lets {group} see a mapped plane within {s.range_m[1]:.1f} m "
+            "(its range) and its field of view"
+        )
+    elif name == "time_offset_s":
+        reason = (
+            "its clock offset shows only while the robot turns or changes speed in view of planes; "
+            f"the reachable drives leave it at {r[k]:.1f} tolerances (now {now:.1f})"
+        )
+    else:
+        reason = (
+            f"the reachable drives within the budget leave it at {r[k]:.1f} tolerances (now {now:.1f}): "
+            "the mapped planes around the robot do not constrain it further"
+        )
+    return Bottleneck(parameter=label, reason=reason)
+
+
+def _plan_file(
+    belief: Belief,
+    pc: PlanningConfig,
+    result: SearchResult,
+    T_start: NDArray[np.float64],
+    log_name: str,
+    library: list[Primitive],
+) -> tuple[PlanFile, Rollout | None]:
+    yaw = float(np.arctan2(T_start[1, 0], T_start[0, 0]))
+    start = PlanStart(log=log_name, xy_m=(float(T_start[0, 3]), float(T_start[1, 3])), yaw_rad=yaw)
+    tolerances = _labels(belief, belief.tolerances)
+    current = _sigma_set(belief, result.root.sigma_user)
+    best = result.best
+    lim = limits_spec(pc.limits)
+    common = {
+        "schema_version": SCHEMA_VERSION,
+        "start": start,
+        "limits": lim,
+        "current": current,
+        "cost": pc.cost,
+        "tolerances": tolerances,
+    }
+    if result.status != "plan":
+        plan = PlanFile(
+            status=result.status,  # type: ignore[arg-type]
+            bottleneck=_bottleneck(belief, result) if result.status == "no_gain" else None,
+            primitives=[],
+            schedule=[],
+            duration_s=0.0,
+            distance_m=0.0,
+            steps=[],
+            predicted=current,
+            **common,
+        )
+        return plan, None
+    items = [dict(i) for i in best.items]
+    ro = rollout(start.xy_m, yaw, items, pc.limits, 0.01)
+    rows = schedule_rows(ro)
+    # each chosen primitive ends where its last item ends
+    item_counts = [len(next(p for p in library if p.label == lab).items) for lab in best.labels]
+    last_item = np.cumsum(item_counts) - 1
+    ends = [float(ro.primitive_end_s[i]) for i in last_item]
+    ends[-1] = ro.duration_s
+    steps = [
+        PlanStep(primitive=lab, end_s=e, sigma=_labels(belief, sig))
+        for (lab, _, sig), e in zip(best.steps, ends, strict=True)
+    ]
+    plan = PlanFile(
+        status="plan",
+        bottleneck=_bottleneck(belief, result),
+        primitives=items,
+        schedule=[tuple(r) for r in rows],  # type: ignore[misc]
+        duration_s=ro.duration_s,
+        distance_m=ro.distance_m,
+        steps=steps,
+        predicted=_sigma_set(belief, best.sigma_user),
+        **common,
+    )
+    return plan, ro

@@ -1,0 +1,613 @@
+"""Predicted information of a drive: the measurements a new log would give, folded into the belief.
+
+A candidate drive is solved, as ``calibtool solve`` solves a new log beside the old ones, with its
+own poses and plane landmarks and the calibration shared. Its measurements are predicted from the
+saved map: keyframes chosen as the front end chooses them, plane observations of the saved planes'
+seen parts from each keyframe (field of view, range, incidence, occlusion by the grid, the front
+end's plane limits), sensor-motion factors between keyframes and odometry between poses. Each goes
+through the solver's own graph builder (``solver.graph.build_graph``: the same factors, noise
+models, gates and clock-offset tables as ``solve``), linearized at the predicted values, where every
+residual is zero. A drive is a sequence of chunks (primitives); after each chunk its poses are
+marginalized except the last, so sequences sharing a prefix share its work (:class:`DriveState`).
+The calibration information of the drive (Schur complement onto the calibration) adds to the
+saved posterior information: exact under linearization, since the old logs touch the new one
+only through the calibration.
+
+Measurement model, calibrated on the solve's own plane observations (``Belief.logs[*].obs_*``):
+a plane's inlier count is its visible sample count times the sensor's median ratio of inliers to
+visible samples; its point noise is the sensor's median RMS (RGB-D: proportional to range); the
+covariance is the front end's plane-fit covariance (``frontend.planes.plane_covariance``) of the
+visible samples with that count and noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import solveh_banded
+
+from calibtool.config import CalibConfig
+from calibtool.frontend.keyframes import select_keyframes
+from calibtool.frontend.motion import pose_interpolator
+from calibtool.frontend.planes import PlaneFit, plane_covariance, transform_plane
+from calibtool.geometry import inv_T
+from calibtool.planning.belief import Belief, LogBelief, direction_bins
+from calibtool.solver import problem as sp
+from calibtool.solver.graph import StartValues, build_graph
+from calibtool.solver.odometry import OdometryIntegrator, excitation
+
+OCCLUSION_MARGIN_M = 0.15
+"""A sample is hidden by an occupied cell nearer than it by more than this (plus the cell and
+the angular bin's depth spread at the sample's incidence)."""
+ODOMETRY_RATE_HZ_MAX = 100.0
+MIN_SAMPLES = 4
+
+
+# ------------------------------------------------------------------------------------ drive samples
+@dataclass(frozen=True, eq=False)
+class DrivePath:
+    """A planned drive in the log's odom frame: t_s (N,) from 0, xy_m (N, 2), yaw_rad (N,); it
+    starts where the drive so far ended."""
+
+    t_s: NDArray[np.float64]
+    xy_m: NDArray[np.float64]
+    yaw_rad: NDArray[np.float64]
+
+    def poses(self, t_s: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(K, 4, 4) planar poses at times t_s (linear interpolation, held at the ends)."""
+        t = np.clip(np.asarray(t_s, float), self.t_s[0], self.t_s[-1])
+        x = np.interp(t, self.t_s, self.xy_m[:, 0])
+        y = np.interp(t, self.t_s, self.xy_m[:, 1])
+        th = np.interp(t, self.t_s, np.unwrap(self.yaw_rad))
+        return planar_poses(x, y, th)
+
+
+def planar_poses(x: NDArray, y: NDArray, th: NDArray, z: float = 0.0) -> NDArray[np.float64]:
+    """(K, 4, 4) poses from planar coordinates."""
+    n = len(x)
+    T = np.zeros((n, 4, 4))
+    c, s = np.cos(th), np.sin(th)
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    T[:, 2, 2] = T[:, 3, 3] = 1.0
+    T[:, 0, 3], T[:, 1, 3], T[:, 2, 3] = x, y, z
+    return T
+
+
+# ------------------------------------------------------------------------------ measurement model
+@dataclass(frozen=True, eq=False)
+class SensorNoise:
+    """Plane measurement model of one sensor: inliers per visible sample, point noise."""
+
+    inliers_per_sample: float
+    sigma2_m2: float
+    sigma2_per_range2: float
+    """Point variance per squared range (RGB-D); 0 for a LiDAR (constant ``sigma2_m2``)."""
+
+    def variance_m2(self, range_m: float) -> float:
+        """Point-to-plane variance at ``range_m``."""
+        return self.sigma2_m2 if self.sigma2_per_range2 <= 0 else self.sigma2_per_range2 * range_m**2
+
+
+@dataclass(frozen=True, eq=False)
+class MeasurementModel:
+    """Everything the prediction needs besides the drive: belief, config, per-sensor noise."""
+
+    belief: Belief
+    log: LogBelief
+    cfg: CalibConfig
+    noise: dict[str, SensorNoise]
+    parts: SeenParts
+
+    @staticmethod
+    def of(belief: Belief, cfg: CalibConfig) -> MeasurementModel:
+        """The model for planning from the belief's last log, calibrated on the solve's planes."""
+        log = belief.logs[-1]
+        return MeasurementModel(belief, log, cfg, calibrate_noise(belief, cfg), SeenParts.of(log))
+
+    def incidence_rad(self, sensor: str) -> float:
+        """The front end's least incidence of a plane for ``sensor``'s type."""
+        s = self.belief.sensors[self.belief.sensor_index(sensor)]
+        return float(self.cfg.frontend.planes.for_type(s.type).min_incidence_rad)
+
+
+POLAR_BINS = 1440
+"""Angular bins of the occlusion map around a sensor (0.25 degree)."""
+MAX_SAMPLES_PER_LANDMARK = 300
+
+
+@dataclass(frozen=True, eq=False)
+class SeenParts:
+    """The seen-part samples of one log's planes, thinned for speed, with what visibility needs:
+    xyz (P, 3), landmark (P,) id, row (P,) index into the log's landmark arrays, normal (P, 3) of
+    their plane, floor (P,) whether on the floor; occupied (O, 2) the grid's occupied cell centres."""
+
+    xyz: NDArray[np.float64]
+    landmark: NDArray[np.int64]
+    row: NDArray[np.intp]
+    normal: NDArray[np.float64]
+    floor: NDArray[np.bool_]
+    occupied_xy: NDArray[np.float64]
+
+    @staticmethod
+    def of(log: LogBelief) -> SeenParts:
+        """Every landmark's samples, at most :data:`MAX_SAMPLES_PER_LANDMARK` (evenly thinned)."""
+        keep: list[NDArray[np.intp]] = []
+        for j in log.landmark_ids:
+            idx = np.flatnonzero(log.extent_landmark == j)
+            step = max(int(np.ceil(len(idx) / MAX_SAMPLES_PER_LANDMARK)), 1)
+            keep.append(idx[::step])
+        sel = np.concatenate(keep) if keep else np.zeros(0, np.intp)
+        lm = log.extent_landmark[sel]
+        row = np.searchsorted(log.landmark_ids, lm)
+        g = log.grid
+        rr, cc = np.nonzero(g.cells == 1)
+        occ = np.column_stack([cc + 0.5, rr + 0.5]) * g.resolution_m + g.origin_xy_m
+        return SeenParts(
+            log.extent_xyz[sel].astype(float),
+            lm,
+            row,
+            log.landmark_coeffs[row, :3],
+            log.landmark_is_floor[row],
+            occ,
+        )
+
+
+def visible_samples(
+    belief: Belief,
+    parts: SeenParts,
+    resolution_m: float,
+    sensor: str,
+    T_odom_sensor: NDArray[np.float64],
+    min_incidence_rad: float,
+) -> NDArray[np.bool_]:
+    """(P,) which samples of ``parts`` ``sensor`` would see from ``T_odom_sensor``: inside its
+    ranges and directions, not grazing, not behind an occupied cell (the floor is never occluded)."""
+    model = belief.sensors[belief.sensor_index(sensor)]
+    P = parts.xyz
+    T_so = inv_T(T_odom_sensor)
+    Q = P @ T_so[:3, :3].T + T_so[:3, 3]
+    r = np.linalg.norm(Q, axis=1)
+    ok = (r >= model.range_m[0]) & (r <= model.range_m[1])
+    e, a = direction_bins(Q)
+    ok &= model.direction_mask[e, a]
+    rays = P - T_odom_sensor[:3, 3]
+    sin_inc = np.abs(np.einsum("ij,ij->i", rays, parts.normal)) / np.maximum(r, 1e-9)
+    ok &= sin_inc >= np.sin(min_incidence_rad)
+    wall = ok & ~parts.floor
+    if wall.any() and len(parts.occupied_xy):
+        o = T_odom_sensor[:2, 3]
+        d_occ = parts.occupied_xy - o
+        bin_rad = 2 * np.pi / POLAR_BINS
+        b_occ = ((np.arctan2(d_occ[:, 1], d_occ[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
+        nearest = np.full(POLAR_BINS, np.inf)
+        np.minimum.at(nearest, b_occ, np.hypot(d_occ[:, 0], d_occ[:, 1]))
+        d = P[wall, :2] - o
+        r2 = np.hypot(d[:, 0], d[:, 1])
+        b = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
+        tan_inc = np.maximum(np.tan(np.arcsin(np.clip(sin_inc[wall], 0.0, 1.0))), 0.05)
+        margin = OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc
+        ok[np.flatnonzero(wall)[nearest[b] < r2 - margin]] = False
+    return ok
+
+
+def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
+    """Per sensor: the median inliers per visible sample and point noise of the solve's planes."""
+    out: dict[str, SensorNoise] = {}
+    parts = [SeenParts.of(lg) for lg in belief.logs]
+    for k, s in enumerate(belief.sensors):
+        inc = float(cfg.frontend.planes.for_type(s.type).min_incidence_rad)
+        ratios, sig2, sig2_r2 = [], [], []
+        for lg, sp_ in zip(belief.logs, parts, strict=True):
+            for row in np.flatnonzero(lg.obs_sensor == k):
+                n_in, rms = int(lg.obs_n_inliers[row]), float(lg.obs_rms_m[row])
+                if n_in <= 0 or not np.isfinite(rms):
+                    continue
+                T = lg.obs_T_odom_sensor[row]
+                vis = visible_samples(belief, sp_, lg.grid.resolution_m, s.name, T, inc)
+                vis &= sp_.landmark == lg.obs_landmark[row]
+                if vis.sum() >= MIN_SAMPLES:
+                    ratios.append(n_in / vis.sum())
+                    rng = float(np.mean(np.linalg.norm(sp_.xyz[vis] - T[:3, 3], axis=1)))
+                    sig2.append(rms**2)
+                    sig2_r2.append(rms**2 / max(rng, 0.1) ** 2)
+        rgbd = s.type == "rgbd"
+        out[s.name] = SensorNoise(
+            inliers_per_sample=float(np.median(ratios)) if ratios else 0.0,
+            sigma2_m2=float(np.median(sig2)) if sig2 else 0.0,
+            sigma2_per_range2=float(np.median(sig2_r2)) if (rgbd and sig2_r2) else 0.0,
+        )
+    return out
+
+
+# --------------------------------------------------------------------------------- chunk problems
+@dataclass(frozen=True, eq=False)
+class Layout:
+    """Variables of a dense information matrix: calibration (first ``n_calib`` coordinates, the
+    belief's tangent order), landmarks by id (3 each, in ``landmarks`` order), then the end pose (6)."""
+
+    n_calib: int
+    landmarks: tuple[int, ...]
+    has_end: bool
+
+    @property
+    def size(self) -> int:
+        return self.n_calib + 3 * len(self.landmarks) + (6 if self.has_end else 0)
+
+    def landmark_slice(self, j: int) -> slice:
+        a = self.n_calib + 3 * self.landmarks.index(j)
+        return slice(a, a + 3)
+
+    @property
+    def end_slice(self) -> slice:
+        a = self.n_calib + 3 * len(self.landmarks)
+        return slice(a, a + 6)
+
+
+@dataclass(frozen=True, eq=False)
+class DriveState:
+    """The new log's information after a prefix of primitives (poses but the last marginalized).
+
+    t_end_s: prefix duration. T_end: (4, 4) pose where it ends. seen: (sensor, landmark) pairs
+    predicted so far (for words about what the world lacks)."""
+
+    layout: Layout
+    information: NDArray[np.float64]
+    T_end: NDArray[np.float64]
+    t_end_s: float
+    seen: frozenset[tuple[str, int]] = frozenset()
+    n_planes: int = 0
+
+
+def initial_state(model: MeasurementModel) -> DriveState:
+    """Before the drive: no information, no landmark, the robot at the log's last pose."""
+    lay = Layout(model.belief.n_calib, (), False)
+    return DriveState(lay, np.zeros((lay.size, lay.size)), np.asarray(model.log.T_odom_last, float), 0.0)
+
+
+def extend(model: MeasurementModel, state: DriveState, path: DrivePath) -> DriveState:
+    """The state after driving ``path`` (in odom, times from 0, starting at ``state.T_end``)."""
+    first = not state.layout.has_end
+    chunk = _chunk_problem(model, state, path, first)
+    if chunk is None:
+        return state
+    problem, start, integrators, seen, n_planes = chunk
+    graph, values, index = build_graph(problem, start, integrators)
+    drop = set(index.calib_priors)
+    if not first:
+        drop |= set(index.groups.get("first_pose", [])) | set(index.groups.get("floor_prior", []))
+    keep = gtsam.NonlinearFactorGraph()
+    for i in range(graph.size()):
+        if i not in drop:
+            keep.add(graph.at(i))
+    calib_keys = _calib_keys(problem, index)
+    lm_ids = sorted(j for (_, j) in index.landmark_keys)
+    pose_keys = [int(k) for k in index.pose_keys[problem.trajectories[0].name]]
+    order = gtsam.Ordering()
+    for k in [*calib_keys, *(index.landmark_keys[("next", j)] for j in lm_ids), *pose_keys]:
+        order.push_back(k)
+    H, _ = keep.linearize(values).hessian(order)
+    # merge with the prefix: calibration, landmarks (union), the prefix's end = this chunk's pose 0
+    all_lm = tuple(sorted(set(state.layout.landmarks) | set(lm_ids)))
+    n_c = state.layout.n_calib
+    n_keep = n_c + 3 * len(all_lm)
+    n_pose = len(pose_keys)
+    size = n_keep + 6 * n_pose
+    A = np.zeros((size, size))
+    idx_chunk = list(range(n_c))
+    for j in lm_ids:
+        a = n_c + 3 * all_lm.index(j)
+        idx_chunk += [a, a + 1, a + 2]
+    idx_chunk += list(range(n_keep, size))
+    ic = np.array(idx_chunk)
+    A[np.ix_(ic, ic)] += H
+    if state.layout.has_end:
+        idx_prev = list(range(n_c))
+        for j in state.layout.landmarks:
+            a = n_c + 3 * all_lm.index(j)
+            idx_prev += [a, a + 1, a + 2]
+        idx_prev += list(range(n_keep, n_keep + 6))  # pose 0 of this chunk
+        ip = np.array(idx_prev)
+        A[np.ix_(ip, ip)] += state.information
+    keep_idx = np.r_[np.arange(n_keep), np.arange(size - 6, size)]
+    elim_idx = np.arange(n_keep, size - 6)
+    info = schur(A, keep_idx, elim_idx)
+    T_end = _pose_matrix(values, pose_keys[-1])
+    return DriveState(
+        Layout(n_c, all_lm, True),
+        info,
+        T_end,
+        state.t_end_s + float(path.t_s[-1]),
+        state.seen | seen,
+        state.n_planes + n_planes,
+    )
+
+
+def schur(A: NDArray[np.float64], keep: NDArray[np.intp], elim: NDArray[np.intp]) -> NDArray[np.float64]:
+    """Information of ``keep`` with ``elim`` marginalized out of information ``A``.
+
+    The eliminated poses form a chain (odometry, motion factors a second apart): their block is
+    banded, and a banded Cholesky solve costs a small fraction of a dense one."""
+    Akk = A[np.ix_(keep, keep)]
+    if not len(elim):
+        return Akk
+    Ake = A[np.ix_(keep, elim)]
+    Aee = A[np.ix_(elim, elim)]
+    Aee = 0.5 * (Aee + Aee.T)
+    Aee[np.diag_indices(len(elim))] += 1e-12 * max(float(np.trace(Aee)) / len(elim), 1.0)
+    rows, cols = np.nonzero(np.triu(Aee))
+    band = int((cols - rows).max()) if len(rows) else 0
+    n = len(elim)
+    if band < n // 3:
+        ab = np.zeros((band + 1, n))
+        for k in range(band + 1):
+            ab[band - k, k:] = np.diagonal(Aee, k)
+        X = solveh_banded(ab, Ake.T, check_finite=False)
+    else:
+        X = np.linalg.solve(Aee, Ake.T)
+    out = Akk - Ake @ X
+    return np.asarray(0.5 * (out + out.T))
+
+
+def calibration_covariance_user(model: MeasurementModel, state: DriveState) -> NDArray[np.float64]:
+    """(C, C) predicted posterior covariance of the calibration in user units after ``state``."""
+    b = model.belief
+    c = b.n_calib
+    info = b.calib_information()
+    if state.layout.size > c:
+        info = info + schur(state.information, np.arange(c), np.arange(c, state.layout.size))
+    else:
+        info = info + state.information
+    w, V = np.linalg.eigh(0.5 * (info + info.T))
+    cov = (V / np.clip(w, 1e-300, None)) @ V.T
+    J = b.user_from_tangent
+    return np.asarray(J @ cov @ J.T)
+
+
+def _pose_matrix(values: gtsam.Values, key: int) -> NDArray[np.float64]:
+    return np.asarray(values.atPose3(key).matrix(), float)
+
+
+def _calib_keys(problem: sp.CalibProblem, index) -> list[int]:  # type: ignore[no-untyped-def]
+    from calibtool.solver.calibration import _calib_keys as keys
+
+    return keys(problem, index)
+
+
+def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, first: bool):  # type: ignore[no-untyped-def]
+    """The solver problem of one chunk of the new log with its predicted measurements."""
+    b, cfg, log = model.belief, model.cfg, model.log
+    T0 = state.T_end
+    T_path = path.poses(path.t_s)  # in odom, starting where the prefix ended
+    T_path[:, 2, 3] = float(T0[2, 3])
+    t_ns = np.round(path.t_s * 1e9).astype(np.int64)
+    t_ns, uniq = np.unique(t_ns, return_index=True)
+    T_path = T_path[uniq]
+    if len(t_ns) < 2 or t_ns[-1] <= 0:
+        return None
+    base_at = pose_interpolator(t_ns, T_path, "planned drive")
+    kf = cfg.frontend.keyframes
+    sensor_keys: dict[str, NDArray[np.int64]] = {}
+    for s in b.sensors:
+        if s.rate_hz <= 0:
+            continue
+        stamps = np.arange(0, t_ns[-1] + 1, round(1e9 / s.rate_hz), dtype=np.int64)
+        keys = stamps[select_keyframes(stamps, base_at, kf)]
+        if not first:
+            keys = keys[keys > 0]
+        sensor_keys[s.name] = keys
+    stamps = np.unique(np.concatenate([np.array([0, t_ns[-1]], np.int64), *sensor_keys.values()]))
+    T_kf = base_at(stamps)
+    pose_of = {int(t): i for i, t in enumerate(stamps)}
+    # odometry increments at the odometry rate between consecutive keyframes
+    rate = min(b.odometry_rate_hz if b.odometry_rate_hz > 0 else ODOMETRY_RATE_HZ_MAX, ODOMETRY_RATE_HZ_MAX)
+    increments = _increments(model, base_at, stamps, rate)
+    times_table = None
+    tau = dict(b.time_offset_s)
+    if tau:
+        lo = min(tau.values()) - 0.3
+        hi = max(tau.values()) + 0.3
+        n = max(int(np.ceil((hi - lo) / 0.002)), 1)
+        grid = np.linspace(lo, lo + n * 0.002, n + 1)
+        tq = stamps[:, None] + np.round(grid * 1e9).astype(np.int64)[None, :]
+        tq = np.clip(tq, t_ns[0], t_ns[-1])
+        Tq = base_at(tq.reshape(-1)).reshape(len(stamps), len(grid), 4, 4)
+        rel = np.einsum("kij,kgjl->kgil", np.linalg.inv(T_kf), Tq)
+        motion = np.stack(
+            [rel[..., 0, 3], rel[..., 1, 3], np.arctan2(rel[..., 1, 0], rel[..., 0, 0])], axis=-1
+        )
+        times_table = sp.TimeShiftTable(grid, motion)
+    traj = sp.TrajectoryData("next", stamps, T_kf, increments, time_shifts=times_table)
+    planes: list[sp.PlaneMeasurement] = []
+    motions: list[sp.SensorMotionObs] = []
+    seen: set[tuple[str, int]] = set()
+    lm_used: dict[int, sp.LandmarkInit] = {}
+    for s in b.sensors:
+        keys = sensor_keys.get(s.name)
+        if keys is None:
+            continue
+        X = b.T_base_sensor[s.name]
+        settings = cfg.frontend.planes.for_type(s.type)
+        noise = model.noise[s.name]
+        for t in keys:
+            i = pose_of[int(t)]
+            T_os = _sensor_pose(T_kf[i], times_table, i, tau.get(s.name, 0.0)) @ X
+            for j, coeffs, cov in _observations(model, s.name, T_os, settings, noise):
+                planes.append(sp.PlaneMeasurement("next", i, s.name, j, coeffs, cov))
+                seen.add((s.name, j))
+                k = int(np.flatnonzero(log.landmark_ids == j)[0])
+                lm_used[j] = sp.LandmarkInit(j, log.landmark_coeffs[k], bool(log.landmark_is_floor[k]))
+        motions += _motion_obs(model, s.name, keys, pose_of, T_kf, times_table, tau.get(s.name, 0.0))
+    problem = sp.CalibProblem(
+        _sensor_specs(b),
+        _odometry_spec(model),
+        (traj,),
+        tuple(motions),
+        tuple(planes),
+        {("next", j): v for j, v in lm_used.items()},
+        float(b.floor_height_m),
+        cfg.solver,
+    )
+    omega = np.asarray(b.omega, float)
+    start = StartValues(
+        {k: np.asarray(v, float) for k, v in b.T_base_sensor.items()},
+        omega,
+        {"next": T_kf},
+        {("next", j): np.asarray(v.coeffs_world, float) for j, v in lm_used.items()},
+        {k: float(v) for k, v in tau.items()},
+    )
+    odo = problem.odometry
+    integrators = {
+        "next": OdometryIntegrator(
+            odo.model,
+            increments,
+            excitation(odo.model, increments, omega, cfg.solver.odometry_noise),
+            odo.track_width_m,
+        )
+    }
+    return problem, start, integrators, frozenset(seen), len(planes)
+
+
+def _sensor_pose(
+    T_base: NDArray, table: sp.TimeShiftTable | None, i: int, tau_s: float
+) -> NDArray[np.float64]:
+    if table is None:
+        return np.asarray(T_base, float)
+    (dx, dy, th), _ = table.at(i, tau_s)
+    return np.asarray(T_base @ planar_poses(np.array([dx]), np.array([dy]), np.array([th]))[0], float)
+
+
+def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings, noise: SensorNoise):  # type: ignore[no-untyped-def]
+    """(landmark, coeffs in the sensor frame (4,), covariance (4, 4)) of the planes the sensor
+    would fit from T_os: those with enough predicted inliers and extent, the most populous first,
+    at most the front end's ``max_planes``."""
+    log = model.log
+    if noise.inliers_per_sample <= 0:
+        return []
+    T_so = inv_T(T_os)
+    parts = model.parts
+    vis = visible_samples(
+        model.belief, parts, log.grid.resolution_m, sensor, T_os, model.incidence_rad(sensor)
+    )
+    rows = parts.row[vis]
+    L = len(log.landmark_ids)
+    counts = np.bincount(rows, minlength=L)
+    cand = np.flatnonzero(
+        (counts >= MIN_SAMPLES) & (counts * noise.inliers_per_sample >= settings.min_inliers)
+    )
+    if not len(cand):
+        return []
+    P = parts.xyz[vis] @ T_so[:3, :3].T + T_so[:3, 3]
+    sums = np.zeros((L, 3))
+    np.add.at(sums, rows, P)
+    outer = np.zeros((L, 3, 3))
+    np.add.at(outer, rows, P[:, :, None] * P[:, None, :])
+    ranges = np.bincount(rows, weights=np.linalg.norm(P, axis=1), minlength=L)
+    found = []
+    for k in cand[np.argsort(-counts[cand], kind="stable")]:
+        n_vis = int(counts[k])
+        c = sums[k] / n_vis
+        S = outer[k] - n_vis * np.outer(c, c)
+        coeffs = transform_plane(log.landmark_coeffs[k], T_so)
+        n = coeffs[:3]
+        e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        E = np.column_stack([e1, e2])
+        w2, V2 = np.linalg.eigh(E.T @ S @ E)  # ascending
+        if 2.0 * np.sqrt(max(w2[0], 0.0) / n_vis) < settings.min_extent_m:
+            continue
+        axes = np.column_stack([E @ V2[:, 1], E @ V2[:, 0], n])
+        n_pred = n_vis * noise.inliers_per_sample
+        scale = n_pred / n_vis
+        fit = PlaneFit(
+            coeffs,
+            c,
+            np.array([w2[1], w2[0], 0.0]) * scale,
+            axes,
+            round(n_pred),
+            noise.variance_m2(ranges[k] / n_vis),
+        )
+        found.append((int(log.landmark_ids[k]), coeffs, plane_covariance(fit)))
+        if len(found) == settings.max_planes:
+            break
+    return found
+
+
+def _motion_obs(  # type: ignore[no-untyped-def]
+    model: MeasurementModel, sensor: str, keys, pose_of, T_kf, table, tau_s: float
+) -> list[sp.SensorMotionObs]:
+    b, cfg = model.belief, model.cfg
+    s = b.sensors[b.sensor_index(sensor)]
+    mcfg = getattr(cfg.solver.motion, s.type)
+    if not mcfg.use or s.motion_weight <= 0 or len(keys) < 2:
+        return []
+    base_ns = round(cfg.frontend.motion_factors.baseline_s * 1e9)
+    j = np.searchsorted(keys, keys + base_ns)
+    i = np.flatnonzero(j < len(keys))
+    X = b.T_base_sensor[sensor]
+    w = s.motion_weight
+    out = []
+    for a, c in zip(i, j[i], strict=True):
+        pi, pj = pose_of[int(keys[a])], pose_of[int(keys[c])]
+        Si = _sensor_pose(T_kf[pi], table, pi, tau_s) @ X
+        Sj = _sensor_pose(T_kf[pj], table, pj, tau_s) @ X
+        out.append(
+            sp.SensorMotionObs(
+                "next",
+                sensor,
+                pi,
+                pj,
+                inv_T(Si) @ Sj,
+                mcfg.sigma_translation_m / np.sqrt(w),
+                mcfg.sigma_rotation_rad / np.sqrt(w),
+            )
+        )
+    return out
+
+
+def _increments(model: MeasurementModel, base_at, stamps: NDArray[np.int64], rate_hz: float):  # type: ignore[no-untyped-def]
+    """Raw odometry sub-steps of each keyframe interval at ``rate_hz``, as the robot would record
+    them (the true motion through the current bias estimate)."""
+    n = np.maximum(np.ceil(np.diff(stamps) * rate_hz / 1e9).astype(np.int64), 1)
+    t = np.concatenate(
+        [np.linspace(a, c, k + 1)[:-1] for a, c, k in zip(stamps[:-1], stamps[1:], n, strict=True)]
+        + [stamps[-1:]]
+    )
+    t = np.round(t).astype(np.int64)
+    T = base_at(t)
+    rel = np.einsum("kji,kjl->kil", T[:-1, :3, :3], T[1:, :3, :3])
+    dth = np.arctan2(rel[:, 1, 0], rel[:, 0, 0])
+    dp = np.einsum("kji,kj->ki", T[:-1, :3, :3], T[1:, :3, 3] - T[:-1, :3, 3])[:, :2]
+    b = model.belief
+    om = np.asarray(b.omega, float)
+    if b.odometry_model == "twist_scale":
+        steps = np.column_stack([dp[:, 0] / om[0], dp[:, 1] / om[0], (dth - om[2] * dp[:, 0]) / om[1]])
+    else:
+        r_l, r_r, track = om
+        d = dp[:, 0]
+        steps = np.column_stack([(d - dth * track / 2) / r_l, (d + dth * track / 2) / r_r])
+    return tuple(np.split(steps, np.cumsum(n)[:-1]))
+
+
+def _sensor_specs(b: Belief) -> tuple[sp.SensorSpec, ...]:
+    return tuple(
+        sp.SensorSpec(
+            s.name,
+            s.name,
+            s.type,
+            np.asarray(b.T_base_sensor[s.name], float),
+            time_offset_init_s=float(b.time_offset_s.get(s.name, 0.0)),
+        )
+        for s in b.sensors
+    )
+
+
+def _odometry_spec(model: MeasurementModel) -> sp.OdometrySpec:
+    b, oc = model.belief, model.cfg.robot.odometry
+    init = dict(zip(b.odometry_params, (float(v) for v in b.omega), strict=True))
+    sig = dict.fromkeys(b.odometry_params, 1.0)
+    track = oc.diff_drive.track_width_m if b.odometry_model == "twist_scale" else None
+    return sp.OdometrySpec(b.odometry_model, init, sig, track)  # type: ignore[arg-type]

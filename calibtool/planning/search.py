@@ -1,0 +1,186 @@
+"""Beam search over primitive sequences in belief space, and the costs it compares them by.
+
+Every sequence of up to ``horizon`` primitives is a node; a node's children extend it by one
+primitive, sharing its :class:`~calibtool.planning.predict.DriveState` (the prefix's work is done
+once). A node is scored by the cost it removes per second of driving,
+``(J(root) - J(node) - time_weight_per_s * t_node) / (t_node + T_SETUP_S)``; the ``beam_width``
+best of each depth are
+extended. The plan is the shortest sequence predicted to bring every estimated parameter within
+its tolerance when one exists, else the best-scoring one. Costs are functions of the
+tolerance-normalized calibration covariance ``D^-1 C D^-1`` (``D = diag(tolerances)``) over the
+estimated parameters, so they do not depend on units:
+
+- ``worst`` (default): the largest normalized sigma, plus a tenth of the mean excess over
+  tolerance of all of them (so that a drive that cannot move the worst parameter still tells the
+  others apart);
+- ``det``: the original proposal's determinant, as ``log det`` of the normalized covariance per
+  parameter;
+- ``trace``: the mean normalized variance.
+
+The driving-time term ``time_weight_per_s * t`` counts as cost in every score.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calibtool.planning.predict import (
+    DrivePath,
+    DriveState,
+    MeasurementModel,
+    calibration_covariance_user,
+    extend,
+    initial_state,
+)
+
+T_SETUP_S = 2.0
+"""Seconds added to a drive's duration when scoring gain per second (starting, stopping, saving
+the log): without it a primitive of a fraction of a second would win on a sliver of gain."""
+NO_GAIN_FRACTION = 0.01
+"""A best drive removing less than this fraction of the cost above convergence counts as no gain."""
+
+
+def normalized_sigma(cov_user: NDArray[np.float64], tolerances: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(n,) sigma / tolerance of each parameter."""
+    return np.sqrt(np.clip(np.diag(cov_user), 0.0, None)) / tolerances
+
+
+def cost_value(
+    name: str, cov_user: NDArray[np.float64], tolerances: NDArray[np.float64], estimated: NDArray[np.bool_]
+) -> float:
+    """The cost ``name`` (see the module docstring) of a user-unit covariance."""
+    idx = np.flatnonzero(estimated)
+    r = normalized_sigma(cov_user, tolerances)[idx]
+    if name == "worst":
+        return float(r.max() + 0.1 * np.mean(np.maximum(r - 1.0, 0.0)))
+    if name == "trace":
+        return float(np.mean(r**2))
+    if name == "det":
+        D = 1.0 / tolerances[idx]
+        C = cov_user[np.ix_(idx, idx)] * D[:, None] * D[None, :]
+        sign, logdet = np.linalg.slogdet(0.5 * (C + C.T))
+        return float(logdet / len(idx)) if sign > 0 else float("inf")
+    raise ValueError(f"unknown cost {name!r}")
+
+
+def converged(sigma_norm: NDArray[np.float64], estimated: NDArray[np.bool_]) -> bool:
+    """Every estimated parameter's sigma within its tolerance."""
+    return bool(np.all(sigma_norm[estimated] <= 1.0))
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """One primitive from a node's end: label, motion-file items, its path in odom, its length."""
+
+    label: str
+    items: tuple[dict[str, Any], ...]
+    path: DrivePath
+    distance_m: float
+
+
+ExpandFn = Callable[[NDArray[np.float64], float], Sequence[Candidate]]
+"""Candidates from an end pose (4, 4) with the time already driven (collision-free, in limits)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Node:
+    """A primitive sequence with its predicted belief."""
+
+    state: DriveState
+    cost: float
+    sigma_user: NDArray[np.float64]
+    labels: tuple[str, ...] = ()
+    items: tuple[dict[str, Any], ...] = ()
+    paths: tuple[DrivePath, ...] = ()
+    distance_m: float = 0.0
+    steps: tuple[tuple[str, float, NDArray[np.float64]], ...] = ()
+
+    @property
+    def duration_s(self) -> float:
+        return self.state.t_end_s
+
+
+@dataclass(frozen=True, eq=False)
+class SearchResult:
+    """The root (now), the chosen plan, how many sequences were evaluated, and the outcome:
+    'plan', 'converged' (nothing to drive) or 'no_gain'."""
+
+    status: str
+    root: Node
+    best: Node
+    evaluated: int
+    nodes: list[Node] = field(default_factory=list)
+
+
+def search(
+    model: MeasurementModel,
+    expand: ExpandFn,
+    *,
+    cost: str,
+    horizon: int,
+    beam_width: int,
+    budget_s: float,
+    time_weight_per_s: float,
+) -> SearchResult:
+    """The next drive by beam search (see the module docstring)."""
+    b = model.belief
+    tol, est = b.tolerances, b.estimated
+
+    def node_of(state: DriveState, parent: Node | None, cand: Candidate | None) -> Node:
+        cov = calibration_covariance_user(model, state)
+        sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        j = cost_value(cost, cov, tol, est)
+        if parent is None or cand is None:
+            return Node(state, j, sig)
+        return Node(
+            state,
+            j,
+            sig,
+            parent.labels + (cand.label,),
+            parent.items + cand.items,
+            parent.paths + (cand.path,),
+            parent.distance_m + cand.distance_m,
+            parent.steps + ((cand.label, state.t_end_s, sig),),
+        )
+
+    root = node_of(initial_state(model), None, None)
+    if converged(root.sigma_user / tol, est):
+        return SearchResult("converged", root, root, 0)
+    beam, evaluated, all_nodes = [root], 0, []
+    for _ in range(horizon):
+        children: list[Node] = []
+        for node in beam:
+            for cand in expand(node.state.T_end, node.duration_s):
+                if node.duration_s + float(cand.path.t_s[-1]) > budget_s:
+                    continue
+                child = node_of(extend(model, node.state, cand.path), node, cand)
+                evaluated += 1
+                children.append(child)
+        if not children:
+            break
+        all_nodes += children
+        children.sort(key=lambda n: -_score(root, n, time_weight_per_s))
+        beam = [n for n in children if not converged(n.sigma_user / tol, est)][:beam_width]
+        if not beam:
+            break
+    if not all_nodes:
+        return SearchResult("no_gain", root, root, evaluated, all_nodes)
+    done = [n for n in all_nodes if converged(n.sigma_user / tol, est)]
+    if done:
+        best = min(done, key=lambda n: (n.duration_s, n.cost))
+        return SearchResult("plan", root, best, evaluated, all_nodes)
+    best = max(all_nodes, key=lambda n: _score(root, n, time_weight_per_s))
+    floor = cost_value(cost, np.diag(tol**2), tol, est)  # every parameter exactly at its tolerance
+    if root.cost - best.cost <= NO_GAIN_FRACTION * max(root.cost - floor, 1e-12):
+        return SearchResult("no_gain", root, best, evaluated, all_nodes)
+    return SearchResult("plan", root, best, evaluated, all_nodes)
+
+
+def _score(root: Node, n: Node, time_weight_per_s: float) -> float:
+    """Cost removed per second of driving, the driving-time term counted as cost."""
+    return (root.cost - n.cost - time_weight_per_s * n.duration_s) / (n.duration_s + T_SETUP_S)
