@@ -264,7 +264,8 @@ def simulate_cmd(
     world: Annotated[str | None, typer.Option(help="World name (configs/sim/worlds) or YAML path.")] = None,
     robot: Annotated[str, typer.Option(help="Robot name (configs/sim/robots) or YAML path.")] = "jeeves",
     motion: Annotated[
-        str | None, typer.Option(help="Motion name (configs/sim/motions) or YAML path.")
+        str | None,
+        typer.Option(help="Motion name (configs/sim/motions), motion YAML or a PLAN.yaml from plan-next."),
     ] = None,
     scenario: Annotated[
         str | None, typer.Option(help="Scenario name or YAML (world, robot, motion, seed, duration) instead.")
@@ -273,6 +274,14 @@ def simulate_cmd(
     seed: Annotated[int, typer.Option(help="Seed of every random draw: same seed, same bytes.")] = 0,
     duration: Annotated[
         float | None, typer.Option(help="Recording length, s (default: the motion + 0.5 s).")
+    ] = None,
+    start_pose: Annotated[
+        str | None,
+        typer.Option(
+            "--start-pose",
+            metavar="X,Y,YAW",
+            help="base_link's start in the world frame: x, y in m, yaw in rad (default: the world's).",
+        ),
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing log.")] = False,
     as_json: JsonOpt = False,
@@ -283,15 +292,21 @@ def simulate_cmd(
     Examples:
       calibtool simulate --world room --motion room_fig8 --out /tmp/fig8 --seed 1
       calibtool simulate --scenario jeeves_corridor --out /tmp/corridor --format bag
+      calibtool simulate --world room --motion run1/PLAN.yaml --start-pose 0.4,-0.2,1.57 --out /tmp/next
     """
     from calibtool.errors import SimulationError
-    from calibtool.pipeline.simulate import simulate, simulate_scenario
+    from calibtool.pipeline.simulate import parse_start_pose, simulate, simulate_scenario
 
     def body() -> None:
+        pose = parse_start_pose(start_pose) if start_pose is not None else None
         with _Bar("simulate", quiet or as_json) as bar:
             if scenario is not None:
                 if world is not None or motion is not None:
                     raise SimulationError("give either --scenario or --world/--motion, not both")
+                if pose is not None:
+                    raise SimulationError(
+                        "--start-pose goes with --world/--motion; a scenario sets its own start_pose"
+                    )
                 summary = simulate_scenario(scenario, out, fmt=fmt, force=force, progress=bar.fraction)  # type: ignore[arg-type]
             else:
                 if world is None or motion is None:
@@ -309,6 +324,7 @@ def simulate_cmd(
                     force=force,
                     progress=bar.fraction,
                     duration_s=duration,
+                    start_pose=pose,
                 )
         info = {
             "log": str(summary.log_path),

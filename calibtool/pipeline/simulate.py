@@ -21,8 +21,9 @@ import calibtool
 from calibtool.errors import OutputError, SimulationError
 from calibtool.geometry import xyz_rpy_from_T
 from calibtool.io.writer import LOG_FORMATS, Compression, LogFormat, LogWriter
+from calibtool.planning.plan_file import is_plan_mapping, plan_from_mapping
 from calibtool.sim.engine import ProgressFn, SimulationSetup, prepare, write_messages
-from calibtool.sim.loading import load_motion, load_robot, load_scenario, load_world
+from calibtool.sim.loading import load_motion, load_robot, load_scenario, load_world, read_yaml, resolve
 from calibtool.sim.odometry import WheelGeometry
 from calibtool.sim.specs import MotionSpec, RobotSpec, ScenarioSpec, StartPose, WorldSpec
 from calibtool.sim.truth import build_truth, dump_truth, truth_paths, tum_text
@@ -117,6 +118,41 @@ def _scenario_record(
     }
 
 
+def parse_start_pose(text: str) -> StartPose:
+    """``"X,Y,YAW"`` (world frame; m, m, rad) as a StartPose; SimulationError if malformed."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        x, y, yaw = (float(p) for p in parts)
+    except ValueError:
+        raise SimulationError(
+            f"start pose must be X,Y,YAW (metres, metres, radians; e.g. 0.5,-1.0,1.57), got {text!r}"
+        ) from None
+    if not all(np.isfinite([x, y, yaw])):
+        raise SimulationError(f"start pose must be finite numbers X,Y,YAW, got {text!r}")
+    return StartPose(xy_m=(x, y), yaw_rad=yaw)
+
+
+def load_motion_or_plan(
+    ref: str | Path | MotionSpec | dict[str, Any], base_dir: Path | None = None
+) -> MotionSpec:
+    """A motion program by name, path, mapping or model, or the drive of a PLAN.yaml.
+
+    A mapping with ``schema_version`` and ``primitives``/``schedule`` is a plan file
+    (calibtool.planning.plan_file): its ``primitives`` are driven under its ``limits`` (they are
+    the authority; the plan's schedule is the same motion). A ``converged`` or ``no_gain`` plan
+    drives nothing: ConfigError.
+    """
+    if isinstance(ref, str | Path):
+        path = resolve("motion", ref, base_dir)
+        data = read_yaml(path, "motion")
+        if is_plan_mapping(data):
+            return plan_from_mapping(data, str(path)).motion_spec(path.stem)
+        return load_motion(path)
+    if is_plan_mapping(ref):
+        return plan_from_mapping(ref).motion_spec("plan")
+    return load_motion(ref, base_dir)
+
+
 def _write_text_tmp(path: Path, text: str) -> Path:
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
     os.fchmod(fd, 0o644)
@@ -150,7 +186,8 @@ def simulate(
 
     Args:
         world, robot, motion: a built-in name (configs/sim/<kind>s/<name>.yaml), a YAML path, a
-            mapping or a model. ``robot_overrides`` and ``world_overrides`` are deep-merged into
+            mapping or a model; ``motion`` may also be a PLAN.yaml (:func:`load_motion_or_plan`).
+            ``robot_overrides`` and ``world_overrides`` are deep-merged into
             the robot and the world before validation (e.g. sensor rates, walking people).
         out: the log path (rosbag2 directory for mcap/db3; ``.bag`` is appended for bag if missing).
         fmt: ``"mcap"`` (zstd chunks), ``"db3"`` (per-message zstd) or ``"bag"`` (ROS 1, lz4).
@@ -168,6 +205,7 @@ def simulate(
 
     Raises:
         SimulationError: invalid world/robot/motion or a colliding motion.
+        ConfigError: an invalid plan file, or one that drives nothing (converged, no_gain).
         OutputError: the output exists (without ``force``) or cannot be written.
     """
     t_start = time.perf_counter()
@@ -178,7 +216,7 @@ def simulate(
         raise SimulationError(f"seed must be a non-negative integer, got {seed!r}")
     w = load_world(world, base_dir, world_overrides)
     r = load_robot(robot, robot_overrides, base_dir)
-    m = load_motion(motion, base_dir)
+    m = load_motion_or_plan(motion, base_dir)
     log_path = default_log_path(Path(out), fmt)
     truth_path, tum_path = truth_paths(log_path)
     # check every target before the work
