@@ -488,8 +488,8 @@ def plan_next_cmd(
             )
             return plan.status
         typer.echo(
-            f"{plan.status}: {len(plan.steps)} primitive(s), {plan.duration_s:.1f} s, {plan.distance_m:.2f} m "
-            f"-> {out} ({outcome.candidates} candidates in {outcome.time_s:.1f} s)"
+            f"{plan.status}: {len(plan.steps)} primitive(s), {plan.duration_s:.1f} s, "
+            f"{plan.distance_m:.2f} m -> {out} ({outcome.candidates} candidates in {outcome.time_s:.1f} s)"
         )
         now, then = plan.current.labels(), plan.predicted.labels()
         rows = [

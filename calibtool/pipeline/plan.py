@@ -286,3 +286,38 @@ def _plan_file(
         **common,
     )
     return plan, ro
+
+
+def _plane_segments(belief: Belief, landmarks: set[int]) -> list[NDArray[np.float64]]:
+    """(2, 2) top-down segments of the seen parts of the (non-floor) planes ``landmarks``."""
+    log = belief.logs[-1]
+    out = []
+    for k, j in enumerate(log.landmark_ids):
+        if int(j) not in landmarks or log.landmark_is_floor[k] or abs(log.landmark_coeffs[k, 2]) > 0.7:
+            continue
+        xy = log.extent_xyz[log.extent_landmark == j][:, :2].astype(float)
+        if len(xy) < 2:
+            continue
+        along = np.array([-log.landmark_coeffs[k, 1], log.landmark_coeffs[k, 0]])
+        along /= max(float(np.linalg.norm(along)), 1e-9)
+        s = (xy - xy.mean(axis=0)) @ along
+        out.append(np.array([xy.mean(axis=0) + s.min() * along, xy.mean(axis=0) + s.max() * along]))
+    return out
+
+
+def write_plan_png(outcome: PlanOutcome, path: Path) -> Path:
+    """``plan.png``: the map with the path and the planes it will see; sigma now and after."""
+    from calibtool.planning.plot import plot_plan
+
+    plan = outcome.plan
+    seen = {j for _, j in outcome.search.best.state.seen}
+    return plot_plan(
+        path,
+        outcome.grid,
+        outcome.rollout,
+        _plane_segments(outcome.belief, seen),
+        plan.start,
+        plan.current.labels(),
+        plan.predicted.labels(),
+        plan.tolerances,
+    )

@@ -115,7 +115,7 @@ class MeasurementModel:
 
 POLAR_BINS = 1440
 """Angular bins of the occlusion map around a sensor (0.25 degree)."""
-MAX_SAMPLES_PER_LANDMARK = 300
+MAX_SAMPLES_PER_LANDMARK = 120
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,33 +163,56 @@ def visible_samples(
     T_odom_sensor: NDArray[np.float64],
     min_incidence_rad: float,
 ) -> NDArray[np.bool_]:
-    """(P,) which samples of ``parts`` ``sensor`` would see from ``T_odom_sensor``: inside its
-    ranges and directions, not grazing, not behind an occupied cell (the floor is never occluded)."""
+    """(P,) which samples of ``parts`` ``sensor`` would see from ``T_odom_sensor`` (4, 4); see
+    :func:`visible_samples_many`."""
+    return visible_samples_many(belief, parts, resolution_m, sensor, T_odom_sensor[None], min_incidence_rad)[
+        0
+    ]
+
+
+def visible_samples_many(
+    belief: Belief,
+    parts: SeenParts,
+    resolution_m: float,
+    sensor: str,
+    T_odom_sensor: NDArray[np.float64],
+    min_incidence_rad: float,
+) -> NDArray[np.bool_]:
+    """(K, P) which samples of ``parts`` ``sensor`` would see from each pose ``T_odom_sensor``
+    (K, 4, 4): inside its ranges and directions, not grazing, not behind an occupied cell (the
+    floor is never occluded)."""
     model = belief.sensors[belief.sensor_index(sensor)]
     P = parts.xyz
-    T_so = inv_T(T_odom_sensor)
-    Q = P @ T_so[:3, :3].T + T_so[:3, 3]
-    r = np.linalg.norm(Q, axis=1)
+    T = np.asarray(T_odom_sensor, float)
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    rays = P[None, :, :] - t[:, None, :]  # (K, P, 3) in odom
+    Q = np.matmul(rays, R)  # in the sensor frame: Q[k, p] = R[k]^T rays[k, p]
+    r = np.sqrt(np.sum(Q * Q, axis=2))
     ok = (r >= model.range_m[0]) & (r <= model.range_m[1])
-    e, a = direction_bins(Q)
-    ok &= model.direction_mask[e, a]
-    rays = P - T_odom_sensor[:3, 3]
-    sin_inc = np.abs(np.einsum("ij,ij->i", rays, parts.normal)) / np.maximum(r, 1e-9)
+    e, a = direction_bins(Q.reshape(-1, 3))
+    ok &= model.direction_mask[e, a].reshape(ok.shape)
+    sin_inc = np.abs(np.sum(rays * parts.normal[None], axis=2)) / np.maximum(r, 1e-9)
     ok &= sin_inc >= np.sin(min_incidence_rad)
-    wall = ok & ~parts.floor
-    if wall.any() and len(parts.occupied_xy):
-        o = T_odom_sensor[:2, 3]
+    if not len(parts.occupied_xy):
+        return ok
+    bin_rad = 2 * np.pi / POLAR_BINS
+    for k in range(len(T)):
+        wall = ok[k] & ~parts.floor
+        if not wall.any():
+            continue
+        o = t[k, :2]
         d_occ = parts.occupied_xy - o
-        bin_rad = 2 * np.pi / POLAR_BINS
         b_occ = ((np.arctan2(d_occ[:, 1], d_occ[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
         nearest = np.full(POLAR_BINS, np.inf)
         np.minimum.at(nearest, b_occ, np.hypot(d_occ[:, 0], d_occ[:, 1]))
-        d = P[wall, :2] - o
+        w = np.flatnonzero(wall)
+        d = rays[k, w, :2]
         r2 = np.hypot(d[:, 0], d[:, 1])
-        b = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
-        tan_inc = np.maximum(np.tan(np.arcsin(np.clip(sin_inc[wall], 0.0, 1.0))), 0.05)
+        bb = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
+        si = np.clip(sin_inc[k, w], 0.0, 1.0)
+        tan_inc = np.maximum(si / np.maximum(np.sqrt(1.0 - si**2), 1e-9), 0.05)
         margin = OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc
-        ok[np.flatnonzero(wall)[nearest[b] < r2 - margin]] = False
+        ok[k, w[nearest[bb] < r2 - margin]] = False
     return ok
 
 
@@ -201,16 +224,21 @@ def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
         inc = float(cfg.frontend.planes.for_type(s.type).min_incidence_rad)
         ratios, sig2, sig2_r2 = [], [], []
         for lg, sp_ in zip(belief.logs, parts, strict=True):
-            for row in np.flatnonzero(lg.obs_sensor == k):
-                n_in, rms = int(lg.obs_n_inliers[row]), float(lg.obs_rms_m[row])
-                if n_in <= 0 or not np.isfinite(rms):
-                    continue
-                T = lg.obs_T_odom_sensor[row]
-                vis = visible_samples(belief, sp_, lg.grid.resolution_m, s.name, T, inc)
-                vis &= sp_.landmark == lg.obs_landmark[row]
+            rows = [
+                r
+                for r in np.flatnonzero(lg.obs_sensor == k)
+                if lg.obs_n_inliers[r] > 0 and np.isfinite(lg.obs_rms_m[r])
+            ]
+            if not rows:
+                continue
+            T = lg.obs_T_odom_sensor[rows]
+            vis_all = visible_samples_many(belief, sp_, lg.grid.resolution_m, s.name, T, inc)
+            for row, Tk, vis in zip(rows, T, vis_all, strict=True):
+                vis = vis & (sp_.landmark == lg.obs_landmark[row])
                 if vis.sum() >= MIN_SAMPLES:
-                    ratios.append(n_in / vis.sum())
-                    rng = float(np.mean(np.linalg.norm(sp_.xyz[vis] - T[:3, 3], axis=1)))
+                    rms = float(lg.obs_rms_m[row])
+                    ratios.append(int(lg.obs_n_inliers[row]) / vis.sum())
+                    rng = float(np.mean(np.linalg.norm(sp_.xyz[vis] - Tk[:3, 3], axis=1)))
                     sig2.append(rms**2)
                     sig2_r2.append(rms**2 / max(rng, 0.1) ** 2)
         rgbd = s.type == "rgbd"
@@ -431,10 +459,12 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
         X = b.T_base_sensor[s.name]
         settings = cfg.frontend.planes.for_type(s.type)
         noise = model.noise[s.name]
-        for t in keys:
-            i = pose_of[int(t)]
-            T_os = _sensor_pose(T_kf[i], times_table, i, tau.get(s.name, 0.0)) @ X
-            for j, coeffs, cov in _observations(model, s.name, T_os, settings, noise):
+        rows = [pose_of[int(t)] for t in keys]
+        T_os = np.array([_sensor_pose(T_kf[i], times_table, i, tau.get(s.name, 0.0)) @ X for i in rows])
+        for i, obs in zip(
+            rows, _observations(model, s.name, T_os.reshape(-1, 4, 4), settings, noise), strict=True
+        ):
+            for j, coeffs, cov in obs:
                 planes.append(sp.PlaneMeasurement("next", i, s.name, j, coeffs, cov))
                 seen.add((s.name, j))
                 k = int(np.flatnonzero(log.landmark_ids == j)[0])
@@ -480,60 +510,59 @@ def _sensor_pose(
 
 
 def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings, noise: SensorNoise):  # type: ignore[no-untyped-def]
-    """(landmark, coeffs in the sensor frame (4,), covariance (4, 4)) of the planes the sensor
-    would fit from T_os: those with enough predicted inliers and extent, the most populous first,
-    at most the front end's ``max_planes``."""
+    """Per pose of ``T_os`` (K, 4, 4): the planes (landmark, coeffs in the sensor frame (4,),
+    covariance (4, 4)) the sensor would fit there: those with enough predicted inliers and
+    extent, the most populous first, at most the front end's ``max_planes``."""
     log = model.log
-    if noise.inliers_per_sample <= 0:
-        return []
-    T_so = inv_T(T_os)
+    K = len(T_os)
+    found: list[list[tuple[int, NDArray, NDArray]]] = [[] for _ in range(K)]
+    if noise.inliers_per_sample <= 0 or K == 0:
+        return found
     parts = model.parts
-    vis = visible_samples(
+    vis = visible_samples_many(
         model.belief, parts, log.grid.resolution_m, sensor, T_os, model.incidence_rad(sensor)
     )
-    rows = parts.row[vis]
     L = len(log.landmark_ids)
-    counts = np.bincount(rows, minlength=L)
-    cand = np.flatnonzero(
-        (counts >= MIN_SAMPLES) & (counts * noise.inliers_per_sample >= settings.min_inliers)
-    )
-    if not len(cand):
-        return []
-    P = parts.xyz[vis] @ T_so[:3, :3].T + T_so[:3, 3]
-    sums = np.zeros((L, 3))
-    np.add.at(sums, rows, P)
-    outer = np.zeros((L, 3, 3))
-    np.add.at(outer, rows, P[:, :, None] * P[:, None, :])
-    ranges = np.bincount(rows, weights=np.linalg.norm(P, axis=1), minlength=L)
-    found = []
-    for k in cand[np.argsort(-counts[cand], kind="stable")]:
-        n_vis = int(counts[k])
-        c = sums[k] / n_vis
-        S = outer[k] - n_vis * np.outer(c, c)
-        coeffs = transform_plane(log.landmark_coeffs[k], T_so)
-        n = coeffs[:3]
-        e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(n, e1)
-        E = np.column_stack([e1, e2])
-        w2, V2 = np.linalg.eigh(E.T @ S @ E)  # ascending
-        if 2.0 * np.sqrt(max(w2[0], 0.0) / n_vis) < settings.min_extent_m:
-            continue
-        axes = np.column_stack([E @ V2[:, 1], E @ V2[:, 0], n])
-        n_pred = n_vis * noise.inliers_per_sample
-        scale = n_pred / n_vis
-        fit = PlaneFit(
-            coeffs,
-            c,
-            np.array([w2[1], w2[0], 0.0]) * scale,
-            axes,
-            round(n_pred),
-            noise.variance_m2(ranges[k] / n_vis),
-        )
-        found.append((int(log.landmark_ids[k]), coeffs, plane_covariance(fit)))
-        if len(found) == settings.max_planes:
-            break
+    kk, pp = np.nonzero(vis)
+    bins = kk * L + parts.row[pp]
+    counts = np.bincount(bins, minlength=K * L).reshape(K, L)
+    ok = (counts >= MIN_SAMPLES) & (counts * noise.inliers_per_sample >= settings.min_inliers)
+    if not ok.any():
+        return found
+    T_so = np.linalg.inv(T_os)
+    P = np.matmul(T_so[kk, :3, :3], parts.xyz[pp, :, None])[:, :, 0] + T_so[kk, :3, 3]
+    sums = np.zeros((K * L, 3))
+    np.add.at(sums, bins, P)
+    outer = np.zeros((K * L, 3, 3))
+    np.add.at(outer, bins, P[:, :, None] * P[:, None, :])
+    ranges = np.bincount(bins, weights=np.linalg.norm(P, axis=1), minlength=K * L)
+    for k in range(K):
+        cand = np.flatnonzero(ok[k])
+        for li in cand[np.argsort(-counts[k, cand], kind="stable")]:
+            n_vis = int(counts[k, li])
+            g = k * L + li
+            c = sums[g] / n_vis
+            S = outer[g] - n_vis * np.outer(c, c)
+            coeffs = transform_plane(log.landmark_coeffs[li], T_so[k])
+            n = coeffs[:3]
+            e1 = _cross(n, np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
+            e1 /= np.linalg.norm(e1)
+            E = np.column_stack([e1, _cross(n, e1)])
+            w2, V2 = np.linalg.eigh(E.T @ S @ E)  # ascending
+            if 2.0 * np.sqrt(max(w2[0], 0.0) / n_vis) < settings.min_extent_m:
+                continue
+            axes = np.column_stack([E @ V2[:, 1], E @ V2[:, 0], n])
+            n_pred = n_vis * noise.inliers_per_sample
+            eig = np.array([w2[1], w2[0], 0.0]) * (n_pred / n_vis)
+            fit = PlaneFit(coeffs, c, eig, axes, round(n_pred), noise.variance_m2(ranges[g] / n_vis))
+            found[k].append((int(log.landmark_ids[li]), coeffs, plane_covariance(fit)))
+            if len(found[k]) == settings.max_planes:
+                break
     return found
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _motion_obs(  # type: ignore[no-untyped-def]

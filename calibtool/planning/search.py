@@ -141,11 +141,11 @@ def search(
             state,
             j,
             sig,
-            parent.labels + (cand.label,),
+            (*parent.labels, cand.label),
             parent.items + cand.items,
-            parent.paths + (cand.path,),
+            (*parent.paths, cand.path),
             parent.distance_m + cand.distance_m,
-            parent.steps + ((cand.label, state.t_end_s, sig),),
+            (*parent.steps, (cand.label, state.t_end_s, sig)),
         )
 
     root = node_of(initial_state(model), None, None)
