@@ -81,7 +81,7 @@ def build_belief(
 def _rate_hz(stamps_ns: NDArray[np.int64]) -> float:
     d = np.diff(np.asarray(stamps_ns, np.int64))
     d = d[d > 0]
-    return float(1e9 / np.median(d)) if len(d) else 0.0
+    return 1e9 / float(np.median(d)) if len(d) else 0.0
 
 
 def _sensor_model(logs: Sequence[LogMeasurements], name: str, out: SolveOutput) -> SensorModel:

@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -241,7 +242,7 @@ def _plan_file(
     current = _sigma_set(belief, result.root.sigma_user)
     best = result.best
     lim = limits_spec(pc.limits)
-    common = {
+    common: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "start": start,
         "limits": lim,

@@ -220,7 +220,7 @@ def belief_bytes(b: Belief) -> bytes:
     }
     arrays["meta"] = np.array(json.dumps(meta))
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    np.savez_compressed(buf, allow_pickle=False, **arrays)
     return buf.getvalue()
 
 

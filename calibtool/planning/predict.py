@@ -453,9 +453,9 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
     seen: set[tuple[str, int]] = set()
     lm_used: dict[int, sp.LandmarkInit] = {}
     for s in b.sensors:
-        keys = sensor_keys.get(s.name)
-        if keys is None:
+        if s.name not in sensor_keys:
             continue
+        keys = sensor_keys[s.name]
         X = b.T_base_sensor[s.name]
         settings = cfg.frontend.planes.for_type(s.type)
         noise = model.noise[s.name]
