@@ -1,0 +1,218 @@
+"""plan-next from a solved run: the saved belief, predicted information, the plan, bad input, and
+one closed loop (plan -> simulate -> solve both logs) whose realized sigmas match the predicted."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from calibtool.cli import app
+from calibtool.config import config_from_dict
+from calibtool.errors import PlanningError
+from calibtool.pipeline.plan import plan_next
+from calibtool.pipeline.simulate import simulate
+from calibtool.pipeline.solve import solve_logs
+from calibtool.planning.belief import load_belief
+from calibtool.planning.candidates import rollout
+from calibtool.planning.grid import OccupancyGrid, clear_samples
+from calibtool.planning.plan_file import read_plan_file
+from calibtool.planning.predict import (
+    DrivePath,
+    MeasurementModel,
+    calibration_covariance_user,
+    extend,
+    initial_state,
+)
+from calibtool.planning.search import Candidate, search
+from calibtool.planning.settings import PlanningLimits
+from calibtool.report import write_run_dir
+from calibtool.sim.specs import StartPose
+
+ROOT = Path(__file__).resolve().parents[2]
+STRAIGHT = ROOT / "sample_logs" / "jeeves_room_straight"
+REDUCED = {
+    "sensors": {
+        "re05": {"rate_hz": 4.0, "azimuth_steps": 200, "quantum_m": 0.001953125},
+        "kinect": {"rate_hz": 5.0, "resolution": [40, 30]},
+        "xtion": {"rate_hz": 5.0, "resolution": [32, 24]},
+    }
+}
+
+
+@pytest.fixture(scope="module")
+def straight_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The straight sample solved: lever arms and the angular scale undetermined."""
+    out = tmp_path_factory.mktemp("plan") / "run"
+    write_run_dir(solve_logs([STRAIGHT], config_from_dict({})), out, html=False)
+    return out
+
+
+def _sigma_of_result(run: Path) -> dict[str, float]:
+    r = json.loads((run / "result.json").read_text())
+    out = {f"{n}.{k}": v for n, s in r["sensors"].items() for k, v in s["sigma"].items()}
+    out.update({f"odometry.{k}": v for k, v in r["odometry"]["sigma"].items()})
+    return out
+
+
+def _model(run: Path) -> MeasurementModel:
+    from calibtool.config import load_config
+
+    return MeasurementModel.of(load_belief(run), load_config(run / "config.yaml"))
+
+
+def _path(model: MeasurementModel, items: list[dict]) -> DrivePath:
+    T = model.log.T_odom_last
+    ro = rollout(T[:2, 3], float(np.arctan2(T[1, 0], T[0, 0])), items, PlanningLimits(), 0.05)
+    return DrivePath(ro.t_s, ro.xy_m, ro.yaw_rad)
+
+
+def test_belief_holds_the_solve_posterior(straight_run: Path) -> None:
+    b = load_belief(straight_run)
+    sigma = dict(zip(b.param_labels, b.sigma_user, strict=True))
+    assert sigma == pytest.approx(_sigma_of_result(straight_run), rel=1e-9)
+    # the joint marginal of the calibration, through the user Jacobian, gives the same sigmas
+    c = b.n_calib
+    cov = b.user_from_tangent @ b.covariance[:c, :c] @ b.user_from_tangent.T
+    assert np.sqrt(np.diag(cov)) == pytest.approx(b.sigma_user, rel=1e-6)
+    assert b.information @ b.covariance == pytest.approx(np.eye(len(b.covariance)), abs=1e-6)
+    assert np.all(np.diag(b.prior_information) > 0)  # the priors, apart from the data
+    log = b.logs[-1]
+    assert len(log.landmark_ids) >= 4 and len(log.extent_xyz) > 100 and log.landmark_is_floor.any()
+    cells = set(np.unique(log.grid.cells).tolist())
+    assert cells == {-1, 0, 1}  # unknown, free and occupied cells
+
+
+def test_prediction_follows_observability(straight_run: Path) -> None:
+    """A spin determines the lever arms a straight log left open; a straight drive does not."""
+    model = _model(straight_run)
+    b = model.belief
+    x = b.param_labels.index("re05.x")
+    now = b.sigma_user[x]
+    root = initial_state(model)
+    assert np.sqrt(np.diag(calibration_covariance_user(model, root))) == pytest.approx(b.sigma_user, rel=1e-6)
+    spin = extend(model, root, _path(model, [{"spin": {"angle_rad": np.pi}}]))
+    straight = extend(model, root, _path(model, [{"straight": {"distance_m": 0.5}}]))
+    s_spin = np.sqrt(np.diag(calibration_covariance_user(model, spin)))
+    s_straight = np.sqrt(np.diag(calibration_covariance_user(model, straight)))
+    assert s_spin[x] < 0.1 * now
+    assert s_straight[x] > 0.9 * now
+    assert np.all(s_spin <= b.sigma_user * (1 + 1e-9))  # information only adds
+    assert spin.n_planes > 10 and spin.t_end_s > 1.0
+
+
+def test_plan_stays_in_mapped_free_space(straight_run: Path, tmp_path: Path) -> None:
+    outcome = plan_next(straight_run, horizon=2)
+    plan = outcome.plan
+    assert plan.status == "plan" and outcome.candidates >= 20
+    assert outcome.rollout is not None
+    assert clear_samples(outcome.grid, outcome.rollout.xy_m, 0.35, 0.10).all()
+    now, then = plan.current.labels(), plan.predicted.labels()
+    assert all(then[k] <= now[k] * (1 + 1e-9) for k in now)
+    assert then["re05.x"] < 0.2 * now["re05.x"]
+    ends = [s.end_s for s in plan.steps]
+    assert ends == sorted(ends) and ends[-1] == pytest.approx(plan.duration_s)
+    out = tmp_path / "PLAN.yaml"
+    from calibtool.planning.plan_file import write_plan_file
+
+    write_plan_file(out, plan)
+    assert read_plan_file(out).motion_spec().primitives
+
+
+def test_search_outcomes_converged_and_no_gain(straight_run: Path) -> None:
+    model = _model(straight_run)
+    b = model.belief
+    wide = dataclasses.replace(model, belief=dataclasses.replace(b, tolerances=b.tolerances * 1e4))
+    done = search(
+        wide, lambda T, t: [], cost="worst", horizon=2, beam_width=2, budget_s=60, time_weight_per_s=0
+    )
+    assert done.status == "converged" and done.evaluated == 0
+    stuck = search(
+        model, lambda T, t: [], cost="worst", horizon=2, beam_width=2, budget_s=60, time_weight_per_s=0
+    )
+    assert stuck.status == "no_gain"
+    # a drive that sees nothing new (standing still in place) adds no information either
+    still = Candidate(
+        "wait", ({"wait": {"duration_s": 1.0}},), _path(model, [{"wait": {"duration_s": 1.0}}]), 0.0
+    )
+    res = search(
+        model, lambda T, t: [still], cost="det", horizon=1, beam_width=1, budget_s=60, time_weight_per_s=0
+    )
+    assert res.status in ("no_gain", "plan") and res.evaluated == 1
+
+
+def test_bad_input_one_line_errors(straight_run: Path, tmp_path: Path) -> None:
+    no_belief = tmp_path / "no_belief"
+    shutil.copytree(straight_run, no_belief)
+    (no_belief / "belief.npz").unlink()
+    with pytest.raises(PlanningError, match=r"holds no belief\.npz"):
+        plan_next(no_belief)
+    failed = tmp_path / "failed"
+    shutil.copytree(straight_run, failed)
+    r = json.loads((failed / "result.json").read_text())
+    r["status"] = "failed"
+    (failed / "result.json").write_text(json.dumps(r))
+    with pytest.raises(PlanningError, match="failed"):
+        plan_next(failed)
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(yaml.safe_dump({"planning": {"footprint_radius_m": 6.0}}))
+    with pytest.raises(PlanningError, match="free space"):
+        plan_next(straight_run, config=wide)
+    with pytest.raises(PlanningError, match="unknown cost"):
+        plan_next(straight_run, cost="fastest")
+    slow = tmp_path / "slow.yaml"
+    slow.write_text(yaml.safe_dump({"planning": {"limits": {"a_max_mps2": 1e-4, "alpha_max_radps2": 1e-4}}}))
+    with pytest.raises(PlanningError, match="no primitive fits"):
+        plan_next(straight_run, config=slow)
+    runner = CliRunner()
+    res = runner.invoke(app, ["plan-next", str(no_belief), "--out", str(tmp_path / "p.yaml")])
+    assert res.exit_code == 8 and "belief.npz" in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "p.yaml").exists()
+
+
+def test_cli_writes_plan_and_figure(straight_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "PLAN.yaml"
+    res = CliRunner().invoke(app, ["plan-next", str(straight_run), "--out", str(out), "--horizon", "1", "-q"])
+    assert res.exit_code == 0, res.output
+    assert out.is_file() and (tmp_path / "plan.png").stat().st_size > 10_000
+    assert read_plan_file(out).status == "plan"
+
+
+def test_closed_loop_realized_sigma_matches_prediction(straight_run: Path, tmp_path: Path) -> None:
+    """Drive the plan in the same world from the true stop pose, solve both logs: the realized
+    sigmas are the predicted ones within 0.7-1.4 for most parameters."""
+    outcome = plan_next(straight_run, horizon=1)
+    plan_path = tmp_path / "PLAN.yaml"
+    from calibtool.planning.plan_file import write_plan_file
+
+    write_plan_file(plan_path, outcome.plan)
+    # the straight sample starts at (-2, -0.5) in the room and returns to its start
+    truth = np.loadtxt(STRAIGHT.with_name("jeeves_room_straight.trajectory.tum"))[-1]
+    assert abs(truth[1]) < 0.01 and abs(truth[2]) < 0.01
+    log = tmp_path / "next"
+    robot = tmp_path / "robot.yaml"
+    base = yaml.safe_load((ROOT / "configs/sim/robots/jeeves.yaml").read_text())
+    for name, over in REDUCED["sensors"].items():
+        base["sensors"][name].update(over)
+    robot.write_text(yaml.safe_dump(base))
+    simulate(
+        "room", str(robot), str(plan_path), log, seed=11, start_pose=StartPose(xy_m=(-2.0, -0.5), yaw_rad=0.0)
+    )
+    run2 = tmp_path / "run2"
+    write_run_dir(solve_logs([STRAIGHT, log], config_from_dict({})), run2, html=False)
+    realized = _sigma_of_result(run2)
+    predicted = outcome.plan.predicted.labels()
+    ratio = np.array([predicted[k] / realized[k] for k in predicted])
+    assert np.mean((ratio >= 0.7) & (ratio <= 1.4)) >= 0.8, dict(zip(predicted, ratio.round(2), strict=True))
+
+
+def test_occupancy_grid_type_roundtrip(straight_run: Path) -> None:
+    g = load_belief(straight_run).logs[-1].grid
+    grid = OccupancyGrid(np.asarray(g.origin_xy_m, float), float(g.resolution_m), g.cells)
+    assert OccupancyGrid.from_arrays(grid.to_arrays()).cells.shape == g.cells.shape
