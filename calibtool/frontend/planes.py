@@ -71,19 +71,39 @@ def fit_plane(points_xyz: ArrayLike) -> PlaneFit:
 
 def plane_covariance(fit: PlaneFit) -> NDArray[np.float64]:
     """(4, 4) covariance of ``fit.coeffs`` from its inliers (see the module docstring)."""
-    B = fit.axes[:, :2]
-    N = float(fit.n_points)
-    Bc = B.T @ fit.centroid_xyz
-    H = np.empty((3, 3))
-    H[:2, :2] = np.diag(fit.eigenvalues[:2]) + N * np.outer(Bc, Bc)
-    H[:2, 2] = H[2, :2] = N * Bc
-    H[2, 2] = N
-    G = np.zeros((4, 3))
-    G[:3, :2] = B
-    G[3, 2] = 1.0
-    cov3 = np.linalg.inv(H) * fit.sigma2_m2
-    cov = G @ cov3 @ G.T
-    return 0.5 * (cov + cov.T)
+    return plane_covariances(
+        fit.axes[None],
+        fit.centroid_xyz[None],
+        fit.eigenvalues[None],
+        np.array([fit.n_points]),
+        np.array([fit.sigma2_m2]),
+    )[0]
+
+
+def plane_covariances(
+    axes: NDArray[np.float64],
+    centroid_xyz: NDArray[np.float64],
+    eigenvalues: NDArray[np.float64],
+    n_points: NDArray[np.int64],
+    sigma2_m2: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """(G, 4, 4) :func:`plane_covariance` of G fits at once: axes (G, 3, 3), centroid_xyz (G, 3),
+    eigenvalues (G, 3), n_points (G,), sigma2_m2 (G,) as in :class:`PlaneFit`."""
+    B = np.asarray(axes, float)[:, :, :2]
+    N = np.asarray(n_points, float)
+    Bc = np.einsum("gij,gi->gj", B, np.asarray(centroid_xyz, float))
+    H = np.zeros((len(N), 3, 3))
+    H[:, 0, 0] = eigenvalues[:, 0]
+    H[:, 1, 1] = eigenvalues[:, 1]
+    H[:, :2, :2] += N[:, None, None] * Bc[:, :, None] * Bc[:, None, :]
+    H[:, :2, 2] = H[:, 2, :2] = N[:, None] * Bc
+    H[:, 2, 2] = N
+    G = np.zeros((len(N), 4, 3))
+    G[:, :3, :2] = B
+    G[:, 3, 2] = 1.0
+    cov3 = np.linalg.inv(H) * np.asarray(sigma2_m2, float)[:, None, None]
+    cov = G @ cov3 @ np.transpose(G, (0, 2, 1))
+    return 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
 
 
 def transform_plane(coeffs: ArrayLike, T_a_b: ArrayLike) -> NDArray[np.float64]:

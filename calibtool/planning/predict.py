@@ -31,8 +31,7 @@ from scipy.linalg import solveh_banded
 
 from calibtool.config import CalibConfig
 from calibtool.frontend.keyframes import select_keyframes
-from calibtool.frontend.motion import pose_interpolator
-from calibtool.frontend.planes import PlaneFit, plane_covariance, transform_plane
+from calibtool.frontend.planes import plane_covariances
 from calibtool.geometry import inv_T
 from calibtool.planning.belief import Belief, LogBelief, direction_bins
 from calibtool.solver import problem as sp
@@ -415,7 +414,13 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
     T_path = T_path[uniq]
     if len(t_ns) < 2 or t_ns[-1] <= 0:
         return None
-    base_at = pose_interpolator(t_ns, T_path, "planned drive")
+    z0 = float(T0[2, 3])
+
+    def base_at(q_ns: NDArray[np.int64]) -> NDArray[np.float64]:
+        T = path.poses(np.asarray(q_ns, np.int64) * 1e-9)  # planar: linear in x, y and heading
+        T[:, 2, 3] = z0
+        return T
+
     kf = cfg.frontend.keyframes
     sensor_keys: dict[str, NDArray[np.int64]] = {}
     for s in b.sensors:
@@ -536,28 +541,31 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     outer = np.zeros((K * L, 3, 3))
     np.add.at(outer, bins, P[:, :, None] * P[:, None, :])
     ranges = np.bincount(bins, weights=np.linalg.norm(P, axis=1), minlength=K * L)
-    for k in range(K):
-        cand = np.flatnonzero(ok[k])
-        for li in cand[np.argsort(-counts[k, cand], kind="stable")]:
-            n_vis = int(counts[k, li])
-            g = k * L + li
-            c = sums[g] / n_vis
-            S = outer[g] - n_vis * np.outer(c, c)
-            coeffs = transform_plane(log.landmark_coeffs[li], T_so[k])
-            n = coeffs[:3]
-            e1 = _cross(n, np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
-            e1 /= np.linalg.norm(e1)
-            E = np.column_stack([e1, _cross(n, e1)])
-            w2, V2 = np.linalg.eigh(E.T @ S @ E)  # ascending
-            if 2.0 * np.sqrt(max(w2[0], 0.0) / n_vis) < settings.min_extent_m:
-                continue
-            axes = np.column_stack([E @ V2[:, 1], E @ V2[:, 0], n])
-            n_pred = n_vis * noise.inliers_per_sample
-            eig = np.array([w2[1], w2[0], 0.0]) * (n_pred / n_vis)
-            fit = PlaneFit(coeffs, c, eig, axes, round(n_pred), noise.variance_m2(ranges[g] / n_vis))
-            found[k].append((int(log.landmark_ids[li]), coeffs, plane_covariance(fit)))
-            if len(found[k]) == settings.max_planes:
-                break
+    ck, cl = np.nonzero(ok)
+    g = ck * L + cl
+    n_vis = counts[ck, cl].astype(float)
+    c = sums[g] / n_vis[:, None]
+    S = outer[g] - n_vis[:, None, None] * c[:, :, None] * c[:, None, :]
+    q = log.landmark_coeffs[cl]  # planes in odom, into each keyframe's sensor frame
+    R_so, t_so = T_so[ck, :3, :3], T_so[ck, :3, 3]
+    n = np.matmul(R_so, q[:, :3, None])[:, :, 0]
+    d = q[:, 3] - np.sum(n * t_so, axis=1)
+    helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = np.cross(n, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    E = np.stack([e1, np.cross(n, e1)], axis=2)  # (G, 3, 2) in-plane basis
+    w2, V2 = np.linalg.eigh(np.transpose(E, (0, 2, 1)) @ S @ E)  # ascending
+    wide = 2.0 * np.sqrt(np.maximum(w2[:, 0], 0.0) / n_vis) >= settings.min_extent_m
+    axes = np.concatenate([E @ V2[:, :, 1:2], E @ V2[:, :, 0:1], n[:, :, None]], axis=2)
+    n_pred = n_vis * noise.inliers_per_sample
+    eig = np.stack([w2[:, 1], w2[:, 0], np.zeros(len(g))], axis=1) * (n_pred / n_vis)[:, None]
+    sigma2 = np.array([noise.variance_m2(r) for r in ranges[g] / n_vis])
+    cov = plane_covariances(axes, c, eig, np.round(n_pred), sigma2)
+    coeffs = np.column_stack([n, d])
+    order = np.lexsort((cl, -n_vis, ck))  # per keyframe, the most populous first
+    for i in order:
+        if wide[i] and len(found[ck[i]]) < settings.max_planes:
+            found[ck[i]].append((int(log.landmark_ids[cl[i]]), coeffs[i], cov[i]))
     return found
 
 
