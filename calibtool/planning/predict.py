@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solveh_banded
 
 from calibtool.config import CalibConfig
@@ -416,8 +416,8 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
         return None
     z0 = float(T0[2, 3])
 
-    def base_at(q_ns: NDArray[np.int64]) -> NDArray[np.float64]:
-        T = path.poses(np.asarray(q_ns, np.int64) * 1e-9)  # planar: linear in x, y and heading
+    def base_at(q_ns: ArrayLike) -> NDArray[np.float64]:
+        T = path.poses(np.asarray(q_ns, np.int64).astype(np.float64) * 1e-9)  # planar: linear in x, y and heading
         T[:, 2, 3] = z0
         return T
 
