@@ -9,6 +9,7 @@ Examples:
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -449,6 +450,9 @@ def plan_next_cmd(
         typer.Option("--cost", help="worst (default), det (the proposal's determinant) or trace."),
     ] = None,
     no_plot: Annotated[bool, typer.Option("--no-plot", help="Skip plan.png.")] = False,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", help="Processes evaluating candidates (default: the cores).")
+    ] = None,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
 ) -> None:
@@ -474,7 +478,13 @@ def plan_next_cmd(
     def body() -> str:
         with _Bar("plan-next", quiet or as_json) as bar:
             outcome = plan_next(
-                run, config=config, horizon=horizon, budget_s=budget_s, cost=cost, progress=bar.fraction
+                run,
+                config=config,
+                horizon=horizon,
+                budget_s=budget_s,
+                cost=cost,
+                jobs=jobs if jobs is not None else (os.cpu_count() or 1),
+                progress=bar.fraction,
             )
             write_plan_file(out, outcome.plan)
             if not no_plot:

@@ -8,9 +8,11 @@ when given, else from the run's config; command-line options override it.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import multiprocessing
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,8 +42,8 @@ from calibtool.planning.plan_file import (
     SensorSigma,
     SigmaSet,
 )
-from calibtool.planning.predict import DrivePath, MeasurementModel
-from calibtool.planning.search import Candidate, SearchResult, normalized_sigma, search
+from calibtool.planning.predict import DrivePath, DriveState, MeasurementModel, extend
+from calibtool.planning.search import Candidate, ExtendMany, SearchResult, normalized_sigma, search
 from calibtool.planning.settings import COST_NAMES, PlanningConfig
 
 ROLLOUT_DT_S = 0.05
@@ -91,6 +93,7 @@ def plan_next(
     horizon: int | None = None,
     budget_s: float | None = None,
     cost: str | None = None,
+    jobs: int = 1,
     progress: Callable[[float, str], None] | None = None,
 ) -> PlanOutcome:
     """Plan the next drive from ``run_dir``; raises :class:`PlanningError` (one line) when it cannot."""
@@ -166,17 +169,45 @@ def plan_next(
             )
         return out
 
-    result = search(
-        model,
-        expand,
-        cost=pc.cost,
-        horizon=pc.horizon,
-        beam_width=pc.beam_width,
-        budget_s=pc.budget_s,
-        time_weight_per_s=pc.time_weight_per_s,
-    )
+    with _extender(model, jobs) as extend_many:
+        result = search(
+            model,
+            expand,
+            cost=pc.cost,
+            horizon=pc.horizon,
+            beam_width=pc.beam_width,
+            budget_s=pc.budget_s,
+            time_weight_per_s=pc.time_weight_per_s,
+            extend_many=extend_many,
+        )
     plan, ro = _plan_file(belief, pc, result, T_start, log.name, library)
     return PlanOutcome(plan, result, grid, ro, belief, time.perf_counter() - t0, counter[0])
+
+
+_WORKER_MODEL: list[MeasurementModel] = []
+
+
+def _init_worker(model: MeasurementModel) -> None:
+    _WORKER_MODEL[:] = [model]
+
+
+def _extend_task(pair: tuple[DriveState, DrivePath]) -> DriveState:
+    return extend(_WORKER_MODEL[0], pair[0], pair[1])
+
+
+@contextlib.contextmanager
+def _extender(model: MeasurementModel, jobs: int) -> Iterator[ExtendMany | None]:
+    """Children evaluated in ``jobs`` forked processes sharing the model (None: in this one)."""
+    if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        yield None
+        return
+    with multiprocessing.get_context("fork").Pool(jobs, _init_worker, (model,)) as pool:
+
+        def many(pairs: list[tuple[DriveState, DrivePath]]) -> list[DriveState]:
+            chunk = max(1, len(pairs) // (4 * jobs))
+            return pool.map(_extend_task, pairs, chunksize=chunk)
+
+        yield many
 
 
 def _sigma_set(belief: Belief, sigma: NDArray[np.float64]) -> SigmaSet:

@@ -417,7 +417,9 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
     z0 = float(T0[2, 3])
 
     def base_at(q_ns: ArrayLike) -> NDArray[np.float64]:
-        T = path.poses(np.asarray(q_ns, np.int64).astype(np.float64) * 1e-9)  # planar: linear in x, y and heading
+        T = path.poses(
+            np.asarray(q_ns, np.int64).astype(np.float64) * 1e-9
+        )  # planar: linear in x, y and heading
         T[:, 2, 3] = z0
         return T
 

@@ -85,6 +85,8 @@ class Candidate:
 
 ExpandFn = Callable[[NDArray[np.float64], float], Sequence[Candidate]]
 """Candidates from an end pose (4, 4) with the time already driven (collision-free, in limits)."""
+ExtendMany = Callable[[list[tuple[DriveState, DrivePath]]], list[DriveState]]
+"""Predicted states of many (prefix state, next path) pairs, in order (in parallel, say)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,8 +128,15 @@ def search(
     beam_width: int,
     budget_s: float,
     time_weight_per_s: float,
+    extend_many: ExtendMany | None = None,
 ) -> SearchResult:
-    """The next drive by beam search (see the module docstring)."""
+    """The next drive by beam search (see the module docstring); ``extend_many`` evaluates the
+    children of a depth (default: one after another in this process)."""
+    if extend_many is None:
+
+        def extend_many(pairs: list[tuple[DriveState, DrivePath]]) -> list[DriveState]:
+            return [extend(model, st, path) for st, path in pairs]
+
     b = model.belief
     tol, est = b.tolerances, b.estimated
 
@@ -153,14 +162,15 @@ def search(
         return SearchResult("converged", root, root, 0)
     beam, evaluated, all_nodes = [root], 0, []
     for _ in range(horizon):
-        children: list[Node] = []
-        for node in beam:
-            for cand in expand(node.state.T_end, node.duration_s):
-                if node.duration_s + float(cand.path.t_s[-1]) > budget_s:
-                    continue
-                child = node_of(extend(model, node.state, cand.path), node, cand)
-                evaluated += 1
-                children.append(child)
+        todo = [
+            (node, cand)
+            for node in beam
+            for cand in expand(node.state.T_end, node.duration_s)
+            if node.duration_s + float(cand.path.t_s[-1]) <= budget_s
+        ]
+        states = extend_many([(node.state, cand.path) for node, cand in todo])
+        children = [node_of(st, node, cand) for st, (node, cand) in zip(states, todo, strict=True)]
+        evaluated += len(children)
         if not children:
             break
         all_nodes += children

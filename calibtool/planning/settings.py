@@ -42,7 +42,7 @@ class PlanningConfig(Strict):
     time_weight_per_s: Annotated[float, Field(ge=0)] = Field(
         default=0.002, description="cost added per second of driving (in units of the cost)"
     )
-    beam_width: Annotated[int, Field(ge=1, le=64)] = Field(default=6, description="prefixes kept per step")
+    beam_width: Annotated[int, Field(ge=1, le=64)] = Field(default=4, description="prefixes kept per step")
     grid_resolution_m: PositiveFloat = Field(default=0.05, description="cell size of the occupancy grid")
 
     @model_validator(mode="after")
