@@ -31,7 +31,7 @@ class PlanningConfig(Strict):
     )
     limits: PlanningLimits = PlanningLimits()
     horizon: Annotated[int, Field(ge=1, le=6)] = Field(
-        default=3, description="primitives per plan (look-ahead L)"
+        default=2, description="primitives per plan (look-ahead L)"
     )
     budget_s: PositiveFloat = Field(default=120.0, description="longest plan to drive, seconds")
     cost: CostName = Field(
