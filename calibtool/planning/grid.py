@@ -25,6 +25,7 @@ sideways offset at the longest reach stays below a quarter cell.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -154,6 +155,27 @@ class _ScanRays:
     bbox_xy_m: NDArray[np.float64]
 
 
+def _bounds(origin: ArrayLike, points: ArrayLike, max_range_m: float | None, i: int) -> list[float]:
+    """(x_min, y_min, x_max, y_max) of a scan's origin and points (cut at max_range_m), m."""
+    o = np.asarray(origin, dtype=np.float64).reshape(-1)
+    p = np.asarray(points)
+    if o.shape != (3,) or p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(
+            f"scan {i}: expected origin_xyz (3,) and points_xyz (N, 3), got {o.shape} and {p.shape}"
+        )
+    lo, hi = o[:2].copy(), o[:2].copy()
+    if len(p):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column: nothing seen
+            for k in (0, 1):
+                col_lo, col_hi = np.nanmin(p[:, k]), np.nanmax(p[:, k])
+                if np.isfinite(col_lo):
+                    lo[k], hi[k] = min(lo[k], col_lo), max(hi[k], col_hi)
+    if max_range_m is not None:
+        lo, hi = np.maximum(lo, o[:2] - max_range_m), np.minimum(hi, o[:2] + max_range_m)
+    return [*lo, *hi]
+
+
 def _relative(
     origin: ArrayLike, points: ArrayLike, floor_z_m: float, i: int
 ) -> tuple[NDArray[np.float64], NDArray[Any], NDArray[Any], NDArray[Any]]:
@@ -208,7 +230,7 @@ def _bin_rays(
     if len(reach):
         bearing = np.arctan2(y, x)
         bins = (np.floor((bearing + math.pi) * (n_bins / (2 * math.pi))).astype(np.int64)) % n_bins
-        np.maximum.at(reach_per_bin, bins, reach)
+        np.maximum.at(reach_per_bin, bins, reach.astype(np.float64, copy=False))
     centre = (np.arange(n_bins) + 0.5) * (2 * math.pi / n_bins) - math.pi
     seen = reach_per_bin > 0
     ex = o[0] + reach_per_bin[seen] * np.cos(centre[seen])
@@ -293,7 +315,7 @@ def build_occupancy_grid(
 
     Args:
         scans: ``(origin_xyz (3,), points_xyz (N, 3))`` per sensor per keyframe, odom frame, metres
-            (float32 or float64; NaN points are ignored). Iterated twice: pass a list.
+            (float32 or float64; NaN points are ignored).
         resolution_m: cell size.
         floor_z_m: z of the floor in odom; heights are ``z - floor_z_m``.
         min_height_m, max_height_m: the height band whose points are obstacles.
@@ -313,21 +335,17 @@ def build_occupancy_grid(
     if not scan_list:
         raise ValueError("build_occupancy_grid needs at least one scan")
     bands = (resolution_m, min_height_m, max_height_m, max_range_m)
-    binned = []
-    for i, (origin, points) in enumerate(scan_list):
-        o, x, y, z = _relative(origin, points, floor_z_m, i)
-        reach, _ = _reach(x, y, z, *bands)
-        binned.append(_bin_rays(o, x, y, reach, resolution_m))
-    boxes = np.array([b.bbox_xy_m for b in binned])
+    boxes = np.array([_bounds(o, p, max_range_m, i) for i, (o, p) in enumerate(scan_list)])
     margin = 2 * resolution_m if margin_m is None else margin_m
     origin_grid = np.floor((boxes[:, :2].min(axis=0) - margin) / resolution_m) * resolution_m
     top = boxes[:, 2:].max(axis=0) + margin
     w, h = (np.floor((top - origin_grid) / resolution_m).astype(np.int64) + 1).tolist()
     hit_scans = np.zeros(h * w, np.int32)
     crossed_scans = np.zeros(h * w, np.int32)
-    for i, ((origin, points), scan) in enumerate(zip(scan_list, binned, strict=True)):
+    for i, (origin, points) in enumerate(scan_list):
         o, x, y, z = _relative(origin, points, floor_z_m, i)
-        _, band = _reach(x, y, z, *bands)
+        reach, band = _reach(x, y, z, *bands)
+        scan = _bin_rays(o, x, y, reach, resolution_m)
         gx = np.floor((x[band] + (o[0] - origin_grid[0])) / resolution_m).astype(np.int64)
         gy = np.floor((y[band] + (o[1] - origin_grid[1])) / resolution_m).astype(np.int64)
         ok = (gx >= 0) & (gx < w) & (gy >= 0) & (gy < h)

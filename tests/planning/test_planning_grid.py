@@ -93,6 +93,7 @@ def test_heights_outside_the_band_are_not_obstacles_and_max_range_cuts_rays():
     assert v([[0.99, 0.0]])[0] == FREE  # a floor point's own cell is seen free
     assert v([[0.0, 0.99]])[0] != OCCUPIED  # above the band: not an obstacle
     assert v([[-0.99, 0.0]])[0] == OCCUPIED
+    assert v([[-1.3, 0.0]])[0] == UNKNOWN and v([[-0.9, 0.0]])[0] == FREE  # rays stop at the hit
     assert v([[0.0, -1.5]])[0] == FREE and v([[0.0, -2.8]])[0] == UNKNOWN  # cut at 2 m, no hit
     # the floor height is taken into account
     g_low = build_occupancy_grid([(o, pts)], RES_M, floor_z_m=-1.0)
