@@ -187,6 +187,27 @@ def rollout(
     )
 
 
+def extend(ro: Rollout, items: Sequence[Item], dt_s: float = 0.01) -> Rollout:
+    """``ro`` followed by ``items`` driven from its end pose (a beam search grows prefixes this way).
+
+    Every item starts and ends at rest, so this is the rollout of the joined items (to rounding),
+    sampled on ``ro``'s times and then every ``dt_s`` from its end. The limits are ``ro``'s.
+    """
+    tail = rollout(ro.xy_m[-1], float(ro.yaw_rad[-1]), items, ro.limits, dt_s)
+    t0 = ro.duration_s
+    return Rollout(
+        t_s=np.concatenate([ro.t_s, t0 + tail.t_s[1:]]),
+        xy_m=np.concatenate([ro.xy_m, tail.xy_m[1:]]),
+        yaw_rad=np.concatenate([ro.yaw_rad, tail.yaw_rad[1:]]),
+        v_mps=np.concatenate([ro.v_mps, tail.v_mps[1:]]),
+        w_radps=np.concatenate([ro.w_radps, tail.w_radps[1:]]),
+        primitive_end_s=ro.primitive_end_s + tuple(t0 + e for e in tail.primitive_end_s),
+        duration_s=t0 + tail.duration_s,
+        distance_m=ro.distance_m + tail.distance_m,
+        limits=ro.limits,
+    )
+
+
 def _deviation(t: NDArray[np.float64], sig: NDArray[np.float64], i: int, j: int) -> tuple[float, int]:
     """Largest deviation of the samples i..j from the chord between them, and where."""
     if j - i < 2:

@@ -10,6 +10,7 @@ import pytest
 from calibtool.errors import SimulationError
 from calibtool.planning.candidates import (
     Primitive,
+    extend,
     limits_spec,
     motion_spec,
     primitive_library,
@@ -104,6 +105,28 @@ def test_rollout_reproduces_the_simulator_trajectory_from_the_start_pose():
     v_from_xy = np.hypot(*np.diff(r.xy_m, axis=0).T) / np.diff(r.t_s)
     v_mid = np.abs(0.5 * (r.v_mps[1:] + r.v_mps[:-1]))
     assert np.max(np.abs(v_from_xy - v_mid)) <= LIMITS.a_max_mps2 * 0.02 / 4 + 1e-6  # a corner inside a step
+
+
+def test_extending_a_rollout_equals_driving_the_joined_items():
+    items = _sequence()
+    head = rollout(START_XY, START_YAW, items[:2], LIMITS)
+    grown = extend(extend(head, items[2:4]), items[4:])
+    whole = rollout(START_XY, START_YAW, items, LIMITS)
+    assert grown.duration_s == pytest.approx(whole.duration_s, abs=1e-9)
+    assert grown.distance_m == pytest.approx(whole.distance_m, abs=1e-9)
+    assert grown.primitive_end_s == pytest.approx(whole.primitive_end_s, abs=1e-9)
+    assert np.all(np.diff(grown.t_s) > 0)
+    traj = plan_trajectory(motion_spec(items, LIMITS), duration_s=whole.duration_s)
+    xyy = traj.sample(grown.t_s * 1e9)
+    c, s = math.cos(START_YAW), math.sin(START_YAW)
+    expected = np.column_stack(
+        [START_XY[0] + c * xyy[:, 0] - s * xyy[:, 1], START_XY[1] + s * xyy[:, 0] + c * xyy[:, 1]]
+    )
+    np.testing.assert_allclose(grown.xy_m, expected, atol=1e-9)
+    np.testing.assert_allclose(grown.yaw_rad, START_YAW + xyy[:, 2], atol=1e-9)
+    np.testing.assert_allclose(
+        grown.v_mps, np.interp(grown.t_s, whole.t_s, whole.v_mps), atol=LIMITS.a_max_mps2 * 0.01
+    )
 
 
 def test_schedule_drives_the_same_motion_within_millimetres():
