@@ -84,7 +84,7 @@ def primitive_library(limits: PlanningLimits | LimitsSpec) -> list[Primitive]:
     return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compare fields with numpy
 class Rollout:
     """A driven sequence of items sampled every ``dt_s`` (plus the end), in the odom frame of the start.
 

@@ -43,7 +43,7 @@ MIN_HIT_FRACTION = 0.25
 _MAX_BEARING_BINS = 1 << 16
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compare fields with numpy
 class OccupancyGrid:
     """A 2D grid: ``origin_xy_m`` (2,) corner of cell (0, 0), ``resolution_m`` cell size,
     ``cells`` (H, W) int8 of UNKNOWN / FREE / OCCUPIED, indexed ``[iy, ix]`` (odom frame).
