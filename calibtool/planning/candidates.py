@@ -84,7 +84,7 @@ def primitive_library(limits: PlanningLimits | LimitsSpec) -> list[Primitive]:
     return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compare fields with numpy
 class Rollout:
     """A driven sequence of items sampled every ``dt_s`` (plus the end), in the odom frame of the start.
 
@@ -184,6 +184,27 @@ def rollout(
         duration_s=duration,
         distance_m=float(np.sum(np.abs(v)) * dt_fine),
         limits=lim,
+    )
+
+
+def extend(ro: Rollout, items: Sequence[Item], dt_s: float = 0.01) -> Rollout:
+    """``ro`` followed by ``items`` driven from its end pose (a beam search grows prefixes this way).
+
+    Every item starts and ends at rest, so this is the rollout of the joined items (to rounding),
+    sampled on ``ro``'s times and then every ``dt_s`` from its end. The limits are ``ro``'s.
+    """
+    tail = rollout(ro.xy_m[-1], float(ro.yaw_rad[-1]), items, ro.limits, dt_s)
+    t0 = ro.duration_s
+    return Rollout(
+        t_s=np.concatenate([ro.t_s, t0 + tail.t_s[1:]]),
+        xy_m=np.concatenate([ro.xy_m, tail.xy_m[1:]]),
+        yaw_rad=np.concatenate([ro.yaw_rad, tail.yaw_rad[1:]]),
+        v_mps=np.concatenate([ro.v_mps, tail.v_mps[1:]]),
+        w_radps=np.concatenate([ro.w_radps, tail.w_radps[1:]]),
+        primitive_end_s=ro.primitive_end_s + tuple(t0 + e for e in tail.primitive_end_s),
+        duration_s=t0 + tail.duration_s,
+        distance_m=ro.distance_m + tail.distance_m,
+        limits=ro.limits,
     )
 
 
