@@ -366,6 +366,15 @@ def solve_cmd(
     ] = True,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing run directory.")] = False,
     no_html: Annotated[bool, typer.Option("--no-html", help="Skip report.html (faster).")] = False,
+    jobs: Annotated[
+        int | None,
+        typer.Option(
+            "--jobs",
+            "-j",
+            min=1,
+            help="Sensors measured and figures drawn at once, in processes (default: the cores).",
+        ),
+    ] = None,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
 ) -> None:
@@ -395,9 +404,12 @@ def solve_cmd(
         cfg = load_config(config)
         check_target(out, force)  # refuse before minutes of work, not after
         with _Bar("solve", quiet or as_json) as bar:
-            result = solve_logs(logs, cfg, em=em, command=["calibtool", *sys.argv[1:]], progress=bar.fraction)
+            n_jobs = jobs if jobs is not None else (os.cpu_count() or 1)
+            result = solve_logs(
+                logs, cfg, em=em, command=["calibtool", *sys.argv[1:]], progress=bar.fraction, jobs=n_jobs
+            )
             bar.fraction(1.0, "writing")
-            write_run_dir(result, out, force=force, html=not no_html)
+            write_run_dir(result, out, force=force, html=not no_html, jobs=n_jobs)
         dep = plan_deployment(result)
         if as_json:
             _print_json(run_json_dict(result, dep))

@@ -6,9 +6,12 @@ so memory is bounded by the keyframes, not by the log's length.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+import multiprocessing
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,7 +39,7 @@ from calibtool.geometry import (
     rotation_angle_rad,
     vec6_from_T,
 )
-from calibtool.io import Log, load_joint_states, load_odometry
+from calibtool.io import Log, Loss, load_joint_states, load_odometry, open_log
 from calibtool.model import PlaneObs, PointCloud
 from calibtool.pipeline.discover import LogSetup, SensorSetup
 
@@ -84,6 +87,8 @@ class SensorMeasurements:
     time_shift_s: float = 0.0
     """Added to the sensor's stamps before anything was measured (its clock offset as known then):
     the solver's offset for this sensor is relative to it."""
+    losses: list[Loss] = field(default_factory=list)
+    """Unreadable regions met by a reader of its own (a forked worker's), beside the log's."""
 
     @property
     def T_base_sensor_start(self) -> NDArray[np.float64]:
@@ -256,6 +261,20 @@ def _deskewed(
     return deskew_points(P, cloud.point_stamps_ns, wheel_sensor, cloud.stamp_ns)
 
 
+def needs_sensor_odometry(setup: SensorSetup, cfg: CalibConfig) -> bool:
+    """Whether the sensor's own odometry (KISS-ICP over every cloud) buys anything.
+
+    It feeds three things: the sensor's motion factors (``solver.motion.<type>.use``), the deskew
+    of a spinning LiDAR's sweeps, and the closed-form initialization of x, y and yaw. A depth
+    camera has no sweep to deskew, and its motion factors are off by default (its odometry drifts
+    by decimetres per second): then its KISS-ICP run, the most costly part of the front end, buys
+    only an initial x, y, yaw, which the plane factors find from the guess (and, far from it, the
+    solve measures again from its first solution: ``frontend.reseed``), so it is not run.
+    """
+    motion = getattr(cfg.solver.motion, setup.type.value)
+    return bool(motion.use) or setup.type.value == "lidar"
+
+
 def measure_sensor(
     log: Log,
     cfg: CalibConfig,
@@ -285,12 +304,15 @@ def measure_sensor(
             yield c
 
     notes: list[str] = []
-    traj: SensorTrajectory | None
-    try:
-        traj = run_sensor_odometry(tee(), setup.type.value, fe, wheel_motion_predictor(base_at, X0))
-    except FrontendError as err:
-        traj = None
-        notes.append(f"{setup.name}: no sensor odometry ({err})")
+    traj: SensorTrajectory | None = None
+    if needs_sensor_odometry(setup, cfg):
+        try:
+            traj = run_sensor_odometry(tee(), setup.type.value, fe, wheel_motion_predictor(base_at, X0))
+        except FrontendError as err:
+            notes.append(f"{setup.name}: no sensor odometry ({err})")
+    else:
+        for _ in tee():  # the stamps only: keyframes are chosen from them
+            pass
     if not stamps:
         raise LogError(
             f"sensor {setup.name}: no valid cloud on {setup.topic} inside the odometry's time span "
@@ -345,6 +367,79 @@ def measure_sensor(
         stats["outside"],
         time_shift_s,
     )
+
+
+SensorDone = Callable[[int, str], None]
+"""(sensors done, sensor name) after each sensor is measured."""
+
+_FORKED: list[tuple[Any, ...]] = []
+"""What :func:`measure_sensors` hands its forked workers (inherited, never pickled: the wheel
+odometry holds its interpolator)."""
+
+
+def measure_sensors(
+    log: Log,
+    path: Path,
+    cfg: CalibConfig,
+    setup: LogSetup,
+    odom: WheelOdometry,
+    seed: Sequence[int],
+    guesses: Mapping[str, NDArray[np.float64]],
+    time_shifts_s: Mapping[str, float],
+    jobs: int = 1,
+    done: SensorDone | None = None,
+) -> dict[str, SensorMeasurements]:
+    """:func:`measure_sensor` for every sensor of ``setup`` (keys in its order), ``jobs`` at once.
+
+    With ``jobs > 1`` (and where processes can fork) each sensor is measured in a forked process
+    reading its own handle on ``path``: KISS-ICP is one sensor's work at a time, so two cores
+    measure a LiDAR and two depth cameras in about the LiDAR's time. Sensors that run KISS-ICP
+    (:func:`needs_sensor_odometry`) start first. Every sensor draws from its own generator
+    (``seed`` + its index), and the losses a worker's reader meets come back in
+    :attr:`SensorMeasurements.losses` (:func:`log_losses` merges them), so the result does not
+    depend on ``jobs``.
+    """
+    sensors = list(setup.sensors)
+    rngs = [np.random.default_rng([*seed, j]) for j in range(len(sensors))]
+    jobs = min(jobs, len(sensors))
+    out: dict[int, SensorMeasurements] = {}
+    if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        for j, s in enumerate(sensors):
+            out[j] = measure_sensor(
+                log, cfg, s, odom, rngs[j], guesses.get(s.name), time_shifts_s.get(s.name, 0.0)
+            )
+            if done is not None:
+                done(len(out), s.name)
+        return {s.name: out[j] for j, s in enumerate(sensors)}
+    order = sorted(range(len(sensors)), key=lambda j: not needs_sensor_odometry(sensors[j], cfg))
+    _FORKED[:] = [(path, cfg, sensors, odom, rngs, guesses, time_shifts_s)]
+    try:
+        with multiprocessing.get_context("fork").Pool(jobs) as pool:
+            for j, m in pool.imap_unordered(_measure_forked, order):
+                out[j] = m
+                if done is not None:
+                    done(len(out), sensors[j].name)
+    finally:
+        _FORKED.clear()
+    return {s.name: out[j] for j, s in enumerate(sensors)}
+
+
+def _measure_forked(j: int) -> tuple[int, SensorMeasurements]:
+    path, cfg, sensors, odom, rngs, guesses, shifts = _FORKED[0]
+    s = sensors[j]
+    with open_log([path]) as log:
+        m = measure_sensor(log, cfg, s, odom, rngs[j], guesses.get(s.name), shifts.get(s.name, 0.0))
+        m.losses = list(log.losses)
+    return j, m
+
+
+def log_losses(log: Log, measured: Mapping[str, SensorMeasurements]) -> list[Loss]:
+    """The log's losses and those its sensors' own readers met, each once, in the order met."""
+    out: list[Loss] = []
+    for loss in [*log.losses, *(x for m in measured.values() for x in m.losses)]:
+        if loss not in out:
+            out.append(loss)
+    return out
 
 
 def _initialize(

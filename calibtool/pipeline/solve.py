@@ -30,10 +30,10 @@ from calibtool.model import PlaneObs, SensorType
 from calibtool.pipeline.discover import LogSetup, discover
 from calibtool.pipeline.measure import (
     LogMeasurements,
-    SensorMeasurements,
     WheelOdometry,
     load_wheel_odometry,
-    measure_sensor,
+    log_losses,
+    measure_sensors,
     planar_increments,
     wheel_increments,
 )
@@ -85,14 +85,16 @@ def measure_logs(
     progress: Progress = _noop,
     guesses: Mapping[str, NDArray[np.float64]] | None = None,
     time_shifts_s: Mapping[str, float] | None = None,
+    jobs: int = 1,
 ) -> list[LogMeasurements]:
     """Run the front end on every log; the first log decides the sensors when the config has none.
 
     guesses: per sensor name, the extrinsic the front end works with instead of the log's guess
     (see :func:`calibtool.pipeline.measure.measure_sensor`). time_shifts_s: per sensor name, the
-    clock offset its stamps are moved by before measuring.
+    clock offset its stamps are moved by before measuring. jobs: sensors measured at once, each in
+    a forked process of its own (:func:`calibtool.pipeline.measure.measure_sensors`); the result
+    does not depend on it.
     """
-    rng = np.random.default_rng(cfg.seed)
     out: list[LogMeasurements] = []
     sensors = None
     names = log_names(paths)
@@ -104,19 +106,15 @@ def measure_logs(
             odom = load_wheel_odometry(log, setup, cfg)
             log_cfg = with_floor(cfg, setup)
             t_read = time.perf_counter() - t0
-            measured: dict[str, SensorMeasurements] = {}
-            for j, s in enumerate(setup.sensors):
-                progress((k + j / max(len(setup.sensors), 1)) / len(paths), f"{name}: {s.name}")
-                measured[s.name] = measure_sensor(
-                    log,
-                    log_cfg,
-                    s,
-                    odom,
-                    rng,
-                    (guesses or {}).get(s.name),
-                    (time_shifts_s or {}).get(s.name, 0.0),
-                )
             origin = log.start_ns
+
+            def done(j: int, what: str, k: int = k, name: str = name, n: int = len(setup.sensors)) -> None:
+                progress((k + j / max(n, 1)) / len(paths), f"{name}: {what} measured")
+
+            measured = measure_sensors(
+                log, path, log_cfg, setup, odom, (cfg.seed, k), guesses or {}, time_shifts_s or {}, jobs, done
+            )
+            losses = log_losses(log, measured)
         out.append(
             LogMeasurements(
                 name,
@@ -124,7 +122,7 @@ def measure_logs(
                 odom,
                 measured,
                 {"read": t_read, "frontend": time.perf_counter() - t0 - t_read},
-                [f"{name}: {loss.describe(origin)}; solved on the rest" for loss in log.losses],
+                [f"{name}: {loss.describe(origin)}; solved on the rest" for loss in losses],
             )
         )
     return out
@@ -569,8 +567,11 @@ def solve_logs(
     em: bool = True,
     command: str | Sequence[str] = "calibtool solve",
     progress: Progress = _noop,
+    jobs: int = 1,
 ) -> CalibrationResult:
-    """Calibrate from ``paths`` (one or several logs of the same robot); see the module docstring."""
+    """Calibrate from ``paths`` (one or several logs of the same robot); see the module docstring.
+
+    jobs: sensors measured at once in forked processes (see :func:`measure_logs`)."""
     from calibtool.solver.solve import solve, solve_em
 
     t0 = time.perf_counter()
@@ -584,7 +585,7 @@ def solve_logs(
     def measure_and_solve(
         guesses: Mapping[str, NDArray[np.float64]] | None, shifts: Mapping[str, float] | None, what: str
     ) -> tuple[list[LogMeasurements], sp.CalibProblem, SolveOutput, list[_LogIndex]]:
-        logs = measure_logs(log_paths, cfg, progress, guesses, shifts)
+        logs = measure_logs(log_paths, cfg, progress, guesses, shifts, jobs)
         t1 = time.perf_counter()
         progress(0.9, what)
         problem, indices = build_problem(logs, cfg)

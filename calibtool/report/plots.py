@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import math
+import multiprocessing
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -204,6 +205,43 @@ FIGURES: tuple[tuple[str, str, Callable[[CalibrationResult], bytes | None]], ...
 )
 
 
-def render_figures(result: CalibrationResult, keys: Sequence[str] | None = None) -> dict[str, bytes | None]:
-    """PNG bytes (or None: no data) of each figure in :data:`FIGURES`, or only of ``keys``."""
-    return {key: fn(result) for key, _, fn in FIGURES if keys is None or key in keys}
+RENDER_ORDER = ("residuals", "sigmas", "map", "convergence", "trajectories")
+"""Costliest first (the sample figure-eight: 1.3, 1.3, 0.5, 0.5, 0.2 s), so that ``jobs``
+processes finish together."""
+
+_FORKED: list[CalibrationResult] = []
+
+
+def render_figures(
+    result: CalibrationResult, keys: Sequence[str] | None = None, jobs: int = 1
+) -> dict[str, bytes | None]:
+    """PNG bytes (or None: no data) of each figure in :data:`FIGURES`, or only of ``keys``.
+
+    jobs: figures rendered at once, each in a forked process (Agg is single-threaded; two cores
+    render the five figures in about the time of the costliest two); the bytes do not depend on it.
+    """
+    wanted = [key for key, _, _ in FIGURES if keys is None or key in keys]
+    jobs = min(jobs, len(wanted))
+    if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return {key: _render(result, key) for key in wanted}
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure
+
+    del matplotlib  # imported here once, inherited by the workers
+
+    order = sorted(wanted, key=lambda k: RENDER_ORDER.index(k) if k in RENDER_ORDER else len(RENDER_ORDER))
+    _FORKED[:] = [result]
+    try:
+        with multiprocessing.get_context("fork").Pool(jobs) as pool:
+            pngs = dict(zip(order, pool.map(_render_forked, order, chunksize=1), strict=True))
+    finally:
+        _FORKED.clear()
+    return {key: pngs[key] for key in wanted}
+
+
+def _render(result: CalibrationResult, key: str) -> bytes | None:
+    return next(fn for k, _, fn in FIGURES if k == key)(result)
+
+
+def _render_forked(key: str) -> bytes | None:
+    return _render(_FORKED[0], key)

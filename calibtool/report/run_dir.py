@@ -71,8 +71,10 @@ def _deployable_files(dep: Deployment) -> dict[str, str]:
     }
 
 
-def render_into(result: CalibrationResult, run_dir: Path, *, html: bool = True) -> list[str]:
-    """Write every file of a run into the existing empty ``run_dir``; returns the file names."""
+def render_into(result: CalibrationResult, run_dir: Path, *, html: bool = True, jobs: int = 1) -> list[str]:
+    """Write every file of a run into the existing empty ``run_dir``; returns the file names.
+
+    jobs: report figures rendered at once (:func:`calibtool.report.plots.render_figures`)."""
     tum = {tum_filename(t): t for t in result.trajectories}
     if len(tum) != len(result.trajectories):
         raise OutputError("two trajectories share a log name and label; give each (name, label) pair once")
@@ -93,7 +95,7 @@ def render_into(result: CalibrationResult, run_dir: Path, *, html: bool = True) 
         captions = {key: caption for key, caption, _ in FIGURES}
         _write(
             run_dir / "report.html",
-            report_html(result, render_figures(result), captions, names, deployment=dep.reason),
+            report_html(result, render_figures(result, jobs=jobs), captions, names, deployment=dep.reason),
         )
         names.append("report.html")
     return names
@@ -118,13 +120,18 @@ def _swap_in(tmp: Path, out_dir: Path) -> None:
 
 
 def write_run_dir(
-    result: CalibrationResult, out_dir: Path | str, *, force: bool = False, html: bool = True
+    result: CalibrationResult,
+    out_dir: Path | str,
+    *,
+    force: bool = False,
+    html: bool = True,
+    jobs: int = 1,
 ) -> Path:
     """Write ``result`` as a fresh run directory ``out_dir`` and return its path.
 
     Files: result.json, calibration.yaml, sensors.urdf.xacro, static_transforms.launch.py (these
     three not for a failed solve), config.yaml, trajectory_<log>_<label>.tum per trajectory and
-    (``html``) report.html.
+    (``html``) report.html, its figures rendered ``jobs`` at once.
     Raises :class:`OutputError` when ``out_dir`` exists without ``force`` or cannot be written.
     """
     out_dir = Path(out_dir)
@@ -138,7 +145,7 @@ def write_run_dir(
             one_line(f"cannot create the run directory beside {out_dir}: {err}; choose a writable --out")
         ) from err
     try:
-        render_into(result, tmp, html=html)
+        render_into(result, tmp, html=html, jobs=jobs)
         check_target(out_dir, force)
         _swap_in(tmp, out_dir)
     except OSError as err:

@@ -64,3 +64,23 @@ def test_report_without_plot_data_says_so(result: CalibrationResult) -> None:
     text = report_html(bare, figures, {k: c for k, c, _ in FIGURES})
     assert text.count("No data for this figure.") == 4
     assert text.count("data:image/png;base64,") == 1
+
+
+def test_figures_rendered_in_processes_are_the_same_bytes(result: CalibrationResult) -> None:
+    one = render_figures(result)
+    assert render_figures(result, jobs=2) == one
+    assert render_figures(result, ["map", "sigmas"], jobs=2) == {k: one[k] for k in ("map", "sigmas")}
+
+
+def test_figures_with_jobs_are_drawn_in_other_processes(result: CalibrationResult, monkeypatch) -> None:
+    import os
+
+    import calibtool.report.plots as plots
+
+    def pid_png(_: CalibrationResult) -> bytes:
+        return str(os.getpid()).encode()
+
+    monkeypatch.setattr(plots, "FIGURES", tuple((k, c, pid_png) for k, c, _ in plots.FIGURES))
+    assert set(render_figures(result, jobs=1).values()) == {str(os.getpid()).encode()}
+    pids = set(render_figures(result, jobs=2).values())
+    assert str(os.getpid()).encode() not in pids and 1 <= len(pids) <= 2

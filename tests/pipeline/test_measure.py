@@ -1,0 +1,94 @@
+"""The front end of one log: which sensors run KISS-ICP, and sensors measured in forked processes."""
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from calibtool.config import config_from_dict
+from calibtool.io import Loss, LostTopic, open_log
+from calibtool.pipeline.discover import discover
+from calibtool.pipeline.measure import (
+    SensorMeasurements,
+    load_wheel_odometry,
+    log_losses,
+    measure_sensor,
+    needs_sensor_odometry,
+)
+from calibtool.pipeline.solve import measure_logs, with_floor
+
+ROOT = Path(__file__).resolve().parents[2]
+FIG8 = ROOT / "sample_logs" / "jeeves_room_fig8"
+
+
+def _front_end(cfg_dict: dict):  # type: ignore[no-untyped-def]
+    cfg = config_from_dict(cfg_dict)
+    log = open_log([FIG8])
+    setup = discover(log, cfg)
+    return log, with_floor(cfg, setup), setup, load_wheel_odometry(log, setup, cfg)
+
+
+def test_kiss_icp_runs_for_lidars_and_for_depth_cameras_only_with_their_motion_factors():
+    _, cfg, setup, _ = _front_end({})
+    kinds = {s.name: needs_sensor_odometry(s, cfg) for s in setup.sensors}
+    assert kinds == {"re05": True, "kinect": False, "xtion": False}
+    _, cfg, setup, _ = _front_end({"solver": {"motion": {"rgbd": {"use": True}}}})
+    assert all(needs_sensor_odometry(s, cfg) for s in setup.sensors)
+
+
+@pytest.mark.parametrize("motion", [False, True])
+def test_a_depth_camera_is_measured_without_kiss_icp_unless_its_motion_counts(motion: bool):
+    log, cfg, setup, odom = _front_end({"solver": {"motion": {"rgbd": {"use": motion}}}})
+    kinect = next(s for s in setup.sensors if s.name == "kinect")
+    with log:
+        m = measure_sensor(log, cfg, kinect, odom, np.random.default_rng(0))
+    assert (m.trajectory is not None) is motion
+    assert m.n_clouds > 100 and 20 < len(m.keyframe_stamps_ns) < m.n_clouds
+    assert m.planes and set(m.map_points) == {int(t) for t in m.keyframe_stamps_ns}
+    assert m.init is not None  # the floor still gives z, roll and pitch
+
+
+def _same(a: SensorMeasurements, b: SensorMeasurements) -> None:
+    assert np.array_equal(a.keyframe_stamps_ns, b.keyframe_stamps_ns)
+    # equal up to rounding: open3d's and kiss-icp's threads may sum in another order
+    assert [p.stamp_ns for p in a.planes] == [p.stamp_ns for p in b.planes]
+    assert np.allclose([p.coeffs for p in a.planes], [p.coeffs for p in b.planes], atol=1e-9)
+    assert a.map_points.keys() == b.map_points.keys()
+    assert all(np.allclose(a.map_points[t], b.map_points[t], atol=1e-5) for t in a.map_points)
+    assert (a.trajectory is None) == (b.trajectory is None)
+    if a.trajectory is not None and b.trajectory is not None:
+        assert np.allclose(a.trajectory.T_first_sensor, b.trajectory.T_first_sensor, atol=1e-9)
+    assert np.allclose(a.T_base_sensor_start, b.T_base_sensor_start, atol=1e-9)
+
+
+def test_sensors_measured_in_processes_give_what_one_process_gives():
+    cfg = config_from_dict({})
+    (one,) = measure_logs([FIG8], cfg, jobs=1)
+    (two,) = measure_logs([FIG8], cfg, jobs=2)
+    assert list(two.sensors) == list(one.sensors)  # the setup's order
+    assert sorted(one.sensors) == ["kinect", "re05", "xtion"]
+    for name in one.sensors:
+        _same(one.sensors[name], two.sensors[name])
+
+
+def test_a_log_cut_short_is_noted_once_when_its_sensors_are_read_in_processes(tmp_path):
+    src = FIG8 / "jeeves_room_fig8.mcap"
+    log = tmp_path / "fig8_cut"
+    log.mkdir()
+    data = src.read_bytes()
+    (log / src.name).write_bytes(data[: int(0.75 * len(data))])
+    (log / "metadata.yaml").write_text((FIG8 / "metadata.yaml").read_text())
+    cfg = config_from_dict({})
+    (two,) = measure_logs([log], cfg, jobs=2)
+    assert len([n for n in two.loss_notes if "cut short" in n]) == 1, two.loss_notes
+    assert all(not s.losses or s.losses == two.sensors["re05"].losses for s in two.sensors.values())
+
+
+def test_losses_met_by_several_readers_are_listed_once_in_order():
+    a = Loss("x.mcap", 10, 5, "CRC mismatch", (LostTopic("/a", 2),), 1, 2, True)
+    b = Loss("x.mcap", 99, 1, "file ends inside a chunk", (), 3, None, False, True)
+
+    log = SimpleNamespace(losses=[a])
+    m = [SensorMeasurements(None, None, np.zeros(0, np.int64), [], None, losses=x) for x in ([a, b], [b])]  # type: ignore[arg-type]
+    assert log_losses(log, {"s1": m[0], "s2": m[1]}) == [a, b]  # type: ignore[arg-type]
