@@ -43,6 +43,34 @@ def select_keyframes(
     return np.asarray(keys, np.intp)
 
 
+class KeyframeStream:
+    """:func:`select_keyframes` one stamp at a time, for clouds read once in time order.
+
+    ``accept(stamp_ns)`` says whether that cloud is a keyframe; fed the sorted stamps of
+    :func:`select_keyframes`, it accepts exactly the clouds that function selects.
+    """
+
+    def __init__(self, T_world_base_at: PoseFunction, settings: KeyframeSettings) -> None:
+        self._pose_at = T_world_base_at
+        self._max_gap_ns = round(settings.max_interval_s * 1e9)
+        self._min_translation_m = settings.min_translation_m
+        self._cos_min = np.cos(settings.min_rotation_rad)
+        self._last: tuple[int, NDArray[np.float64]] | None = None
+
+    def accept(self, stamp_ns: int) -> bool:
+        """Whether the cloud at ``stamp_ns`` (later than every stamp fed before) is a keyframe."""
+        T = self._pose_at(np.array([stamp_ns], np.int64))[0]
+        if self._last is not None:
+            t_key, T_key = self._last
+            rel = relative_motions(T_key[None], T[None])[0]
+            moved = np.linalg.norm(rel[:3, 3]) >= self._min_translation_m
+            turned = (np.trace(rel[:3, :3]) - 1.0) / 2.0 <= self._cos_min
+            if not (moved or turned or stamp_ns - t_key >= self._max_gap_ns):
+                return False
+        self._last = (int(stamp_ns), T)
+        return True
+
+
 def select_keyframes_per_sensor(
     stamps_ns_by_sensor: Mapping[str, ArrayLike], T_world_base_at: PoseFunction, settings: KeyframeSettings
 ) -> dict[str, NDArray[np.intp]]:

@@ -1,7 +1,8 @@
 """Front end of one log: wheel odometry, sensor odometry, keyframes, planes and the initial guesses.
 
-Reads the log twice per sensor (once for KISS-ICP over every cloud, once for planes on keyframes),
-so memory is bounded by the keyframes, not by the log's length.
+Reads the log twice per sensor that runs KISS-ICP (once for KISS-ICP over every cloud, once for
+planes on keyframes), once per sensor that does not (:func:`needs_sensor_odometry`), so memory is
+bounded by the keyframes, not by the log's length.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from calibtool.config import CalibConfig
 from calibtool.errors import FrontendError, LogError
 from calibtool.frontend.floor import find_floor_in_sensor
 from calibtool.frontend.handeye import HandEyeInit, ParamStatus, init_extrinsic
-from calibtool.frontend.keyframes import select_keyframes
+from calibtool.frontend.keyframes import KeyframeStream, select_keyframes
 from calibtool.frontend.kiss import SensorTrajectory, run_sensor_odometry, wheel_motion_predictor
 from calibtool.frontend.motion import (
     PoseFunction,
@@ -305,14 +306,31 @@ def measure_sensor(
 
     notes: list[str] = []
     traj: SensorTrajectory | None = None
-    if needs_sensor_odometry(setup, cfg):
+    planes: list[PlaneObs] = []
+    map_points: dict[int, NDArray[np.float32]] = {}
+    wheel_sensor = sensor_pose_function(base_at, X0)
+    plane_settings = fe.planes.rgbd if setup.type.value == "rgbd" else fe.planes.lidar
+
+    def take(cloud: PointCloud, own_at: PoseFunction | None) -> None:
+        """Planes and map points of a keyframe's cloud."""
+        P = _deskewed(cloud, own_at, wheel_sensor)
+        planes.extend(extract_planes(P, setup.name, cloud.stamp_ns, plane_settings))
+        pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
+        map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
+
+    one_pass = not needs_sensor_odometry(setup, cfg)
+    if one_pass:  # keyframes chosen as the clouds come: the log is read once
+        stream = KeyframeStream(base_at, fe.keyframes)
+        for cloud in tee():
+            if len(stamps) > 1 and cloud.stamp_ns <= stamps[-2]:
+                one_pass = False  # header stamps out of order: choose among the sorted stamps below
+            elif one_pass and stream.accept(cloud.stamp_ns):
+                take(cloud, None)
+    else:
         try:
             traj = run_sensor_odometry(tee(), setup.type.value, fe, wheel_motion_predictor(base_at, X0))
         except FrontendError as err:
             notes.append(f"{setup.name}: no sensor odometry ({err})")
-    else:
-        for _ in tee():  # the stamps only: keyframes are chosen from them
-            pass
     if not stamps:
         raise LogError(
             f"sensor {setup.name}: no valid cloud on {setup.topic} inside the odometry's time span "
@@ -320,20 +338,15 @@ def measure_sensor(
         )
     cloud_stamps = np.unique(np.asarray(stamps, np.int64))
     keys = cloud_stamps[select_keyframes(cloud_stamps, base_at, fe.keyframes)]
-    key_set = set(int(k) for k in keys)
-    planes: list[PlaneObs] = []
-    map_points: dict[int, NDArray[np.float32]] = {}
-    wheel_sensor = sensor_pose_function(base_at, X0)
-    own_at = traj.pose_function() if traj is not None else None
-    plane_settings = fe.planes.rgbd if setup.type.value == "rgbd" else fe.planes.lidar
-    for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}, shift_ns, sweep_ns):
-        if cloud.stamp_ns not in key_set:
-            continue
-        key_set.discard(cloud.stamp_ns)
-        P = _deskewed(cloud, own_at, wheel_sensor)
-        planes.extend(extract_planes(P, setup.name, cloud.stamp_ns, plane_settings))
-        pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
-        map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
+    if not one_pass:
+        planes.clear()
+        map_points.clear()
+        key_set = set(int(k) for k in keys)
+        own_at = traj.pose_function() if traj is not None else None
+        for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}, shift_ns, sweep_ns):
+            if cloud.stamp_ns in key_set:
+                key_set.discard(cloud.stamp_ns)
+                take(cloud, own_at)
     init = _initialize(setup, X0, traj, planes, odom, cfg, notes)
     reseeded = None
     if guess is not None:

@@ -37,3 +37,25 @@ def test_per_sensor_and_empty() -> None:
     assert out["lidar"].tolist()[:3] == [0, 3, 6]
     assert out["kinect"].tolist()[:3] == [0, 2, 4]  # 0.12 m per kinect frame: every other one
     assert select_keyframes(np.zeros(0, np.int64), at, SETTINGS).size == 0
+
+
+def test_the_stream_accepts_exactly_the_selected_keyframes():
+    from calibtool.frontend.keyframes import KeyframeStream
+
+    rng = np.random.default_rng(3)
+    stamps = np.cumsum(rng.integers(50_000_000, 150_000_000, 400)).astype(np.int64)
+    t_s = stamps / 1e9
+    T = np.tile(np.eye(4), (len(stamps), 1, 1))
+    moving = (t_s % 20 < 12)[1:]  # stops now and then: the time limit decides there
+    x = 0.2 * np.concatenate([[0.0], np.cumsum(np.diff(t_s) * moving)])
+    yaw = 0.8 * np.sin(1.5 * x)
+    T[:, 0, 0] = T[:, 1, 1] = np.cos(yaw)
+    T[:, 1, 0], T[:, 0, 1] = np.sin(yaw), -np.sin(yaw)
+    T[:, 0, 3] = x
+    at = pose_interpolator(stamps, T)
+    settings = KeyframeSettings(min_translation_m=0.15, min_rotation_rad=0.3, max_interval_s=2.0)
+    stream = KeyframeStream(at, settings)
+    accepted = np.flatnonzero([stream.accept(int(t)) for t in stamps])
+    selected = select_keyframes(stamps, at, settings)
+    assert 10 < len(selected) < len(stamps) // 2
+    assert np.array_equal(accepted, selected)

@@ -4,7 +4,6 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-import pytest
 
 from calibtool.config import config_from_dict
 from calibtool.io import Loss, LostTopic, open_log
@@ -37,16 +36,34 @@ def test_kiss_icp_runs_for_lidars_and_for_depth_cameras_only_with_their_motion_f
     assert all(needs_sensor_odometry(s, cfg) for s in setup.sensors)
 
 
-@pytest.mark.parametrize("motion", [False, True])
-def test_a_depth_camera_is_measured_without_kiss_icp_unless_its_motion_counts(motion: bool):
+def _kinect(motion: bool) -> tuple[SensorMeasurements, int]:
+    """The kinect measured with its motion factors on or off, and how often its topic was read."""
     log, cfg, setup, odom = _front_end({"solver": {"motion": {"rgbd": {"use": motion}}}})
     kinect = next(s for s in setup.sensors if s.name == "kinect")
+    reads = []
+    messages = log.messages
+
+    def counted(topics=None, **kw):  # type: ignore[no-untyped-def]
+        reads.append(topics)
+        return messages(topics=topics, **kw)
+
+    log.messages = counted  # type: ignore[method-assign]
     with log:
         m = measure_sensor(log, cfg, kinect, odom, np.random.default_rng(0))
-    assert (m.trajectory is not None) is motion
-    assert m.n_clouds > 100 and 20 < len(m.keyframe_stamps_ns) < m.n_clouds
-    assert m.planes and set(m.map_points) == {int(t) for t in m.keyframe_stamps_ns}
-    assert m.init is not None  # the floor still gives z, roll and pitch
+    return m, reads.count([kinect.topic])
+
+
+def test_a_depth_camera_is_measured_without_kiss_icp_in_one_read_unless_its_motion_counts():
+    (off, reads_off), (on, reads_on) = _kinect(False), _kinect(True)
+    assert off.trajectory is None and on.trajectory is not None
+    assert (reads_off, reads_on) == (1, 2)
+    assert off.n_clouds > 100 and 20 < len(off.keyframe_stamps_ns) < off.n_clouds
+    assert off.planes and set(off.map_points) == {int(t) for t in off.keyframe_stamps_ns}
+    assert off.init is not None  # the floor still gives z, roll and pitch
+    # keyframes chosen as the clouds come are those chosen among all stamps; no deskew for a camera
+    assert np.array_equal(off.keyframe_stamps_ns, on.keyframe_stamps_ns)
+    assert [p.coeffs.tolist() for p in off.planes] == [p.coeffs.tolist() for p in on.planes]
+    assert all(np.array_equal(off.map_points[t], on.map_points[t]) for t in off.map_points)
 
 
 def _same(a: SensorMeasurements, b: SensorMeasurements) -> None:
@@ -92,3 +109,23 @@ def test_losses_met_by_several_readers_are_listed_once_in_order():
     log = SimpleNamespace(losses=[a])
     m = [SensorMeasurements(None, None, np.zeros(0, np.int64), [], None, losses=x) for x in ([a, b], [b])]  # type: ignore[arg-type]
     assert log_losses(log, {"s1": m[0], "s2": m[1]}) == [a, b]  # type: ignore[arg-type]
+
+
+def test_a_depth_camera_whose_stamps_go_back_is_measured_on_its_sorted_stamps(monkeypatch):
+    import calibtool.pipeline.measure as measure
+
+    clouds = measure._clouds
+
+    def swapped(*args, **kw):  # type: ignore[no-untyped-def]
+        it = clouds(*args, **kw)
+        first = [next(it) for _ in range(40)]
+        first[20], first[21] = first[21], first[20]  # two headers out of order
+        yield from first
+        yield from it
+
+    straight, _ = _kinect(False)
+    monkeypatch.setattr(measure, "_clouds", swapped)
+    back, reads = _kinect(False)
+    assert reads == 2  # read again, keyframes chosen among the sorted stamps
+    assert np.array_equal(back.keyframe_stamps_ns, straight.keyframe_stamps_ns)
+    assert sorted(p.stamp_ns for p in back.planes) == sorted(p.stamp_ns for p in straight.planes)
