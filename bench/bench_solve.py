@@ -438,6 +438,205 @@ def print_memory(m: dict[str, Any]) -> None:
     )
 
 
+# -- (d) whole processes against kiss_icp_pipeline -------------------------------------------
+
+PEER = "kiss_icp_pipeline"
+
+
+def _timed(cmd: list[str], cwd: Path, env: dict[str, str] | None = None) -> dict[str, Any]:
+    """Run ``cmd`` to its end: wall s, CPU s (user + system, its children included), peak RSS MiB
+    (the largest of the process and the children it waited for), exit code, 1-min load before."""
+    import os
+
+    load = os.getloadavg()[0]
+    t = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, ru = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    return {
+        "wall_s": wall,
+        "cpu_s": ru.ru_utime + ru.ru_stime,
+        "peak_mib": ru.ru_maxrss / 1024.0,
+        "exit": proc.returncode,
+        "load_1min": load,
+        "stderr_tail": err.strip().splitlines()[-1:] if proc.returncode not in (0, 6) else [],
+    }
+
+
+def _cloud_topics(log: Path) -> tuple[list[str], float, int]:
+    """The log's PointCloud2 topics, its length (s, first to last cloud) and its clouds."""
+    from calibtool.io import POINTCLOUD2, open_log
+
+    with open_log([log]) as lg:
+        topics = sorted(lg.topics_of_type(POINTCLOUD2))
+        n, lo, hi = 0, None, None
+        for rec in lg.messages(topics=topics):
+            n += 1
+            lo = rec.stamp_ns if lo is None else min(lo, rec.stamp_ns)
+            hi = rec.stamp_ns if hi is None else max(hi, rec.stamp_ns)
+    return topics, ((hi or 0) - (lo or 0)) / 1e9, n
+
+
+def _tree_env(tree: Path) -> dict[str, str]:
+    import os
+
+    return {**os.environ, "PYTHONPATH": str(tree)}
+
+
+def _baseline_tree(rev: str, work: Path) -> Path:
+    """The project at ``rev`` (``git archive``) with this checkout's compiled decoder copied in."""
+    import shutil
+
+    tree = work / f"rev_{rev}"
+    tree.mkdir()
+    archive = subprocess.run(["git", "archive", rev], cwd=ROOT, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+    for so in (ROOT / "calibtool" / "io").glob("_pointcloud2*.so"):
+        shutil.copy(so, tree / "calibtool" / "io" / so.name)
+    return tree
+
+
+def _accuracy(run_dir: Path, truth: Path, env: dict[str, str]) -> dict[str, Any]:
+    out = subprocess.run(
+        [sys.executable, "-m", "calibtool", "compare", str(run_dir), str(truth), "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        check=True,
+    )
+    s = json.loads(out.stdout)["summary"]
+    return {
+        "max_translation_mm": 1e3 * s["max_translation_error_m"],
+        "max_rotation_deg": float(np.degrees(s["max_rotation_error_rad"])),
+        "outside_3sigma": s["n_outside_3sigma"],
+    }
+
+
+def full_rate_log(work: Path) -> Path:
+    """The sample figure-eight's scenario without its ``robot_overrides``: the robot's own rates."""
+    scenario = yaml.safe_load(SAMPLE_SCENARIO.read_text())
+    scenario.pop("robot_overrides", None)
+    scenario["name"] = "jeeves_room_fig8_full"
+    scenario["compression_level"] = 1
+    path = work / "fig8_full.yaml"
+    path.write_text(yaml.safe_dump(scenario))
+    log = work / "fig8_full"
+    cmd = [sys.executable, "-m", "calibtool", "simulate", "--scenario", str(path), "--out", str(log)]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, env=_tree_env(ROOT))
+    return log
+
+
+def against_peer(
+    logs: list[tuple[Path, Path | None]], work: Path, rounds: int, baseline: str | None
+) -> dict[str, Any]:
+    """Per log (and its truth): ``rounds`` alternating rounds of ``calibtool solve`` (this checkout,
+    then ``baseline`` when given) and ``kiss_icp_pipeline --topic T LOG`` (its defaults) on each
+    cloud topic one after another, every one a whole process; medians and the ratios."""
+    peer = Path(sys.executable).with_name(PEER)
+    trees = {"calibtool solve": ROOT}
+    if baseline:
+        trees[f"calibtool solve @{baseline}"] = _baseline_tree(baseline, work)
+    out: list[dict[str, Any]] = []
+    for log, truth in logs:
+        topics, duration_s, clouds = _cloud_topics(log)
+        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in [*trees, PEER]}
+        accuracy: dict[str, Any] = {}
+        for k in range(rounds):
+            for name, tree in trees.items():
+                run_dir = work / f"run_{len(out)}_{k}_{abs(hash(name))}"
+                cmd = [sys.executable, "-m", "calibtool", "solve", str(log), "--out", str(run_dir), "-q"]
+                runs[name].append(_timed(cmd, ROOT, _tree_env(tree)))
+                if k == 0 and truth is not None:
+                    accuracy[name] = _accuracy(run_dir, truth, _tree_env(ROOT))
+            peer_dir = work / f"peer_{len(out)}_{k}"
+            peer_dir.mkdir()
+            steps = [_timed([str(peer), "--topic", t, str(log)], peer_dir) for t in topics]
+            runs[PEER].append(
+                {
+                    "wall_s": sum(s["wall_s"] for s in steps),
+                    "cpu_s": sum(s["cpu_s"] for s in steps),
+                    "peak_mib": max(s["peak_mib"] for s in steps),
+                    "exit": max(s["exit"] for s in steps),
+                    "load_1min": steps[0]["load_1min"],
+                    "stderr_tail": [x for s in steps for x in s["stderr_tail"]],
+                }
+            )
+            print(
+                f"  {log.name} round {k + 1}: "
+                + ", ".join(f"{n} {r[-1]['wall_s']:.1f} s" for n, r in runs.items()),
+                flush=True,
+            )
+        peer_walls = [r["wall_s"] for r in runs[PEER]]
+        rows = {}
+        for name, rs in runs.items():
+            walls = [r["wall_s"] for r in rs]
+            rows[name] = {
+                "wall_s": float(np.median(walls)),
+                "walls_s": walls,
+                "cpu_s": float(np.median([r["cpu_s"] for r in rs])),
+                "peak_mib": max(r["peak_mib"] for r in rs),
+                "exits": [r["exit"] for r in rs],
+                "loads_1min": [r["load_1min"] for r in rs],
+                "realtime_factor": duration_s / float(np.median(walls)),
+                "ratio_to_peer": float(np.median([w / p for w, p in zip(walls, peer_walls, strict=True)])),
+                "errors": [x for r in rs for x in r["stderr_tail"]],
+                **({"accuracy": accuracy[name]} if name in accuracy else {}),
+            }
+        out.append(
+            {"log": log.name, "topics": topics, "duration_s": duration_s, "clouds": clouds, "rows": rows}
+        )
+    return {"rounds": rounds, "baseline": baseline, "logs": out}
+
+
+def print_against_peer(p: dict[str, Any]) -> None:
+    heads = [
+        "log / tool",
+        "wall s",
+        "CPU s",
+        "peak MiB",
+        "real-time ×",
+        "× peer",
+        "load",
+        "max mm",
+        "max deg",
+    ]
+    rows = []
+    for e in p["logs"]:
+        rows.append([f"{e['log']} ({e['duration_s']:.0f} s, {e['clouds']} clouds)", *[None] * 8])
+        for name, r in e["rows"].items():
+            acc = r.get("accuracy", {})
+            loads = r["loads_1min"]
+            rows.append(
+                [
+                    f"  {name}",
+                    r["wall_s"],
+                    r["cpu_s"],
+                    r["peak_mib"],
+                    r["realtime_factor"],
+                    r["ratio_to_peer"],
+                    f"{min(loads):.1f}-{max(loads):.1f}",
+                    acc.get("max_translation_mm"),
+                    acc.get("max_rotation_deg"),
+                ]
+            )
+    print(
+        table(
+            heads,
+            rows,
+            f"\n(d) whole processes, medians of {p['rounds']} alternating rounds; × peer: median of the "
+            f"per-round ratios to {PEER} (its defaults) on the same topics one after another; load: the "
+            "1-min load average before each run; max mm / deg: worst extrinsic error against the truth",
+        )
+    )
+    for e in p["logs"]:
+        for name, r in e["rows"].items():
+            if r["errors"]:
+                print(f"  {e['log']} {name}: {r['errors'][0]}")
+
+
 # -- main ----------------------------------------------------------------------------------
 
 
@@ -449,6 +648,10 @@ def main() -> int:
     ap.add_argument("--skip-e2e", action="store_true")
     ap.add_argument("--skip-scaling", action="store_true")
     ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--skip-peer", action="store_true")
+    ap.add_argument("--peer-rounds", type=int, default=3, help="alternating rounds of (d)")
+    ap.add_argument("--no-full", action="store_true", help="(d) on the sample only, not the full-rate log")
+    ap.add_argument("--baseline", metavar="REV", help="(d): also time `calibtool solve` at this revision")
     ap.add_argument(
         "--no-em", action="store_true", help="solve without EM in (a) and (c) (default: EM, as the CLI)"
     )
@@ -472,6 +675,18 @@ def main() -> int:
         with tempfile.TemporaryDirectory(prefix="bench_solve_") as tmp:
             out["memory"] = memory(Path(tmp), not args.no_em)
         print_memory(out["memory"])
+    if not args.skip_peer:
+        print(f"\n(d) whole processes against {PEER} ...", flush=True)
+        with tempfile.TemporaryDirectory(prefix="bench_solve_") as tmp:
+            work = Path(tmp)
+            logs: list[tuple[Path, Path | None]] = [
+                (SAMPLE_LOGS / "jeeves_room_fig8", SAMPLE_LOGS / "jeeves_room_fig8.truth.yaml")
+            ]
+            if not args.no_full:
+                full = full_rate_log(work)
+                logs.append((full, full.with_name(full.name + ".truth.yaml")))
+            out["against_peer"] = against_peer(logs, work, args.peer_rounds, args.baseline)
+        print_against_peer(out["against_peer"])
     return finish("solve", out, t_start)
 
 
