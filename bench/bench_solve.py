@@ -23,9 +23,20 @@
     the same keyframes). Reports MB above the process's RSS after imports and MB per keyframe: if
     memory is bounded by the keyframes, the third log costs about what the first does.
 
+(d) Whole processes against ``kiss_icp_pipeline --topic T LOG`` (KISS-ICP's own pipeline, its
+    defaults) on every PointCloud2 topic of the log, one after another: what a user who runs the
+    tools the field already has would compare. On the sample figure-eight and on the same scenario
+    at the robot's full rates (simulated; ``--no-full`` skips it), ``--peer-rounds`` (3)
+    alternating rounds of ``python -m calibtool solve LOG`` (this checkout; with ``--baseline REV``
+    also that revision, from ``git archive``), then the peer. Reports medians of wall time, CPU
+    time (children included), peak RSS, the real-time factor (cloud span / wall), the median of
+    the per-round ratios to the peer, the 1-min load average before each run, and the worst
+    extrinsic error against the truth (``calibtool compare``, first round).
+
 Simulated logs go to a temporary directory that is removed. Prints tables, writes
 ``bench/results/solve.json``. Usage: ``.venv/bin/python bench/bench_solve.py [--sizes 100 1000 5000]
-[--curvature-radpm C] [--no-em] [--rounds N] [--skip-e2e] [--skip-scaling] [--skip-memory]``.
+[--curvature-radpm C] [--no-em] [--rounds N] [--skip-e2e] [--skip-scaling] [--skip-memory]
+[--skip-peer] [--peer-rounds N] [--no-full] [--baseline REV]``.
 (a) and (c) solve with EM, as ``calibtool solve`` does by default.
 """
 
@@ -548,7 +559,7 @@ def against_peer(
             for name, tree in trees.items():
                 run_dir = work / f"run_{len(out)}_{k}_{abs(hash(name))}"
                 cmd = [sys.executable, "-m", "calibtool", "solve", str(log), "--out", str(run_dir), "-q"]
-                runs[name].append(_timed(cmd, ROOT, _tree_env(tree)))
+                runs[name].append(_timed(cmd, work, _tree_env(tree)))  # not ROOT: -m puts the cwd first
                 if k == 0 and truth is not None:
                     accuracy[name] = _accuracy(run_dir, truth, _tree_env(ROOT))
             peer_dir = work / f"peer_{len(out)}_{k}"
