@@ -1,6 +1,7 @@
 """The command line: every command runs, bad input gives one line and a non-zero exit, no traceback."""
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -235,3 +236,22 @@ def test_solve_rejects_a_config_typo_before_reading(tmp_path):
     res = runner.invoke(app, ["solve", str(STRAIGHT), "--config", str(cfg), "--out", str(tmp_path / "r")])
     assert res.exit_code == 2 and "unknown key 'solver.optimiser'" in res.output
     assert not (tmp_path / "r").exists()
+
+
+def test_solve_jobs_default_to_the_cores_and_zero_is_refused(tmp_path, monkeypatch):
+    import calibtool.pipeline.solve as solve_mod
+    from calibtool.errors import LogError
+
+    seen = []
+
+    def stop(logs, cfg, **kw):  # type: ignore[no-untyped-def]
+        seen.append(kw["jobs"])
+        raise LogError("stopped before reading")
+
+    monkeypatch.setattr(solve_mod, "solve_logs", stop)
+    for extra in ([], ["--jobs", "3"]):
+        res = runner.invoke(app, ["solve", str(STRAIGHT), "--out", str(tmp_path / "r"), "-q", *extra])
+        assert res.exit_code == 3 and "stopped before reading" in res.output
+    assert seen == [os.cpu_count() or 1, 3]
+    res = runner.invoke(app, ["solve", str(STRAIGHT), "--out", str(tmp_path / "r"), "--jobs", "0"])
+    assert res.exit_code == 2 and "--jobs" in res.output
