@@ -1,0 +1,597 @@
+"""Closed-loop planning benchmark: how much driving until every calibration parameter is known.
+
+Per cell (world, method, seed): simulate a 1 m straight first drive (reduced sensor rates, as
+bench_real_conditions.py), solve it zero-config (`python -m calibtool solve LOG1 ... --out RUN`,
+whole process, every log so far together), then repeat: choose the next drive by the method,
+simulate it FROM THE TRUE POSE WHERE THE ROBOT STOPPED (the previous log's true trajectory,
+composed with that log's start pose) in the same world with the same robot and a new seed, solve
+all logs again, until converged or out of driving budget. Converged: every estimated parameter's
+posterior sigma AND its true error (`calibtool compare` against the truth) within its tolerance
+(the run's `solver.observability.tolerances`).
+
+Methods: the fixed recipes `back-and-forth`, `spin`, `figure-eight`, `straight-spin`, `square`
+(one chunk of configs/sim/motions/ per iteration; a chunk that would come closer to an obstacle
+than the planning footprint plus clearance is shrunk, then mirrored, and the cell stops with
+`no_fit` when even the smallest does not fit), `random` (collision-free random straights, spins
+and arcs, about `--chunk-s` per iteration) and `plan-next` (`calibtool plan-next RUN --out
+PLAN.yaml`, the plan simulated as the motion; stops when the plan says `converged` or `no_gain`).
+
+Usage (from the project root):
+    .venv/bin/python bench/bench_planning.py --worlds room,corridor --methods figure-eight,spin,random \
+        --seeds 1 --budget-s 120
+    .venv/bin/python bench/bench_planning.py                        # every world and method, 10 seeds
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _loop
+from _common import RESULTS_DIR, ROOT, finish, machine, table
+from bench_real_conditions import REDUCED
+
+MOTIONS = ROOT / "configs" / "sim" / "motions"
+WORLDS = ("room", "corridor", "hall", "sparse_hall")
+RECIPES: dict[str, tuple[str, bool]] = {  # method -> (motion file, may be mirrored)
+    "back-and-forth": ("chunk_back_and_forth", True),
+    "spin": ("spin_in_place", True),
+    "figure-eight": ("chunk_figure_eight", False),
+    "straight-spin": ("chunk_straight_spin", True),
+    "square": ("square", True),
+}
+METHODS = (*RECIPES, "random", "plan-next")
+FIRST_DRIVE = "straight_1m"
+SOLVE_EXIT_RESULT = (0, 6, 7)  # ok, degenerate, failed: a result.json was written
+PREDICTION_BAND = (0.7, 1.4)
+
+
+class BenchError(RuntimeError):
+    """A setting or a tool this benchmark needs is missing (one line, with the fix)."""
+
+
+def calibtool(*args: str) -> subprocess.CompletedProcess[str]:
+    """``python -m calibtool ARGS`` in a fresh process (this checkout first on the path)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return subprocess.run([sys.executable, "-m", "calibtool", *args], env=env, capture_output=True, text=True)
+
+
+def require_plan_next() -> None:
+    """Raise :class:`BenchError` when this checkout's CLI has no ``plan-next`` command."""
+    proc = calibtool("plan-next", "--help")
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["(no output)"])[-1].strip(" │╭╰─")
+        raise BenchError(
+            f"method plan-next needs `calibtool plan-next`, which this checkout lacks (`python -m "
+            f"calibtool plan-next --help` exited {proc.returncode}: {last}); merge the branch that "
+            "adds it, or leave plan-next out of --methods"
+        )
+
+
+@dataclass
+class Settings:
+    budget_s: float
+    chunk_s: float
+    radius_m: float
+    limits: dict[str, float]
+    work: Path
+    full: bool = False
+
+
+@dataclass
+class Cell:
+    world: str
+    method: str
+    seed: int
+    full: bool = False
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    stop: str = ""
+    wall_s: float = 0.0
+
+    @property
+    def tag(self) -> str:
+        return f"{self.world}/{self.method}/s{self.seed}{'/full' if self.full else ''}"
+
+
+def sensors_overrides(full: bool) -> dict[str, Any] | None:
+    return None if full else {"sensors": {k: dict(v) for k, v in REDUCED.items()}}
+
+
+def log_seed(seed: int, k: int) -> int:
+    """Seed of the k-th log of a cell: the first drive is the same for every method of a seed."""
+    return 1 + 1000 * seed + k
+
+
+def simulate_chunk(
+    world: str, motion: dict[str, Any] | Path, out: Path, seed: int, start: Any, full: bool
+) -> dict[str, Any]:
+    """Simulate one log from a true world pose; its length, distance and true end pose in the world."""
+    from calibtool.pipeline.simulate import simulate
+
+    summary = simulate(
+        world,
+        "jeeves",
+        motion,
+        out,
+        fmt="mcap",
+        seed=seed,
+        start_pose=start,
+        robot_overrides=sensors_overrides(full),
+        truth_rate_hz=50.0,
+        check_collisions=True,
+    )
+    tum = summary.trajectory_path
+    return {
+        "log": str(summary.log_path),
+        "truth": str(summary.truth_path),
+        "duration_s": summary.duration_s,
+        "distance_m": _loop.path_length_m(tum),
+        "start_world": [start.xy_m[0], start.xy_m[1], start.yaw_rad],
+        "end": _loop.compose(start, _loop.end_pose_in_odom(tum)),
+        "sim_wall_s": summary.wall_time_s,
+    }
+
+
+def solve_and_judge(logs: list[str], truth: str, run: Path) -> dict[str, Any]:
+    """`calibtool solve` on every log so far, then the result judged against the truth."""
+    from calibtool.pipeline.compare import compare
+
+    t0 = time.perf_counter()
+    proc = calibtool("solve", *logs, "--out", str(run), "--quiet", "--no-html", "--force")
+    wall = time.perf_counter() - t0
+    if proc.returncode not in SOLVE_EXIT_RESULT:
+        tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        return {"status": "error", "exit_code": proc.returncode, "solve_wall_s": wall, "error": tail}
+    result = json.loads((run / "result.json").read_text(encoding="utf-8"))
+    cmp = compare(run, Path(truth)).to_dict()
+    errors = {p["parameter"]: float(p["error"]) for p in cmp["parameters"] if p["error"] is not None}
+    verdict = _loop.judge(result, errors)
+    worst_s, worst_s_v = verdict.worst("sigma")
+    worst_e, worst_e_v = verdict.worst("error")
+    return {
+        "status": result["status"],
+        "exit_code": proc.returncode,
+        "solve_wall_s": wall,
+        "sigma": {k: v for k, v in _loop.estimated_sigmas(result).items()},
+        "error": {k: errors.get(k) for k in verdict.sigma_over_tol},
+        "sigma_over_tol": verdict.sigma_over_tol,
+        "error_over_tol": verdict.error_over_tol,
+        "n_params": len(verdict.sigma_over_tol),
+        "n_sigma_met": sum(v <= 1.0 for v in verdict.sigma_over_tol.values()),
+        "n_error_met": sum(v <= 1.0 for v in verdict.error_over_tol.values()),
+        "worst_sigma": [worst_s, worst_s_v],
+        "worst_error": [worst_e, worst_e_v],
+        "converged": verdict.converged,
+    }
+
+
+# ------------------------------------------------------------------------------------ the methods
+NextFn = Callable[[Cell, Any, Path, int], tuple[dict[str, Any] | Path | None, dict[str, Any]]]
+
+
+def recipe_next(method: str, world_obj: Any, s: Settings) -> NextFn:
+    """The next chunk of a fixed recipe, shrunk or mirrored to fit where the robot stands."""
+    name, mirror_ok = RECIPES[method]
+    doc = yaml.safe_load((MOTIONS / f"{name}.yaml").read_text(encoding="utf-8"))
+
+    def nxt(cell: Cell, start: Any, run: Path, k: int) -> tuple[dict[str, Any] | None, dict[str, Any]]:
+        fitted = _loop.fit_recipe(world_obj, name, doc["primitives"], s.limits, start, s.radius_m, mirror_ok)
+        if fitted is None:
+            return None, {"stop": "no_fit"}
+        return fitted.motion, {"scale": fitted.scale, "mirrored": fitted.mirrored}
+
+    return nxt
+
+
+def random_next(world_obj: Any, s: Settings, seed: int, world: str) -> NextFn:
+    rng = np.random.default_rng([seed, WORLDS.index(world) if world in WORLDS else 99, 7])
+
+    def nxt(cell: Cell, start: Any, run: Path, k: int) -> tuple[dict[str, Any] | None, dict[str, Any]]:
+        motion, rejected = _loop.random_chunk(rng, world_obj, start, s.limits, s.radius_m, s.chunk_s)
+        if motion is None:
+            return None, {"stop": "no_fit", "rejected": rejected}
+        return motion, {"rejected": rejected, "primitives": motion["primitives"]}
+
+    return nxt
+
+
+def plan_next_next(s: Settings) -> NextFn:
+    def nxt(cell: Cell, start: Any, run: Path, k: int) -> tuple[Path | None, dict[str, Any]]:
+        plan_path = run.parent / f"plan_{k}.yaml"
+        t0 = time.perf_counter()
+        proc = calibtool("plan-next", str(run), "--out", str(plan_path))
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0 or not plan_path.exists():
+            tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+            return None, {"stop": "plan_error", "error": tail, "plan_wall_s": wall}
+        plan = yaml.safe_load(plan_path.read_text(encoding="utf-8"))
+        info: dict[str, Any] = {
+            "plan_status": plan.get("status"),
+            "predicted": _loop.flat_predicted(plan),
+            "plan_wall_s": wall,
+        }
+        if plan.get("status") in ("converged", "no_gain"):
+            info["stop"] = f"plan_{plan['status']}"
+            return None, info
+        return plan_path, info
+
+    return nxt
+
+
+# --------------------------------------------------------------------------------------- the loop
+def first_drive(world: str, seed: int, s: Settings, full: bool) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The first drive of a (world, seed) and its solve, shared by every method (computed once)."""
+    from calibtool.sim.loading import load_world
+
+    base = s.work / world / f"s{seed}{'_full' if full else ''}" / "first"
+    if (base / "first.json").exists():
+        rec = json.loads((base / "first.json").read_text())
+        from calibtool.sim.specs import StartPose
+
+        rec["sim"]["end"] = StartPose(xy_m=tuple(rec["sim"]["end"][:2]), yaw_rad=rec["sim"]["end"][2])
+        return rec["sim"], rec["judged"]
+    base.mkdir(parents=True, exist_ok=True)
+    start = load_world(world).start_pose
+    sim = simulate_chunk(
+        world, MOTIONS / f"{FIRST_DRIVE}.yaml", base / "log_0", log_seed(seed, 0), start, full
+    )
+    judged = solve_and_judge([sim["log"]], sim["truth"], base / "run_0")
+    end = sim["end"]
+    plain = dict(sim, end=[end.xy_m[0], end.xy_m[1], end.yaw_rad])
+    (base / "first.json").write_text(json.dumps({"sim": plain, "judged": judged}))
+    return sim, judged
+
+
+def run_cell(cell: Cell, s: Settings) -> Cell:
+    from calibtool.sim.loading import load_world
+    from calibtool.sim.world import World
+
+    t0 = time.perf_counter()
+    world_obj = World(load_world(cell.world))
+    if cell.method in RECIPES:
+        nxt = recipe_next(cell.method, world_obj, s)
+    elif cell.method == "random":
+        nxt = random_next(world_obj, s, cell.seed, cell.world)
+    else:
+        nxt = plan_next_next(s)
+    first_sim, first_judged = first_drive(cell.world, cell.seed, s, cell.full)
+    cell_dir = s.work / cell.world / f"s{cell.seed}{'_full' if cell.full else ''}" / cell.method
+    shutil.rmtree(cell_dir, ignore_errors=True)
+    cell_dir.mkdir(parents=True)
+    run = s.work / cell.world / f"s{cell.seed}{'_full' if cell.full else ''}" / "first" / "run_0"
+    logs, truth = [first_sim["log"]], first_sim["truth"]
+    t_drive, dist = first_sim["duration_s"], first_sim["distance_m"]
+    cell.steps.append(_step(0, FIRST_DRIVE, {}, first_sim, first_judged, t_drive, dist))
+    start, judged, k = first_sim["end"], first_judged, 0
+    while True:
+        if judged["status"] == "error":
+            cell.stop = "solve_error"
+            break
+        if judged["converged"] and cell.method != "plan-next":
+            cell.stop = "converged"
+            break
+        k += 1
+        motion, info = nxt(cell, start, run, k)
+        if cell.method == "plan-next":
+            cell.steps[-1]["plan"] = info
+        if motion is None:
+            cell.stop = info.get("stop", "no_motion")
+            if cell.stop == "plan_converged" and judged["converged"]:
+                cell.stop = "converged"
+            break
+        if judged["converged"]:  # plan-next says there is more to gain, but the truth says done
+            cell.stop = "converged"
+            break
+        length = _loop.chunk_duration_s(motion)
+        if t_drive + length > s.budget_s:
+            cell.stop = "budget"
+            break
+        try:
+            sim = simulate_chunk(
+                cell.world, motion, cell_dir / f"log_{k}", log_seed(cell.seed, k), start, cell.full
+            )
+        except Exception as err:  # a colliding plan is a result of the cell, not a crash of the bench
+            cell.stop = "simulate_error"
+            cell.steps[-1]["simulate_error"] = str(err).splitlines()[0]
+            break
+        logs.append(sim["log"])
+        run = cell_dir / f"run_{k}"
+        judged = solve_and_judge(logs, truth, run)
+        t_drive += sim["duration_s"]
+        dist += sim["distance_m"]
+        name = motion.name if isinstance(motion, Path) else motion["name"]
+        cell.steps.append(_step(k, name, info, sim, judged, t_drive, dist))
+        start = sim["end"]
+    cell.wall_s = time.perf_counter() - t0
+    print(
+        f"  {cell.tag}: {cell.stop} after {len(cell.steps)} logs, {t_drive:.0f} s, {dist:.1f} m "
+        f"({cell.wall_s:.0f} s wall)",
+        flush=True,
+    )
+    return cell
+
+
+def _step(
+    k: int, name: str, info: dict[str, Any], sim: dict[str, Any], judged: dict[str, Any], t: float, d: float
+) -> dict[str, Any]:
+    return {
+        "step": k,
+        "motion": name,
+        "info": {key: v for key, v in info.items() if key != "stop"},
+        "duration_s": sim["duration_s"],
+        "distance_m": sim["distance_m"],
+        "start_world": sim["start_world"],
+        "cum_time_s": t,
+        "cum_distance_m": d,
+        "sim_wall_s": sim["sim_wall_s"],
+        **judged,
+    }
+
+
+# ------------------------------------------------------------------------------------ the figures
+def cell_summary(cell: Cell) -> dict[str, Any]:
+    last = cell.steps[-1]
+    conv = cell.stop == "converged"
+    return {
+        "world": cell.world,
+        "method": cell.method,
+        "seed": cell.seed,
+        "full_resolution": cell.full,
+        "stop": cell.stop,
+        "converged": conv,
+        "logs": len(cell.steps),
+        "time_s": last["cum_time_s"],
+        "distance_m": last["cum_distance_m"],
+        "time_to_converge_s": last["cum_time_s"] if conv else None,
+        "distance_to_converge_m": last["cum_distance_m"] if conv else None,
+        "final_status": last.get("status"),
+        "final_error": last.get("error"),
+        "final_worst_sigma": last.get("worst_sigma"),
+        "final_worst_error": last.get("worst_error"),
+        "wall_s": cell.wall_s,
+    }
+
+
+def prediction_ratios(cell: Cell) -> list[float]:
+    """predicted / realized sigma per parameter, for every plan followed by a solve."""
+    out = []
+    for prev, nxt in zip(cell.steps, cell.steps[1:], strict=False):
+        pred = (prev.get("plan") or {}).get("predicted") or {}
+        for label, p in pred.items():
+            r = (nxt.get("sigma") or {}).get(label)
+            if r:
+                out.append(p / r)
+    return out
+
+
+def median_inf(values: list[float | None]) -> float:
+    """Median with failures (None) counted as infinitely long."""
+    if not values:
+        return math.nan
+    return float(np.median([math.inf if v is None else v for v in values]))
+
+
+def _finite_or(v: float, word: str) -> float | str:
+    return v if math.isfinite(v) else word
+
+
+def summarize(cells: list[Cell]) -> tuple[dict[str, Any], list[str]]:
+    by_world: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    for c in cells:
+        if not c.full:
+            by_world.setdefault(c.world, {}).setdefault(c.method, []).append(cell_summary(c))
+    out: dict[str, Any] = {}
+    text: list[str] = []
+    for world, methods in by_world.items():
+        rows, w_out = [], {}
+        for method, cs in methods.items():
+            m = {
+                "cells": len(cs),
+                "success_rate": sum(c["converged"] for c in cs) / len(cs),
+                "median_time_s": median_inf([c["time_to_converge_s"] for c in cs]),
+                "median_distance_m": median_inf([c["distance_to_converge_m"] for c in cs]),
+                "stops": sorted({c["stop"] for c in cs}),
+            }
+            w_out[method] = m
+            rows.append(
+                [
+                    method,
+                    m["cells"],
+                    f"{100 * m['success_rate']:.0f} %",
+                    _finite_or(m["median_time_s"], "never"),
+                    _finite_or(m["median_distance_m"], "never"),
+                    ", ".join(m["stops"]),
+                ]
+            )
+        fixed = {k: v for k, v in w_out.items() if k in RECIPES and v["success_rate"] > 0}
+        best = (
+            min(fixed, key=lambda k: (-fixed[k]["success_rate"], fixed[k]["median_time_s"]))
+            if fixed
+            else None
+        )
+        extra: dict[str, Any] = {"best_fixed_recipe": best}
+        if "plan-next" in w_out:
+            pn = w_out["plan-next"]["median_time_s"]
+            for other in ([best] if best else []) + (
+                ["random", "back-and-forth"] if world == "corridor" else []
+            ):
+                if other in w_out:
+                    extra[f"plan_next_over_{other}"] = pn / w_out[other]["median_time_s"]
+        out[world] = {"methods": w_out, **extra}
+        title = f"{world}: median driving until converged (failures count as infinite)"
+        text.append(table(["method", "cells", "success", "median s", "median m", "stops"], rows, title))
+        text.append(
+            f"  best fixed recipe: {best or 'none converged'}"
+            + "".join(
+                f"; {k.replace('_', ' ')} {v:.2f}" for k, v in extra.items() if k != "best_fixed_recipe"
+            )
+        )
+    ratios = [r for c in cells for r in prediction_ratios(c)]
+    if ratios:
+        lo, hi = PREDICTION_BAND
+        inside = float(np.mean([(lo <= r <= hi) for r in ratios]))
+        out["prediction"] = {
+            "ratios": len(ratios),
+            "fraction_in_band": inside,
+            "band": PREDICTION_BAND,
+            "median_ratio": float(np.median(ratios)),
+        }
+        text.append(
+            f"plan-next predicted/realized sigma: {100 * inside:.0f} % of {len(ratios)} in "
+            f"[{lo}, {hi}], median {np.median(ratios):.2f}"
+        )
+    return out, text
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--worlds", default=",".join(WORLDS), help=f"comma-separated, of {', '.join(WORLDS)}")
+    ap.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, of {', '.join(METHODS)}")
+    ap.add_argument("--seeds", type=int, default=10, help="seeds per (world, method) (default 10)")
+    ap.add_argument("--budget-s", type=float, default=300.0, help="driving time budget per cell, s")
+    ap.add_argument("--chunk-s", type=float, default=15.0, help="length of a random chunk, s")
+    ap.add_argument(
+        "--full-resolution",
+        action="store_true",
+        help="add one cell (first world, first method, seed 0) at the robot's full sensor rates",
+    )
+    ap.add_argument("--jobs", type=int, default=1, help="cells run at once (2 cores: 1 is usually fastest)")
+    ap.add_argument("--work", type=Path, default=None, help="keep logs and runs here (default: a temp dir)")
+    ap.add_argument("--out", type=Path, default=Path("bench/results/planning.json"), help="result file")
+    args = ap.parse_args()
+    worlds = [w for w in args.worlds.split(",") if w]
+    methods = [m for m in args.methods.split(",") if m]
+    for label, got, known in (("world", worlds, WORLDS), ("method", methods, METHODS)):
+        bad = [g for g in got if g not in known]
+        if bad or not got:
+            raise SystemExit(
+                f"unknown {label} {', '.join(bad) or '(none)'}; expected some of {', '.join(known)}"
+            )
+    if args.seeds < 1 or args.budget_s <= 0 or args.chunk_s <= 0 or args.jobs < 1:
+        raise SystemExit("--seeds and --jobs must be >= 1, --budget-s and --chunk-s > 0")
+    if args.out.suffix != ".json" or args.out.parent.resolve() != RESULTS_DIR.resolve():
+        raise SystemExit(
+            f"--out must be a .json file in {RESULTS_DIR} (got {args.out}); the result files live there"
+        )
+    if "plan-next" in methods:
+        try:
+            require_plan_next()
+        except BenchError as err:
+            raise SystemExit(str(err)) from None
+    from calibtool.planning.settings import PlanningConfig
+
+    pcfg = PlanningConfig()
+    t_start = time.perf_counter()
+    tmp = None if args.work else tempfile.mkdtemp(prefix="bench_planning_")
+    work = args.work or Path(tmp or "")
+    s = Settings(
+        args.budget_s, args.chunk_s, pcfg.footprint_radius_m + pcfg.clearance_m, _loop.limits_doc(pcfg), work
+    )
+    cells = [Cell(w, m, seed) for w in worlds for seed in range(args.seeds) for m in methods]
+    if args.full_resolution:
+        cells.append(Cell(worlds[0], methods[0], 0, full=True))
+    first_len = _loop.chunk_duration_s(MOTIONS / f"{FIRST_DRIVE}.yaml")
+    print(
+        f"settings: worlds {worlds}, methods {methods}, seeds {args.seeds}, budget {args.budget_s:.0f} s "
+        f"of driving per cell, random chunks {args.chunk_s:.0f} s, first drive {FIRST_DRIVE} "
+        f"({first_len:.1f} s), footprint {pcfg.footprint_radius_m} m + clearance {pcfg.clearance_m} m, "
+        f"limits {s.limits}, reduced sensors {REDUCED}"
+        f"{', one full-resolution cell' if args.full_resolution else ''}, "
+        f"jobs {args.jobs}, work {work}"
+    )
+    print(
+        f"{len(cells)} cells; a cell that never converges solves up to ~{args.budget_s / args.chunk_s:.0f} "
+        "times, each on every log so far; the time left is estimated after each cell",
+        flush=True,
+    )
+    out: dict[str, Any] = {
+        "machine": machine(),
+        "settings": {
+            **vars(args),
+            "work": str(work),
+            "out": str(args.out),
+            "radius_m": s.radius_m,
+            "limits": s.limits,
+        },
+    }
+    done: list[Cell] = []
+    try:
+        for w, seed, full in sorted({(c.world, c.seed, c.full) for c in cells}):
+            print(f"first drive of {w}, seed {seed}{' (full resolution)' if full else ''} ...", flush=True)
+            first_drive(w, seed, s, full)
+        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            for cell in pool.map(lambda c: run_cell(c, s), cells):
+                done.append(cell)
+                el = time.perf_counter() - t_start
+                left = el / len(done) * (len(cells) - len(done))
+                print(
+                    f"  [{len(done)}/{len(cells)}] elapsed {el / 60:.1f} min, about {left / 60:.0f} min left",
+                    flush=True,
+                )
+    finally:
+        if tmp:
+            shutil.rmtree(tmp, ignore_errors=True)
+    rows = []
+    for c in done:
+        cs = cell_summary(c)
+        ws, we = cs["final_worst_sigma"] or [None, None], cs["final_worst_error"] or [None, None]
+        rows.append(
+            [
+                c.tag,
+                cs["stop"],
+                cs["logs"],
+                cs["time_s"],
+                cs["distance_m"],
+                cs["final_status"],
+                f"{ws[0]} {ws[1]:.2f}" if ws[0] else "-",
+                f"{we[0]} {we[1]:.2f}" if we[0] else "-",
+                f"{c.wall_s:.0f}",
+            ]
+        )
+    print(
+        table(
+            [
+                "cell",
+                "stop",
+                "logs",
+                "drive s",
+                "dist m",
+                "status",
+                "worst sigma/tol",
+                "worst error/tol",
+                "wall s",
+            ],
+            rows,
+            "\nper cell (the last solve)",
+        )
+    )
+    summary, text = summarize(done)
+    print("\n" + "\n\n".join(text))
+    out["cells"] = [{**cell_summary(c), "steps": [_plain_step(st) for st in c.steps]} for c in done]
+    out["summary"] = summary
+    return finish(args.out.name.removesuffix(".json"), out, t_start)
+
+
+def _plain_step(st: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in st.items() if k not in ("end",)}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
