@@ -73,18 +73,6 @@ def calibtool(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "calibtool", *args], env=env, capture_output=True, text=True)
 
 
-def require_plan_next() -> None:
-    """Raise :class:`BenchError` when this checkout's CLI has no ``plan-next`` command."""
-    proc = calibtool("plan-next", "--help")
-    if proc.returncode != 0:
-        last = (proc.stderr.strip().splitlines() or ["(no output)"])[-1].strip(" │╭╰─")
-        raise BenchError(
-            f"method plan-next needs `calibtool plan-next`, which this checkout lacks (`python -m "
-            f"calibtool plan-next --help` exited {proc.returncode}: {last}); merge the branch that "
-            "adds it, or leave plan-next out of --methods"
-        )
-
-
 @dataclass
 class Settings:
     budget_s: float
@@ -490,11 +478,6 @@ def main() -> int:
         raise SystemExit(
             f"--out must be a .json file in {RESULTS_DIR} (got {args.out}); the result files live there"
         )
-    if "plan-next" in methods:
-        try:
-            require_plan_next()
-        except BenchError as err:
-            raise SystemExit(str(err)) from None
     from calibtool.planning.settings import PlanningConfig
 
     pcfg = PlanningConfig()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
 import sys
 from pathlib import Path
 
@@ -176,21 +175,3 @@ def test_random_chunks_are_collision_free_long_enough_and_seeded(corridor: World
     boxed = StartPose(xy_m=(14.6, 0.0), yaw_rad=0.0)  # 0.4 m from the end wall: nothing fits
     none, _ = _loop.random_chunk(np.random.default_rng(3), corridor, boxed, LIMITS, RADIUS, 12.0, attempts=5)
     assert none is None
-
-
-def test_plan_next_method_fails_clearly_without_the_command(tmp_path: Path) -> None:
-    import bench_planning
-
-    proc = bench_planning.calibtool("plan-next", "--help")
-    if proc.returncode == 0:
-        pytest.skip("this checkout has plan-next")
-    with pytest.raises(bench_planning.BenchError, match="plan-next"):
-        bench_planning.require_plan_next()
-    run = subprocess.run(
-        [sys.executable, str(BENCH / "bench_planning.py"), "--methods", "plan-next", "--seeds", "1"],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert run.returncode != 0
-    assert "leave plan-next out of --methods" in run.stderr
