@@ -62,10 +62,6 @@ SOLVE_EXIT_RESULT = (0, 6, 7)  # ok, degenerate, failed: a result.json was writt
 PREDICTION_BAND = (0.7, 1.4)
 
 
-class BenchError(RuntimeError):
-    """A setting or a tool this benchmark needs is missing (one line, with the fix)."""
-
-
 def calibtool(*args: str) -> subprocess.CompletedProcess[str]:
     """``python -m calibtool ARGS`` in a fresh process (this checkout first on the path)."""
     env = dict(os.environ)
