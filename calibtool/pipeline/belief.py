@@ -73,6 +73,7 @@ def build_belief(
         omega=jb.omega,
         odometry_rate_hz=_rate_hz(logs[0].odometry.stamps_ns),
         floor_height_m=float(problem.floor_height_m),
+        odometry_weight=_mean_weight(out, "odometry"),
         sensors=tuple(_sensor_model(logs, name, out) for name in names),
         logs=log_beliefs,
     )
@@ -107,7 +108,14 @@ def _sensor_model(logs: Sequence[LogMeasurements], name: str, out: SolveOutput) 
         direction_mask=counts >= MIN_DIRECTION_POINTS,
         range_m=rng,
         motion_weight=_motion_weight(name, logs, out),
+        plane_weight=_mean_weight(out, f"plane:{name}"),
     )
+
+
+def _mean_weight(out: SolveOutput, group: str) -> float:
+    """Mean robust-kernel weight of a factor group at the solution (1 without such factors)."""
+    block = out.residuals.get(group)
+    return float(np.mean(block.weights)) if block is not None and len(block.weights) else 1.0
 
 
 def _motion_weight(name: str, logs: Sequence[LogMeasurements], out: SolveOutput) -> float:

@@ -63,6 +63,9 @@ class SensorModel:
     range_m: tuple[float, float]
     motion_weight: float
     """Share of this sensor's possible motion factors the solve kept (gates, robust weights)."""
+    plane_weight: float = 1.0
+    """Mean robust-kernel weight of its plane factors at the solution (the share of their
+    information a solve keeps: residuals are never zero)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,6 +136,7 @@ class Belief:
     omega: NDArray[np.float64]
     odometry_rate_hz: float
     floor_height_m: float
+    odometry_weight: float
     sensors: tuple[SensorModel, ...]
     logs: tuple[LogBelief, ...]
     extra: dict[str, Any] = field(default_factory=dict)
@@ -202,6 +206,7 @@ def belief_bytes(b: Belief) -> bytes:
         "odometry_params": list(b.odometry_params),
         "odometry_rate_hz": b.odometry_rate_hz,
         "floor_height_m": b.floor_height_m,
+        "odometry_weight": b.odometry_weight,
         "sensors": [
             {
                 "name": s.name,
@@ -209,6 +214,7 @@ def belief_bytes(b: Belief) -> bytes:
                 "rate_hz": s.rate_hz,
                 "range_m": list(s.range_m),
                 "motion_weight": s.motion_weight,
+                "plane_weight": s.plane_weight,
             }
             for s in b.sensors
         ],
@@ -263,6 +269,7 @@ def _from_arrays(a: dict[str, NDArray[Any]], meta: dict[str, Any]) -> Belief:
             np.asarray(a[f"sensor/{s['name']}/direction_mask"], bool),
             (float(s["range_m"][0]), float(s["range_m"][1])),
             float(s["motion_weight"]),
+            float(s["plane_weight"]),
         )
         for s in meta["sensors"]
     )
@@ -290,6 +297,7 @@ def _from_arrays(a: dict[str, NDArray[Any]], meta: dict[str, Any]) -> Belief:
         omega=a["omega"],
         odometry_rate_hz=float(meta["odometry_rate_hz"]),
         floor_height_m=float(meta["floor_height_m"]),
+        odometry_weight=float(meta["odometry_weight"]),
         sensors=sensors,
         logs=tuple(logs),
         extra=dict(meta.get("extra", {})),

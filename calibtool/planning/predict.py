@@ -36,7 +36,7 @@ from calibtool.geometry import inv_T
 from calibtool.planning.belief import Belief, LogBelief, direction_bins
 from calibtool.solver import problem as sp
 from calibtool.solver.graph import StartValues, build_graph
-from calibtool.solver.odometry import OdometryIntegrator, excitation
+from calibtool.solver.odometry import OdometryIntegrator, excitation, interval_sigmas
 
 OCCLUSION_MARGIN_M = 0.15
 """A sample is hidden by an occupied cell nearer than it by more than this (plus the cell and
@@ -84,6 +84,9 @@ class SensorNoise:
     sigma2_m2: float
     sigma2_per_range2: float
     """Point variance per squared range (RGB-D); 0 for a LiDAR (constant ``sigma2_m2``)."""
+    min_visible: float = MIN_SAMPLES
+    """Visible samples a plane needs to be extracted: the least count at which predicting the
+    solve's own keyframes gives no more planes than the front end extracted there."""
 
     def variance_m2(self, range_m: float) -> float:
         """Point-to-plane variance at ``range_m``."""
@@ -105,6 +108,11 @@ class MeasurementModel:
         """The model for planning from the belief's last log, calibrated on the solve's planes."""
         log = belief.logs[-1]
         return MeasurementModel(belief, log, cfg, calibrate_noise(belief, cfg), SeenParts.of(log))
+
+    def plane_weight(self, sensor: str) -> float:
+        """The mean robust weight the solve gave ``sensor``'s planes (at most 1, at least 0.05)."""
+        w = self.belief.sensors[self.belief.sensor_index(sensor)].plane_weight
+        return float(min(max(w, 0.05), 1.0))
 
     def incidence_rad(self, sensor: str) -> float:
         """The front end's least incidence of a plane for ``sensor``'s type."""
@@ -241,12 +249,50 @@ def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
                     sig2.append(rms**2)
                     sig2_r2.append(rms**2 / max(rng, 0.1) ** 2)
         rgbd = s.type == "rgbd"
+        density = float(np.median(ratios)) if ratios else 0.0
+        settings = cfg.frontend.planes.for_type(s.type)
         out[s.name] = SensorNoise(
-            inliers_per_sample=float(np.median(ratios)) if ratios else 0.0,
+            inliers_per_sample=density,
             sigma2_m2=float(np.median(sig2)) if sig2 else 0.0,
             sigma2_per_range2=float(np.median(sig2_r2)) if (rgbd and sig2_r2) else 0.0,
+            min_visible=_detection_threshold(belief, parts, k, inc, settings, density),
         )
     return out
+
+
+def _detection_threshold(  # type: ignore[no-untyped-def]
+    belief: Belief, parts: list[SeenParts], k: int, inc: float, settings, density: float
+) -> float:
+    """The visible-sample count from which the front end extracted a plane, calibrated on the
+    solve's keyframes of sensor ``k``: the least count (not below the one ``min_inliers`` and the
+    inlier density imply) at which as many planes are predicted there as were extracted. Counting
+    only extracted planes (the density) would make weakly seen planes look extracted."""
+    base = max(float(MIN_SAMPLES), settings.min_inliers / density) if density > 0 else float(MIN_SAMPLES)
+    counts_all, observed = [], 0
+    name = belief.sensors[k].name
+    for lg, sp_ in zip(belief.logs, parts, strict=True):
+        rows = np.flatnonzero(lg.obs_sensor == k)
+        if not len(rows):
+            continue
+        observed += len(rows)
+        T = lg.obs_T_odom_sensor[rows].reshape(len(rows), 16)
+        _, first = np.unique(np.round(T, 9), axis=0, return_index=True)  # one per keyframe
+        poses = lg.obs_T_odom_sensor[rows[np.sort(first)]]
+        vis = visible_samples_many(belief, sp_, lg.grid.resolution_m, name, poses, inc)
+        kk, pp = np.nonzero(vis)
+        L = len(lg.landmark_ids)
+        counts_all.append(np.bincount(kk * L + sp_.row[pp], minlength=len(poses) * L).reshape(len(poses), L))
+    if not counts_all or observed == 0:
+        return base
+    counts = np.concatenate(counts_all)
+
+    def predicted(thr: float) -> int:
+        return int(np.minimum((counts >= thr).sum(axis=1), settings.max_planes).sum())
+
+    for thr in [base, *np.unique(counts[counts > base]).astype(float)]:
+        if predicted(thr) <= observed:
+            return float(thr)
+    return float(counts.max() + 1)
 
 
 # --------------------------------------------------------------------------------- chunk problems
@@ -312,23 +358,31 @@ def extend(model: MeasurementModel, state: DriveState, path: DrivePath) -> Drive
     calib_keys = _calib_keys(problem, index)
     lm_ids = sorted(j for (_, j) in index.landmark_keys)
     pose_keys = [int(k) for k in index.pose_keys[problem.trajectories[0].name]]
-    order = gtsam.Ordering()
-    for k in [*calib_keys, *(index.landmark_keys[("next", j)] for j in lm_ids), *pose_keys]:
-        order.push_back(k)
-    H, _ = keep.linearize(values).hessian(order)
     # merge with the prefix: calibration, landmarks (union), the prefix's end = this chunk's pose 0
     all_lm = tuple(sorted(set(state.layout.landmarks) | set(lm_ids)))
     n_c = state.layout.n_calib
     n_keep = n_c + 3 * len(all_lm)
-    n_pose = len(pose_keys)
-    size = n_keep + 6 * n_pose
-    A = np.zeros((size, size))
-    idx_chunk = list(range(n_c))
+    size = n_keep + 6 * len(pose_keys)
+    columns: dict[int, NDArray[np.intp]] = {}  # key -> its coordinates in A
+    at = 0
+    for key in calib_keys:
+        dim = len(values.atVector(key)) if _is_vector(key) else 6
+        columns[key] = np.arange(at, at + dim)
+        at += dim
     for j in lm_ids:
         a = n_c + 3 * all_lm.index(j)
-        idx_chunk += [a, a + 1, a + 2]
-    idx_chunk += list(range(n_keep, size))
-    ic = np.array(idx_chunk)
+        columns[index.landmark_keys[("next", j)]] = np.arange(a, a + 3)
+    for i, key in enumerate(pose_keys):
+        columns[key] = np.arange(n_keep + 6 * i, n_keep + 6 * i + 6)
+    linear = keep.linearize(values)
+    in_graph = linear.keys()
+    present = [k for k in columns if in_graph.count(k)]  # a sensor seeing nothing has no factor
+    order = gtsam.Ordering()
+    for k in present:
+        order.push_back(k)
+    H, _ = linear.hessian(order)
+    ic = np.concatenate([columns[k] for k in present])
+    A = np.zeros((size, size))
     A[np.ix_(ic, ic)] += H
     if state.layout.has_end:
         idx_prev = list(range(n_c))
@@ -393,6 +447,11 @@ def calibration_covariance_user(model: MeasurementModel, state: DriveState) -> N
     return np.asarray(J @ cov @ J.T)
 
 
+def _is_vector(key: int) -> bool:
+    """Clock offsets ``t(s)`` and the bias ``B(0)`` are vectors; extrinsics are poses."""
+    return chr(gtsam.Symbol(key).chr()) in ("t", "b", "B")
+
+
 def _pose_matrix(values: gtsam.Values, key: int) -> NDArray[np.float64]:
     return np.asarray(values.atPose3(key).matrix(), float)
 
@@ -454,7 +513,16 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
             [rel[..., 0, 3], rel[..., 1, 3], np.arctan2(rel[..., 1, 0], rel[..., 0, 0])], axis=-1
         )
         times_table = sp.TimeShiftTable(grid, motion)
-    traj = sp.TrajectoryData("next", stamps, T_kf, increments, time_shifts=times_table)
+    odo = _odometry_spec(model)
+    omega = np.asarray(b.omega, float)
+    noise_cfg = cfg.solver.odometry_noise
+    integrator = OdometryIntegrator(
+        odo.model, increments, excitation(odo.model, increments, omega, noise_cfg), odo.track_width_m
+    )
+    # the solver's interval sigmas, widened by the share of information its robust kernel kept
+    w_odo = min(max(b.odometry_weight, 0.05), 1.0)
+    sig = interval_sigmas(integrator.integrate(odo.initial_vector()), noise_cfg) / np.sqrt(w_odo)
+    traj = sp.TrajectoryData("next", stamps, T_kf, increments, sig, time_shifts=times_table)
     planes: list[sp.PlaneMeasurement] = []
     motions: list[sp.SensorMotionObs] = []
     seen: set[tuple[str, int]] = set()
@@ -479,7 +547,7 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
         motions += _motion_obs(model, s.name, keys, pose_of, T_kf, times_table, tau.get(s.name, 0.0))
     problem = sp.CalibProblem(
         _sensor_specs(b),
-        _odometry_spec(model),
+        odo,
         (traj,),
         tuple(motions),
         tuple(planes),
@@ -487,7 +555,6 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
         float(b.floor_height_m),
         cfg.solver,
     )
-    omega = np.asarray(b.omega, float)
     start = StartValues(
         {k: np.asarray(v, float) for k, v in b.T_base_sensor.items()},
         omega,
@@ -495,15 +562,7 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
         {("next", j): np.asarray(v.coeffs_world, float) for j, v in lm_used.items()},
         {k: float(v) for k, v in tau.items()},
     )
-    odo = problem.odometry
-    integrators = {
-        "next": OdometryIntegrator(
-            odo.model,
-            increments,
-            excitation(odo.model, increments, omega, cfg.solver.odometry_noise),
-            odo.track_width_m,
-        )
-    }
+    integrators = {"next": integrator}
     return problem, start, integrators, frozenset(seen), len(planes)
 
 
@@ -533,7 +592,7 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     kk, pp = np.nonzero(vis)
     bins = kk * L + parts.row[pp]
     counts = np.bincount(bins, minlength=K * L).reshape(K, L)
-    ok = (counts >= MIN_SAMPLES) & (counts * noise.inliers_per_sample >= settings.min_inliers)
+    ok = counts >= max(noise.min_visible, MIN_SAMPLES)
     if not ok.any():
         return found
     T_so = np.linalg.inv(T_os)
@@ -563,6 +622,15 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     eig = np.stack([w2[:, 1], w2[:, 0], np.zeros(len(g))], axis=1) * (n_pred / n_vis)[:, None]
     sigma2 = np.array([noise.variance_m2(r) for r in ranges[g] / n_vis])
     cov = plane_covariances(axes, c, eig, np.round(n_pred), sigma2)
+    # the solver adds a noise floor F to each plane's tangent covariance; a robust weight w keeps
+    # w of the information of the sum: (C + F) / w = (C / w + (1 / w - 1) F) + F
+    w = model.plane_weight(sensor)
+    if w < 1.0:
+        fl = model.cfg.solver.plane_noise
+        floor4 = np.zeros((len(g), 4, 4))
+        floor4[:, :3, :3] = fl.floor_normal_rad**2 * (np.eye(3) - n[:, :, None] * n[:, None, :])
+        floor4[:, 3, 3] = fl.floor_distance_m**2
+        cov = cov / w + (1.0 / w - 1.0) * floor4
     coeffs = np.column_stack([n, d])
     order = np.lexsort((cl, -n_vis, ck))  # per keyframe, the most populous first
     for i in order:

@@ -1,0 +1,119 @@
+"""Speed of `calibtool plan-next`: whole processes on a solved run, candidates evaluated per second.
+
+Solves the straight sample log once (its lever arms and angular scale left open, so every
+primitive has something to gain), then runs `python -m calibtool plan-next RUN --out PLAN.yaml`
+in alternating rounds at each horizon, with one process (`--jobs 1`) and with the default (the
+cores). Prints per configuration the median wall time of the whole process, the candidates
+evaluated and the time of the search alone as `plan-next --json` reports it.
+
+Usage (from the project root):
+    .venv/bin/python bench/bench_plan_next.py                 # horizons 1 and 2, 3 rounds
+    .venv/bin/python bench/bench_plan_next.py --rounds 5 --horizons 1,2,3
+Target (issue "plan-next"): under 2 s median for at least 50 candidates on this 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import ROOT, SAMPLE_LOGS, finish, machine, table
+
+
+def _run(args: list[str]) -> tuple[float, dict[str, Any]]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-m", "calibtool", *args], env=env, capture_output=True, text=True, check=False
+    )
+    wall = time.perf_counter() - t0
+    if proc.returncode not in (0, 9):
+        raise SystemExit(f"calibtool {' '.join(args)} exited {proc.returncode}: {proc.stderr.strip()[-300:]}")
+    return wall, json.loads(proc.stdout) if proc.stdout.strip().startswith("{") else {}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--horizons", default="1,2")
+    ap.add_argument("--log", type=Path, default=SAMPLE_LOGS / "jeeves_room_straight")
+    args = ap.parse_args()
+    t_start = time.perf_counter()
+    horizons = [int(h) for h in args.horizons.split(",")]
+    load0 = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="bench_plan_next_") as tmp:
+        run = Path(tmp) / "run"
+        wall_solve, _ = _run(["solve", str(args.log), "--out", str(run), "--no-html", "-q"])
+        configs = [(h, j) for h in horizons for j in (1, os.cpu_count() or 1)]
+        walls: dict[tuple[int, int], list[float]] = {c: [] for c in configs}
+        search: dict[tuple[int, int], list[float]] = {c: [] for c in configs}
+        cands: dict[tuple[int, int], int] = {}
+        for _ in range(args.rounds):
+            for h, j in configs:  # alternating: every configuration once per round
+                out = Path(tmp) / f"plan_{h}_{j}.yaml"
+                wall, info = _run(
+                    [
+                        "plan-next",
+                        str(run),
+                        "--out",
+                        str(out),
+                        "--horizon",
+                        str(h),
+                        "-j",
+                        str(j),
+                        "--json",
+                        "--no-plot",
+                    ]
+                )
+                walls[(h, j)].append(wall)
+                search[(h, j)].append(float(info["time_s"]))
+                cands[(h, j)] = int(info["candidates"])
+    load1 = os.getloadavg()
+    rows = []
+    figures = []
+    for h, j in configs:
+        w, s = float(np.median(walls[(h, j)])), float(np.median(search[(h, j)]))
+        n = cands[(h, j)]
+        rows.append(
+            [
+                h,
+                j,
+                n,
+                f"{w:.2f}",
+                f"{s:.2f}",
+                f"{1000 * s / max(n, 1):.0f}",
+                "yes" if n >= 50 and w < 2 else "no",
+            ]
+        )
+        figures.append({"horizon": h, "jobs": j, "candidates": n, "wall_s": w, "planning_s": s})
+    print(
+        table(
+            [
+                "horizon",
+                "jobs",
+                "candidates",
+                "wall s (median)",
+                "plan-next's own s",
+                "ms / candidate",
+                ">= 50 in < 2 s",
+            ],
+            rows,
+            f"plan-next on {args.log.name} (solved in {wall_solve:.0f} s), {args.rounds} alternating rounds, "
+            f"load {load0[0]:.1f} -> {load1[0]:.1f}",
+        )
+    )
+    return finish("plan_next", {"machine": machine(), "figures": figures, "load": [load0, load1]}, t_start)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
