@@ -178,6 +178,7 @@ def plan_next(
             beam_width=pc.beam_width,
             budget_s=pc.budget_s,
             time_weight_per_s=pc.time_weight_per_s,
+            overhead_s=pc.overhead_s,
             extend_many=extend_many,
         )
     plan, ro = _plan_file(belief, pc, result, T_start, log.name, library)

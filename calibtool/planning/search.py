@@ -3,7 +3,7 @@
 Every sequence of up to ``horizon`` primitives is a node; a node's children extend it by one
 primitive, sharing its :class:`~calibtool.planning.predict.DriveState` (the prefix's work is done
 once). A node is scored by the cost it removes per second of driving,
-``(J(root) - J(node) - time_weight_per_s * t_node) / (t_node + T_SETUP_S)``; the ``beam_width``
+``(J(root) - J(node) - time_weight_per_s * t_node) / (t_node + overhead_s)``; the ``beam_width``
 best of each depth are
 extended. The plan is the shortest sequence predicted to bring every estimated parameter within
 its tolerance when one exists, else the best-scoring one. Costs are functions of the
@@ -38,9 +38,6 @@ from calibtool.planning.predict import (
     initial_state,
 )
 
-T_SETUP_S = 2.0
-"""Seconds added to a drive's duration when scoring gain per second (starting, stopping, saving
-the log): without it a primitive of a fraction of a second would win on a sliver of gain."""
 NO_GAIN_FRACTION = 0.01
 """A best drive removing less than this fraction of the cost above convergence counts as no gain."""
 
@@ -128,9 +125,12 @@ def search(
     beam_width: int,
     budget_s: float,
     time_weight_per_s: float,
+    overhead_s: float = 5.0,
     extend_many: ExtendMany | None = None,
 ) -> SearchResult:
-    """The next drive by beam search (see the module docstring); ``extend_many`` evaluates the
+    """The next drive by beam search (see the module docstring); ``overhead_s`` is added to every
+    drive's duration when scoring gain per second (recording, saving and solving a log: without
+    it a primitive of a second would win on a sliver of gain); ``extend_many`` evaluates the
     children of a depth (default: one after another in this process)."""
     if extend_many is None:
 
@@ -174,7 +174,7 @@ def search(
         if not children:
             break
         all_nodes += children
-        children.sort(key=lambda n: -_score(root, n, time_weight_per_s))
+        children.sort(key=lambda n: -_score(root, n, time_weight_per_s, overhead_s))
         beam = [n for n in children if not converged(n.sigma_user / tol, est)][:beam_width]
         if not beam:
             break
@@ -184,13 +184,13 @@ def search(
     if done:
         best = min(done, key=lambda n: (n.duration_s, n.cost))
         return SearchResult("plan", root, best, evaluated, all_nodes)
-    best = max(all_nodes, key=lambda n: _score(root, n, time_weight_per_s))
+    best = max(all_nodes, key=lambda n: _score(root, n, time_weight_per_s, overhead_s))
     floor = cost_value(cost, np.diag(tol**2), tol, est)  # every parameter exactly at its tolerance
     if root.cost - best.cost <= NO_GAIN_FRACTION * max(root.cost - floor, 1e-12):
         return SearchResult("no_gain", root, best, evaluated, all_nodes)
     return SearchResult("plan", root, best, evaluated, all_nodes)
 
 
-def _score(root: Node, n: Node, time_weight_per_s: float) -> float:
-    """Cost removed per second of driving, the driving-time term counted as cost."""
-    return (root.cost - n.cost - time_weight_per_s * n.duration_s) / (n.duration_s + T_SETUP_S)
+def _score(root: Node, n: Node, time_weight_per_s: float, overhead_s: float) -> float:
+    """Cost removed per second of driving (plus the overhead), the driving-time term as cost."""
+    return (root.cost - n.cost - time_weight_per_s * n.duration_s) / (n.duration_s + overhead_s)

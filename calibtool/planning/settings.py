@@ -42,6 +42,11 @@ class PlanningConfig(Strict):
     time_weight_per_s: Annotated[float, Field(ge=0)] = Field(
         default=0.002, description="cost added per second of driving (in units of the cost)"
     )
+    overhead_s: Annotated[float, Field(ge=0)] = Field(
+        default=5.0,
+        description="seconds each new recording costs besides driving (start, save, solve), added to "
+        "a drive's duration when scoring information per second",
+    )
     beam_width: Annotated[int, Field(ge=1, le=64)] = Field(default=4, description="prefixes kept per step")
     grid_resolution_m: PositiveFloat = Field(default=0.05, description="cell size of the occupancy grid")
 
