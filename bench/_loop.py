@@ -221,7 +221,9 @@ def fits(world: World, motion: dict[str, Any] | Path, start: StartPose, radius_m
 
 def chunk_duration_s(motion: dict[str, Any] | Path) -> float:
     """Length of the log a motion makes: the program plus the simulator's 0.5 s at rest."""
-    return motion_duration_s(load_motion(motion)) + 0.5
+    from calibtool.pipeline.simulate import load_motion_or_plan
+
+    return motion_duration_s(load_motion_or_plan(motion)) + 0.5
 
 
 @dataclass(frozen=True)
