@@ -284,15 +284,15 @@ def _detection_threshold(  # type: ignore[no-untyped-def]
         counts_all.append(np.bincount(kk * L + sp_.row[pp], minlength=len(poses) * L).reshape(len(poses), L))
     if not counts_all or observed == 0:
         return base
-    counts = np.concatenate(counts_all)
 
-    def predicted(thr: float) -> int:
-        return int(np.minimum((counts >= thr).sum(axis=1), settings.max_planes).sum())
+    def predicted(thr: float) -> int:  # per log: its landmarks differ
+        return sum(int(np.minimum((c >= thr).sum(axis=1), settings.max_planes).sum()) for c in counts_all)
 
-    for thr in [base, *np.unique(counts[counts > base]).astype(float)]:
+    values = np.unique(np.concatenate([c.ravel() for c in counts_all]))
+    for thr in [base, *values[values > base].astype(float)]:
         if predicted(thr) <= observed:
             return float(thr)
-    return float(counts.max() + 1)
+    return float(values.max() + 1)
 
 
 # --------------------------------------------------------------------------------- chunk problems
