@@ -56,7 +56,8 @@ RECIPES: dict[str, tuple[str, bool]] = {  # method -> (motion file, may be mirro
     "straight-spin": ("chunk_straight_spin", True),
     "square": ("square", True),
 }
-METHODS = (*RECIPES, "random", "plan-next")
+PLANNERS = {"plan-next": "worst", "plan-next-det": "det", "plan-next-trace": "trace"}  # method -> --cost
+METHODS = (*RECIPES, "random", *PLANNERS)
 FIRST_DRIVE = "straight_1m"
 SOLVE_EXIT_RESULT = (0, 6, 7)  # ok, degenerate, failed: a result.json was written
 PREDICTION_BAND = (0.7, 1.4)
@@ -196,11 +197,11 @@ def random_next(world_obj: Any, s: Settings, seed: int, world: str) -> NextFn:
     return nxt
 
 
-def plan_next_next(s: Settings) -> NextFn:
+def plan_next_next(s: Settings, cost: str) -> NextFn:
     def nxt(cell: Cell, start: Any, run: Path, k: int) -> tuple[Path | None, dict[str, Any]]:
         plan_path = run.parent / f"plan_{k}.yaml"
         t0 = time.perf_counter()
-        proc = calibtool("plan-next", str(run), "--out", str(plan_path))
+        proc = calibtool("plan-next", str(run), "--out", str(plan_path), "--cost", cost)
         wall = time.perf_counter() - t0
         if proc.returncode != 0 or not plan_path.exists():
             tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
@@ -254,7 +255,7 @@ def run_cell(cell: Cell, s: Settings) -> Cell:
     elif cell.method == "random":
         nxt = random_next(world_obj, s, cell.seed, cell.world)
     else:
-        nxt = plan_next_next(s)
+        nxt = plan_next_next(s, PLANNERS[cell.method])
     first_sim, first_judged = first_drive(cell.world, cell.seed, s, cell.full)
     cell_dir = s.work / cell.world / f"s{cell.seed}{'_full' if cell.full else ''}" / cell.method
     shutil.rmtree(cell_dir, ignore_errors=True)
@@ -268,12 +269,12 @@ def run_cell(cell: Cell, s: Settings) -> Cell:
         if judged["status"] == "error":
             cell.stop = "solve_error"
             break
-        if judged["converged"] and cell.method != "plan-next":
+        if judged["converged"] and cell.method not in PLANNERS:
             cell.stop = "converged"
             break
         k += 1
         motion, info = nxt(cell, start, run, k)
-        if cell.method == "plan-next":
+        if cell.method in PLANNERS:
             cell.steps[-1]["plan"] = info
         if motion is None:
             cell.stop = info.get("stop", "no_motion")

@@ -210,6 +210,9 @@ def test_closed_loop_realized_sigma_matches_prediction(straight_run: Path, tmp_p
     predicted = outcome.plan.predicted.labels()
     ratio = np.array([predicted[k] / realized[k] for k in predicted])
     assert np.mean((ratio >= 0.7) & (ratio <= 1.4)) >= 0.8, dict(zip(predicted, ratio.round(2), strict=True))
+    # the run of both logs plans again (a belief with two logs, their own landmarks each)
+    again = plan_next(run2, horizon=1)
+    assert again.plan.start.log == "next" and again.plan.status in ("plan", "converged", "no_gain")
 
 
 def test_occupancy_grid_type_roundtrip(straight_run: Path) -> None:
