@@ -1,11 +1,17 @@
-"""Where the clock offsets' error comes from: the back end alone, and its odometry noise.
+"""Where the clock offsets' error comes from: the back end, the odometry, or one sensor's data.
 
 Simulates one log of ``bench_real_conditions.py`` (its ``--seed``), measures every sensor with
 its clouds moved onto the *true* odometry clock (so the front end sees no offset), and solves with
-the default wheel-odometry noise and with it tripled. Prints each sensor's offset error, sigma
-and the correlation of the offsets (docs/observability.md, "Known limits").
+the default wheel-odometry noise and with its fractions multiplied by ``--noise-scale``. Prints
+each sensor's offset error, sigma and the correlation of the offsets (docs/observability.md,
+"Known limits"). ``--perfect-odometry`` simulates encoders without noise, quantization or slips;
+``--sensors`` solves with a subset of the sensors; ``--no-lidar-kiss-deskew`` measures the LiDAR
+without KISS-ICP's own deskew (its poses then stamped at the header).
 
-Usage (from the project root): ``.venv/bin/python bench/probe_clock_offsets.py --seed 2``
+Usage (from the project root):
+    .venv/bin/python bench/probe_clock_offsets.py --seed 2
+    .venv/bin/python bench/probe_clock_offsets.py --seed 2 --perfect-odometry --sensors re05
+    (the same with --no-lidar-kiss-deskew: the LiDAR without KISS-ICP's own deskew)
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,40 +33,51 @@ from calibtool.pipeline.solve import _reassociate, build_problem, measure_logs
 from calibtool.result import load_calibration
 from calibtool.solver.solve import solve_em
 
-NOISE_X3 = {
-    "translation_fraction": 0.03,
-    "lateral_fraction": 0.006,
-    "rotation_fraction": 0.03,
-    "rotation_per_metre_rad": 0.006,
-}
+NOISE_FRACTIONS = ("translation_fraction", "lateral_fraction", "rotation_fraction", "rotation_per_metre_rad")
+PERFECT_ENCODERS = {"ticks_per_rev": 1 << 24, "increment_noise_frac": 0.0}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seed", type=int, default=2)
+    ap.add_argument("--noise-scale", type=float, default=3.0, help="second solve: fractions times this")
+    ap.add_argument("--perfect-odometry", action="store_true", help="no encoder noise, ticks or slips")
+    ap.add_argument("--sensors", default="", help="comma-separated subset of the sensors (default: all)")
+    ap.add_argument("--no-lidar-kiss-deskew", action="store_true", help="frontend.kiss.lidar.deskew false")
     args = ap.parse_args()
+    defaults = config_from_dict({}).solver.odometry_noise
+    scaled = {k: args.noise_scale * getattr(defaults, k) for k in NOISE_FRACTIONS}
     with tempfile.TemporaryDirectory(prefix="probe_clock_") as tmp:
         spec = scenario(args.seed, False)
+        if args.perfect_odometry:
+            drive = spec["robot_overrides"]["drive"]
+            drive.pop("slip", None)
+            drive["encoder"] = dict(PERFECT_ENCODERS)
         log = Path(tmp) / spec["name"]
         simulate_scenario(spec, log)
         truth = load_calibration(f"{log}.truth.yaml")
         true_tau = {n: float(e.time_offset_s or 0.0) for n, e in truth.sensors.items()}
-        logs = measure_logs([log], config_from_dict({}), lambda f, w: None, None, true_tau)
-        for tag, noise in (("default odometry noise", {}), ("odometry noise x3", NOISE_X3)):
-            cfg = config_from_dict({"solver": {"odometry_noise": noise}})
+        front = {"frontend": {"kiss": {"lidar": {"deskew": False}}}} if args.no_lidar_kiss_deskew else {}
+        logs = measure_logs([log], config_from_dict(front), lambda f, w: None, None, true_tau)
+        if args.sensors:
+            keep = set(args.sensors.split(","))
+            logs = [replace(m, sensors={k: v for k, v in m.sensors.items() if k in keep}) for m in logs]
+        for tag, noise in (("default odometry noise", {}), (f"odometry noise x{args.noise_scale:g}", scaled)):
+            cfg = config_from_dict({**front, "solver": {"odometry_noise": noise}})
             problem, indices = build_problem(logs, cfg)
             out = solve_em(problem, _reassociate(indices, cfg))
             names = list(out.sensors)
             idx = [out.calib_param_names.index(f"{n}.time_offset_s") for n in names]
             cov = out.calib_covariance[np.ix_(idx, idx)]
             sig = np.sqrt(np.diag(cov))
-            corr = cov / np.outer(sig, sig)
-            print(tag)
+            print(f"{tag} (status {out.status})")
             for k, n in enumerate(names):
                 err = out.sensors[n].time_offset_s + logs[0].sensors[n].time_shift_s - true_tau[n]
                 print(f"  {n:8s} error {1e3 * err:+6.2f} ms  sigma {1e3 * sig[k]:.2f} ms")
-            off = corr[np.triu_indices(len(names), 1)]
-            print(f"  correlation of the offsets: {off.min():.2f} to {off.max():.2f}")
+            if len(names) > 1:
+                corr = cov / np.outer(sig, sig)
+                off = corr[np.triu_indices(len(names), 1)]
+                print(f"  correlation of the offsets: {off.min():.2f} to {off.max():.2f}")
     return 0
 
 
