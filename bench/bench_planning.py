@@ -78,6 +78,8 @@ class Settings:
     limits: dict[str, float]
     work: Path
     full: bool = False
+    plan_config: Path | None = None
+    """``--config`` for plan-next: the planning section with the simulated robot's footprint."""
 
 
 @dataclass
@@ -201,7 +203,8 @@ def plan_next_next(s: Settings, cost: str) -> NextFn:
     def nxt(cell: Cell, start: Any, run: Path, k: int) -> tuple[Path | None, dict[str, Any]]:
         plan_path = run.parent / f"plan_{k}.yaml"
         t0 = time.perf_counter()
-        proc = calibtool("plan-next", str(run), "--out", str(plan_path), "--cost", cost)
+        extra = ["--config", str(s.plan_config)] if s.plan_config is not None else []
+        proc = calibtool("plan-next", str(run), "--out", str(plan_path), "--cost", cost, *extra)
         wall = time.perf_counter() - t0
         if proc.returncode != 0 or not plan_path.exists():
             tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
@@ -477,12 +480,22 @@ def main() -> int:
         )
     from calibtool.planning.settings import PlanningConfig
 
-    pcfg = PlanningConfig()
+    # plan with the simulated robot's own footprint, as a user sets it for their robot
+    robot = yaml.safe_load((ROOT / "configs/sim/robots/jeeves.yaml").read_text(encoding="utf-8"))
+    pcfg = PlanningConfig(footprint_radius_m=float(robot["footprint_radius_m"]))
     t_start = time.perf_counter()
     tmp = None if args.work else tempfile.mkdtemp(prefix="bench_planning_")
     work = args.work or Path(tmp or "")
+    work.mkdir(parents=True, exist_ok=True)
+    plan_config = work / "planning.yaml"
+    plan_config.write_text(yaml.safe_dump({"planning": {"footprint_radius_m": pcfg.footprint_radius_m}}))
     s = Settings(
-        args.budget_s, args.chunk_s, pcfg.footprint_radius_m + pcfg.clearance_m, _loop.limits_doc(pcfg), work
+        args.budget_s,
+        args.chunk_s,
+        pcfg.footprint_radius_m + pcfg.clearance_m,
+        _loop.limits_doc(pcfg),
+        work,
+        plan_config=plan_config,
     )
     cells = [Cell(w, m, seed) for w in worlds for seed in range(args.seeds) for m in methods]
     if args.full_resolution:

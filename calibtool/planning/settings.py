@@ -27,7 +27,9 @@ class PlanningConfig(Strict):
 
     footprint_radius_m: PositiveFloat = Field(default=0.35, description="radius of a circle around the robot")
     clearance_m: Annotated[float, Field(ge=0)] = Field(
-        default=0.10, description="free space kept between the footprint and any obstacle or unknown cell"
+        default=0.15,
+        description="free space kept between the footprint and any obstacle or unknown cell (covers the "
+        "grid's 5 cm cells, surfaces seen at grazing angles and the odometry's drift)",
     )
     limits: PlanningLimits = PlanningLimits()
     horizon: Annotated[int, Field(ge=1, le=6)] = Field(
