@@ -48,6 +48,8 @@ from calibtool.planning.settings import COST_NAMES, PlanningConfig
 
 ROLLOUT_DT_S = 0.05
 """Sampling of candidate paths for prediction and collision checks."""
+START_ZONE_M = 0.5
+"""Within this distance of the start a plan may keep the (smaller) clearance the robot stopped with."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,15 +131,17 @@ def plan_next(
     T_start = np.asarray(log.T_odom_last, float)
     start_xy = T_start[:2, 3]
     need = pc.footprint_radius_m + pc.clearance_m
-    if not clear_samples(grid, start_xy[None], pc.footprint_radius_m, pc.clearance_m, clearance)[0]:
-        i, j = grid.cell_index(start_xy[None])[0]
-        have = float(clearance[i, j]) if grid.contains(np.array([[i, j]]))[0] else 0.0
+    start_clear = _clearance_at(grid, clearance, start_xy)
+    if start_clear < pc.footprint_radius_m:
         raise PlanningError(
             f"the robot stopped at ({start_xy[0]:.2f}, {start_xy[1]:.2f}) m in {log.name}'s odom frame with "
-            f"{have:.2f} m of mapped free space around it; the footprint needs {need:.2f} m "
-            "(planning.footprint_radius_m + clearance_m): drive into open, mapped space and solve again, or "
-            "lower the footprint if it is smaller"
+            f"{max(start_clear, 0.0):.2f} m of mapped free space around it; its footprint needs "
+            f"{pc.footprint_radius_m:.2f} m (planning.footprint_radius_m) and plans keep {need:.2f} m: drive "
+            "into open, mapped space and solve again, or lower the footprint if it is smaller"
         )
+    # where the robot stands closer than the clearance (it stopped there), a plan may leave at the
+    # clearance it has; beyond START_ZONE_M from the start it keeps the full clearance
+    start_margin = min(pc.clearance_m, max(start_clear - pc.footprint_radius_m - 1e-6, 0.0))
     library = primitive_library(pc.limits)
     local = {p.label: rollout((0.0, 0.0), 0.0, p.motion_items(), pc.limits, ROLLOUT_DT_S) for p in library}
     fits = [p for p in library if local[p.label].duration_s <= pc.budget_s]
@@ -159,7 +163,10 @@ def plan_next(
         for p in fits:
             r = local[p.label]
             xy = r.xy_m @ np.array([[c, s], [-s, c]]) + T_end[:2, 3]
-            if not clear_samples(grid, xy, pc.footprint_radius_m, pc.clearance_m, clearance).all():
+            near = np.hypot(*(xy - start_xy).T) < START_ZONE_M
+            if not clear_samples(grid, xy[~near], pc.footprint_radius_m, pc.clearance_m, clearance).all():
+                continue
+            if not clear_samples(grid, xy[near], pc.footprint_radius_m, start_margin, clearance).all():
                 continue
             counter[0] += 1
             out.append(Candidate(p.label, p.items, DrivePath(r.t_s, xy, r.yaw_rad + yaw0), r.distance_m))
@@ -209,6 +216,15 @@ def _extender(model: MeasurementModel, jobs: int) -> Iterator[ExtendMany | None]
             return pool.map(_extend_task, pairs, chunksize=chunk)
 
         yield many
+
+
+def _clearance_at(grid: OccupancyGrid, clearance: NDArray[np.float64], xy: NDArray[np.float64]) -> float:
+    """Free space (m) around ``xy`` by the grid's clearance map (a lower bound; 0 off the grid)."""
+    idx = grid.cell_index(xy[None])
+    if not grid.contains(idx)[0]:
+        return 0.0
+    i, j = idx[0]
+    return float(clearance[i, j] - np.hypot(*(xy - grid.cell_centers_xy(idx)[0])))
 
 
 def _sigma_set(belief: Belief, sigma: NDArray[np.float64]) -> SigmaSet:

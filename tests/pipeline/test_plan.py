@@ -176,6 +176,18 @@ def test_bad_input_one_line_errors(straight_run: Path, tmp_path: Path) -> None:
     assert not (tmp_path / "p.yaml").exists()
 
 
+def test_a_start_closer_than_the_clearance_leaves_in_place(straight_run: Path, tmp_path: Path) -> None:
+    """The robot stopped with less free space than plans keep (but more than its footprint): it may
+    turn where it stands, and what leaves the start zone keeps the full clearance."""
+    tight = tmp_path / "tight.yaml"
+    tight.write_text(yaml.safe_dump({"planning": {"clearance_m": 1.5}}))  # start has ~1.6 m
+    outcome = plan_next(straight_run, config=tight, horizon=1)
+    assert outcome.plan.status == "plan"
+    assert outcome.rollout is not None
+    assert np.hypot(*(outcome.rollout.xy_m - outcome.rollout.xy_m[0]).T).max() < 0.5
+    assert all(s.primitive.startswith("spin") for s in outcome.plan.steps)
+
+
 def test_cli_writes_plan_and_figure(straight_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "PLAN.yaml"
     res = CliRunner().invoke(app, ["plan-next", str(straight_run), "--out", str(out), "--horizon", "1", "-q"])
