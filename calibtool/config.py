@@ -13,6 +13,7 @@ import yaml
 from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
 from calibtool.errors import ConfigError, one_line
+from calibtool.files import load_yaml
 from calibtool.frontend.settings import FrontendConfig
 from calibtool.planning.settings import PlanningConfig
 from calibtool.solver.settings import SolverConfig
@@ -168,13 +169,7 @@ def load_config(path: Path | str | None) -> CalibConfig:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"config file {p} not found; pass an existing YAML file (see configs/)")
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except yaml.YAMLError as err:
-        raise ConfigError(one_line(f"config {p} is not valid YAML: {err}")) from err
-    except UnicodeDecodeError as err:
-        raise ConfigError(f"config {p} is not UTF-8 text; pass a YAML file") from err
-    return config_from_dict(data, str(p))
+    return config_from_dict(load_yaml(p, "config", ConfigError), str(p))
 
 
 def dump_config(cfg: CalibConfig) -> str:

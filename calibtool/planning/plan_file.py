@@ -10,15 +10,14 @@ there, a ``converged`` or ``no_gain`` plan drives nothing.
 from __future__ import annotations
 
 import itertools
-import os
-import tempfile
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from calibtool.errors import ConfigError, OutputError, one_line
+from calibtool.errors import ConfigError, one_line
+from calibtool.files import load_yaml, write_atomic
 from calibtool.planning.settings import CostName
 from calibtool.sim.motion import motion_duration_s
 from calibtool.sim.specs import LimitsSpec, MotionSpec
@@ -212,13 +211,7 @@ def read_plan_file(path: Path | str) -> PlanFile:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"plan file {p} not found; pass the PLAN.yaml written by plan-next")
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except yaml.YAMLError as err:
-        raise ConfigError(one_line(f"plan file {p} is not valid YAML: {err}")) from err
-    except UnicodeDecodeError as err:
-        raise ConfigError(f"plan file {p} is not UTF-8 text; pass a YAML file") from err
-    return plan_from_mapping(data, str(p))
+    return plan_from_mapping(load_yaml(p, "plan file", ConfigError), str(p))
 
 
 def dump_plan(plan: PlanFile) -> str:
@@ -229,19 +222,4 @@ def dump_plan(plan: PlanFile) -> str:
 def write_plan_file(path: Path | str, plan: PlanFile) -> Path:
     """Write ``plan`` to ``path`` atomically (a temporary file in the same directory, then renamed);
     an existing file is replaced. Raises :class:`OutputError` when it cannot be written."""
-    p = Path(path)
-    text = dump_plan(plan)
-    tmp: str | None = None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".partial", dir=p.parent)
-        os.fchmod(fd, 0o644)
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, p)
-        tmp = None
-    except OSError as err:
-        raise OutputError(f"cannot write plan file {p}: {err.strerror or err}") from err
-    finally:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
-    return p
+    return write_atomic(path, dump_plan(plan), "plan file")

@@ -6,9 +6,8 @@ state), as in :mod:`calibtool.report.plots`.
 
 from __future__ import annotations
 
+import io
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from calibtool.errors import OutputError
+from calibtool.files import write_atomic
 from calibtool.planning.candidates import Rollout
 from calibtool.planning.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from calibtool.planning.plan_file import PlanStart
@@ -148,18 +147,6 @@ def plot_plan(
     ax_map, ax_sigma = fig.subplots(1, 2, width_ratios=[1.2, 1.0])
     _map_panel(ax_map, grid, ro, planes_xy, _start_pose(start), fig)
     _sigma_panel(ax_sigma, current_sigma, predicted_sigma, tolerances)
-    p = Path(path_png)
-    tmp: str | None = None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".partial", dir=p.parent)
-        os.fchmod(fd, 0o644)
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png")
-        os.replace(tmp, p)
-        tmp = None
-    except OSError as err:
-        raise OutputError(f"cannot write plan figure {p}: {err.strerror or err}") from err
-    finally:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
-    return p
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return write_atomic(path_png, buf.getvalue(), "plan figure")

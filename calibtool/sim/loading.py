@@ -12,10 +12,10 @@ import copy
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
-import yaml
 from pydantic import BaseModel, ValidationError
 
 from calibtool.errors import SimulationError, one_line
+from calibtool.files import load_yaml
 from calibtool.sim.specs import MotionSpec, RobotSpec, ScenarioSpec, WorldSpec
 
 Kind = Literal["world", "robot", "motion", "scenario"]
@@ -69,14 +69,7 @@ def resolve(kind: Kind, ref: str | Path, base_dir: Path | None = None) -> Path:
 
 def read_yaml(path: Path, kind: str) -> dict[str, Any]:
     """Safe-load a YAML mapping."""
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as err:
-        raise SimulationError(one_line(f"{kind} file {path} is not valid YAML: {err}")) from err
-    except UnicodeDecodeError as err:
-        raise SimulationError(f"{kind} file {path} is not UTF-8 text") from err
-    except OSError as err:
-        raise SimulationError(f"cannot read {kind} file {path}: {err.strerror}") from err
+    data = load_yaml(path, f"{kind} file", SimulationError)
     if not isinstance(data, dict):
         raise SimulationError(
             f"{kind} file {path} must hold a YAML mapping at top level, found {type(data).__name__}"
