@@ -27,7 +27,9 @@ class PlanningConfig(Strict):
 
     footprint_radius_m: PositiveFloat = Field(default=0.35, description="radius of a circle around the robot")
     clearance_m: Annotated[float, Field(ge=0)] = Field(
-        default=0.10, description="free space kept between the footprint and any obstacle or unknown cell"
+        default=0.15,
+        description="free space kept between the footprint and any obstacle or unknown cell (covers the "
+        "grid's 5 cm cells, surfaces seen at grazing angles and the odometry's drift)",
     )
     limits: PlanningLimits = PlanningLimits()
     horizon: Annotated[int, Field(ge=1, le=6)] = Field(
@@ -41,6 +43,11 @@ class PlanningConfig(Strict):
     )
     time_weight_per_s: Annotated[float, Field(ge=0)] = Field(
         default=0.002, description="cost added per second of driving (in units of the cost)"
+    )
+    overhead_s: Annotated[float, Field(ge=0)] = Field(
+        default=5.0,
+        description="seconds each new recording costs besides driving (start, save, solve), added to "
+        "a drive's duration when scoring information per second",
     )
     beam_width: Annotated[int, Field(ge=1, le=64)] = Field(default=4, description="prefixes kept per step")
     grid_resolution_m: PositiveFloat = Field(default=0.05, description="cell size of the occupancy grid")
