@@ -206,7 +206,7 @@ def plan_next_next(s: Settings, cost: str) -> NextFn:
         extra = ["--config", str(s.plan_config)] if s.plan_config is not None else []
         proc = calibtool("plan-next", str(run), "--out", str(plan_path), "--cost", cost, *extra)
         wall = time.perf_counter() - t0
-        if proc.returncode != 0 or not plan_path.exists():
+        if proc.returncode not in (0, 9) or not plan_path.exists():  # 9: no_gain, a plan file all the same
             tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
             return None, {"stop": "plan_error", "error": tail, "plan_wall_s": wall}
         plan = yaml.safe_load(plan_path.read_text(encoding="utf-8"))
