@@ -37,7 +37,7 @@ def _run(args: list[str]) -> tuple[float, dict[str, Any]]:
         [sys.executable, "-m", "calibtool", *args], env=env, capture_output=True, text=True, check=False
     )
     wall = time.perf_counter() - t0
-    if proc.returncode not in (0, 9):
+    if proc.returncode not in (0, 6, 9):  # 6: the straight sample is degenerate on purpose; 9: no_gain
         raise SystemExit(f"calibtool {' '.join(args)} exited {proc.returncode}: {proc.stderr.strip()[-300:]}")
     return wall, json.loads(proc.stdout) if proc.stdout.strip().startswith("{") else {}
 

@@ -484,6 +484,9 @@ def plan_next_cmd(
       calibtool plan-next runs/fig8 --out runs/fig8/PLAN.yaml
       calibtool plan-next runs/short --out plan.yaml --horizon 2 --budget-s 60 --cost det
     """
+    if "numpy" not in sys.modules:  # the candidates' matrices are small: one BLAS thread per process
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")  # (several threads per worker process halve the speed)
     from calibtool.pipeline.plan import plan_next
     from calibtool.planning.plan_file import write_plan_file
 
