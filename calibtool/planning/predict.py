@@ -170,21 +170,6 @@ def visible_samples(
     T_odom_sensor: NDArray[np.float64],
     min_incidence_rad: float,
 ) -> NDArray[np.bool_]:
-    """(P,) which samples of ``parts`` ``sensor`` would see from ``T_odom_sensor`` (4, 4); see
-    :func:`visible_samples_many`."""
-    return visible_samples_many(belief, parts, resolution_m, sensor, T_odom_sensor[None], min_incidence_rad)[
-        0
-    ]
-
-
-def visible_samples_many(
-    belief: Belief,
-    parts: SeenParts,
-    resolution_m: float,
-    sensor: str,
-    T_odom_sensor: NDArray[np.float64],
-    min_incidence_rad: float,
-) -> NDArray[np.bool_]:
     """(K, P) which samples of ``parts`` ``sensor`` would see from each pose ``T_odom_sensor``
     (K, 4, 4): inside its ranges and directions, not grazing, not behind an occupied cell (the
     floor is never occluded)."""
@@ -239,7 +224,7 @@ def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
             if not rows:
                 continue
             T = lg.obs_T_odom_sensor[rows]
-            vis_all = visible_samples_many(belief, sp_, lg.grid.resolution_m, s.name, T, inc)
+            vis_all = visible_samples(belief, sp_, lg.grid.resolution_m, s.name, T, inc)
             for row, Tk, vis in zip(rows, T, vis_all, strict=True):
                 vis = vis & (sp_.landmark == lg.obs_landmark[row])
                 if vis.sum() >= MIN_SAMPLES:
@@ -278,7 +263,7 @@ def _detection_threshold(  # type: ignore[no-untyped-def]
         T = lg.obs_T_odom_sensor[rows].reshape(len(rows), 16)
         _, first = np.unique(np.round(T, 9), axis=0, return_index=True)  # one per keyframe
         poses = lg.obs_T_odom_sensor[rows[np.sort(first)]]
-        vis = visible_samples_many(belief, sp_, lg.grid.resolution_m, name, poses, inc)
+        vis = visible_samples(belief, sp_, lg.grid.resolution_m, name, poses, inc)
         kk, pp = np.nonzero(vis)
         L = len(lg.landmark_ids)
         counts_all.append(np.bincount(kk * L + sp_.row[pp], minlength=len(poses) * L).reshape(len(poses), L))
@@ -585,7 +570,7 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     if noise.inliers_per_sample <= 0 or K == 0:
         return found
     parts = model.parts
-    vis = visible_samples_many(
+    vis = visible_samples(
         model.belief, parts, log.grid.resolution_m, sensor, T_os, model.incidence_rad(sensor)
     )
     L = len(log.landmark_ids)
