@@ -118,17 +118,18 @@ def reuse_front_end() -> Iterator[dict[str, int]]:
     import calibtool.pipeline.solve as solve_mod
 
     original = solve_mod.measure_logs
-    cache: dict[tuple[tuple[str, ...], str], Any] = {}
+    cache: dict[tuple[Any, ...], Any] = {}
     counts = {"computed": 0, "reused": 0}
 
-    def cached(paths, cfg, progress=solve_mod._noop, guesses=None):  # type: ignore[no-untyped-def]
+    def cached(paths, cfg, progress=solve_mod._noop, guesses=None, time_shifts_s=None, jobs=1):  # type: ignore[no-untyped-def]
         seeds = tuple(sorted((k, np.asarray(v).tobytes()) for k, v in (guesses or {}).items()))
-        key = (tuple(str(Path(p).resolve()) for p in paths), cfg.model_dump_json(), seeds)
+        shifts = tuple(sorted((time_shifts_s or {}).items()))
+        key = (tuple(str(Path(p).resolve()) for p in paths), cfg.model_dump_json(), seeds, shifts)
         if key in cache:
             counts["reused"] += 1
         else:
             counts["computed"] += 1
-            cache[key] = original(paths, cfg, progress, guesses)
+            cache[key] = original(paths, cfg, progress, guesses, time_shifts_s, jobs)
         return cache[key]
 
     solve_mod.measure_logs = cached
