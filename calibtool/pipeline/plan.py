@@ -263,6 +263,16 @@ def _bottleneck(belief: Belief, result: SearchResult) -> Bottleneck | None:
             f"no drive within reach lets {group} see a mapped plane within {s.range_m[1]:.1f} m "
             "(its range) and its field of view"
         )
+    elif label == "odometry.linear_scale":
+        reason = (
+            "distance driven shows only against mapped planes facing the direction of travel within "
+            f"the sensors' range; the reachable drives leave it at {r[k]:.1f} tolerances (now {now:.1f})"
+        )
+    elif group == "odometry":
+        reason = (
+            "it shows in turns and curves against mapped planes; the reachable drives within the budget "
+            f"leave it at {r[k]:.1f} tolerances (now {now:.1f})"
+        )
     elif name == "time_offset_s":
         reason = (
             "its clock offset shows only while the robot turns or changes speed in view of planes; "
