@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import gtsam
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solveh_banded
@@ -35,7 +34,8 @@ from calibtool.frontend.planes import plane_covariances
 from calibtool.geometry import inv_T
 from calibtool.planning.belief import Belief, LogBelief, direction_bins
 from calibtool.solver import problem as sp
-from calibtool.solver.graph import StartValues, build_graph
+from calibtool.solver.graph import StartValues
+from calibtool.solver.information import information_matrix
 from calibtool.solver.odometry import OdometryIntegrator, excitation, interval_sigmas
 
 OCCLUSION_MARGIN_M = 0.15
@@ -332,41 +332,20 @@ def extend(model: MeasurementModel, state: DriveState, path: DrivePath) -> Drive
     if chunk is None:
         return state
     problem, start, integrators, seen, n_planes = chunk
-    graph, values, index = build_graph(problem, start, integrators)
-    drop = set(index.calib_priors)
-    if not first:
-        drop |= set(index.groups.get("first_pose", [])) | set(index.groups.get("floor_prior", []))
-    keep = gtsam.NonlinearFactorGraph()
-    for i in range(graph.size()):
-        if i not in drop:
-            keep.add(graph.at(i))
-    calib_keys = _calib_keys(problem, index)
-    lm_ids = sorted(j for (_, j) in index.landmark_keys)
-    pose_keys = [int(k) for k in index.pose_keys[problem.trajectories[0].name]]
+    H, lm_ids = information_matrix(problem, start, integrators, continuation=not first)
+    n_poses = problem.trajectories[0].n_poses
     # merge with the prefix: calibration, landmarks (union), the prefix's end = this chunk's pose 0
     all_lm = tuple(sorted(set(state.layout.landmarks) | set(lm_ids)))
     n_c = state.layout.n_calib
     n_keep = n_c + 3 * len(all_lm)
-    size = n_keep + 6 * len(pose_keys)
-    columns: dict[int, NDArray[np.intp]] = {}  # key -> its coordinates in A
-    at = 0
-    for key in calib_keys:
-        dim = len(values.atVector(key)) if _is_vector(key) else 6
-        columns[key] = np.arange(at, at + dim)
-        at += dim
-    for j in lm_ids:
-        a = n_c + 3 * all_lm.index(j)
-        columns[index.landmark_keys[("next", j)]] = np.arange(a, a + 3)
-    for i, key in enumerate(pose_keys):
-        columns[key] = np.arange(n_keep + 6 * i, n_keep + 6 * i + 6)
-    linear = keep.linearize(values)
-    in_graph = linear.keys()
-    present = [k for k in columns if in_graph.count(k)]  # a sensor seeing nothing has no factor
-    order = gtsam.Ordering()
-    for k in present:
-        order.push_back(k)
-    H, _ = linear.hessian(order)
-    ic = np.concatenate([columns[k] for k in present])
+    size = n_keep + 6 * n_poses
+    ic = np.concatenate(
+        [
+            np.arange(n_c),
+            *(np.arange(n_c + 3 * all_lm.index(j), n_c + 3 * all_lm.index(j) + 3) for j in lm_ids),
+            np.arange(n_keep, size),
+        ]
+    )
     A = np.zeros((size, size))
     A[np.ix_(ic, ic)] += H
     if state.layout.has_end:
@@ -380,7 +359,7 @@ def extend(model: MeasurementModel, state: DriveState, path: DrivePath) -> Drive
     keep_idx = np.r_[np.arange(n_keep), np.arange(size - 6, size)]
     elim_idx = np.arange(n_keep, size - 6)
     info = schur(A, keep_idx, elim_idx)
-    T_end = _pose_matrix(values, pose_keys[-1])
+    T_end = np.asarray(problem.trajectories[0].T_odom_base_init[-1], float)
     return DriveState(
         Layout(n_c, all_lm, True),
         info,
@@ -430,21 +409,6 @@ def calibration_covariance_user(model: MeasurementModel, state: DriveState) -> N
     cov = (V / np.clip(w, 1e-300, None)) @ V.T
     J = b.user_from_tangent
     return np.asarray(J @ cov @ J.T)
-
-
-def _is_vector(key: int) -> bool:
-    """Clock offsets ``t(s)`` and the bias ``B(0)`` are vectors; extrinsics are poses."""
-    return chr(gtsam.Symbol(key).chr()) in ("t", "b", "B")
-
-
-def _pose_matrix(values: gtsam.Values, key: int) -> NDArray[np.float64]:
-    return np.asarray(values.atPose3(key).matrix(), float)
-
-
-def _calib_keys(problem: sp.CalibProblem, index) -> list[int]:  # type: ignore[no-untyped-def]
-    from calibtool.solver.calibration import _calib_keys as keys
-
-    return keys(problem, index)
 
 
 def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, first: bool):  # type: ignore[no-untyped-def]
