@@ -228,9 +228,6 @@ def _measurements(
     return planes, landmarks
 
 
-TIME_SHIFT_STEP_S = 0.002
-
-
 def time_shift_table(
     odom: WheelOdometry,
     stamps_ns: NDArray[np.int64],
@@ -241,14 +238,8 @@ def time_shift_table(
     """The base's planar motion from each keyframe to ``t_i + tau`` for tau on a 2 ms grid over
     ``[lo_s, hi_s]`` (times clamped to the odometry's span), from wheel odometry; ``T_odom_base``
     (M, 4, 4) the odometry's poses at the keyframes ``stamps_ns`` (M,)."""
-    n = max(int(np.ceil((hi_s - lo_s) / TIME_SHIFT_STEP_S)), 1)
-    grid = np.linspace(lo_s, lo_s + n * TIME_SHIFT_STEP_S, n + 1)
-    t = stamps_ns[:, None] + np.round(grid * 1e9).astype(np.int64)[None, :]
-    t = np.clip(t, odom.stamps_ns[0], odom.stamps_ns[-1])
-    Tq = odom.pose_function()(t.reshape(-1))
-    rel = relative_motions(np.repeat(T_odom_base, len(grid), axis=0), Tq)
-    motion = np.stack([rel[:, 0, 3], rel[:, 1, 3], np.arctan2(rel[:, 1, 0], rel[:, 0, 0])], axis=1)
-    return sp.TimeShiftTable(grid, motion.reshape(len(stamps_ns), len(grid), 3))
+    span = (int(odom.stamps_ns[0]), int(odom.stamps_ns[-1]))
+    return sp.TimeShiftTable.from_poses(stamps_ns, T_odom_base, odom.pose_function(), span, lo_s, hi_s)
 
 
 def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.CalibProblem, list[_LogIndex]]:

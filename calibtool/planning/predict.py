@@ -452,16 +452,9 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
     if tau:
         lo = min(tau.values()) - 0.3
         hi = max(tau.values()) + 0.3
-        n = max(int(np.ceil((hi - lo) / 0.002)), 1)
-        grid = np.linspace(lo, lo + n * 0.002, n + 1)
-        tq = stamps[:, None] + np.round(grid * 1e9).astype(np.int64)[None, :]
-        tq = np.clip(tq, t_ns[0], t_ns[-1])
-        Tq = base_at(tq.reshape(-1)).reshape(len(stamps), len(grid), 4, 4)
-        rel = np.einsum("kij,kgjl->kgil", np.linalg.inv(T_kf), Tq)
-        motion = np.stack(
-            [rel[..., 0, 3], rel[..., 1, 3], np.arctan2(rel[..., 1, 0], rel[..., 0, 0])], axis=-1
+        times_table = sp.TimeShiftTable.from_poses(
+            stamps, T_kf, base_at, (int(t_ns[0]), int(t_ns[-1])), lo, hi
         )
-        times_table = sp.TimeShiftTable(grid, motion)
     odo = _odometry_spec(model)
     omega = np.asarray(b.omega, float)
     noise_cfg = cfg.solver.odometry_noise

@@ -23,7 +23,7 @@ product is lifted to SE(3) (z = 0, roll = pitch = 0) (``docs/formats.md``).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -40,6 +40,8 @@ ODOMETRY_PARAMS: dict[str, tuple[str, ...]] = {
     "diff_drive": DIFF_DRIVE_PARAMS,
 }
 SENSOR_TYPES: tuple[str, ...] = ("lidar", "rgbd")
+TIME_SHIFT_STEP_S = 0.002
+"""Grid step of :class:`TimeShiftTable` (s)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -176,6 +178,29 @@ class TimeShiftTable:
         object.__setattr__(self, "_start", float(g[0]))
         object.__setattr__(self, "_step", float(step))
         object.__setattr__(self, "_last_cell", len(g) - 2)
+
+    @staticmethod
+    def from_poses(
+        stamps_ns: NDArray[np.int64],
+        T_odom_base: NDArray[np.float64],
+        pose_at: Callable[[NDArray[np.int64]], NDArray[np.float64]],
+        span_ns: tuple[int, int],
+        lo_s: float,
+        hi_s: float,
+    ) -> TimeShiftTable:
+        """The table over ``[lo_s, hi_s]`` on a :data:`TIME_SHIFT_STEP_S` grid for keyframes
+        ``stamps_ns`` (M,) at poses ``T_odom_base`` (M, 4, 4), the base's poses at other times from
+        ``pose_at`` (ns -> (K, 4, 4)), those times clamped to ``span_ns``."""
+        n = max(int(np.ceil((hi_s - lo_s) / TIME_SHIFT_STEP_S)), 1)
+        grid = np.linspace(lo_s, lo_s + n * TIME_SHIFT_STEP_S, n + 1)
+        t = stamps_ns[:, None] + np.round(grid * 1e9).astype(np.int64)[None, :]
+        Tq = pose_at(np.clip(t, span_ns[0], span_ns[1]).reshape(-1))
+        Ti = np.repeat(np.asarray(T_odom_base, float), len(grid), axis=0)
+        R_t = np.transpose(Ti[:, :3, :3], (0, 2, 1))  # inv(T_i) @ T_q, planar part
+        R = R_t @ Tq[:, :3, :3]
+        d = np.einsum("kab,kb->ka", R_t, Tq[:, :3, 3] - Ti[:, :3, 3])
+        motion = np.stack([d[:, 0], d[:, 1], np.arctan2(R[:, 1, 0], R[:, 0, 0])], axis=1)
+        return TimeShiftTable(grid, motion.reshape(len(stamps_ns), len(grid), 3))
 
     def at_many(self, rows: NDArray[np.intp], tau_s: NDArray[np.float64]) -> NDArray[np.float64]:
         """(K, 3) ``(dx, dy, dtheta)`` of keyframes ``rows`` (K,) at shifts ``tau_s`` (K,), as
