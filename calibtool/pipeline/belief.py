@@ -194,26 +194,26 @@ def _extents(
 ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.int64]]:
     """Voxel samples of each landmark's seen part: the map points near the plane at the keyframes
     where a sensor observed it, with a bit per sensor that saw the sample."""
-    cells: dict[tuple[int, int, int, int], list] = {}
+    points, labels, bits = [], [], []
     for p, T_os in zip(obs, obs_T, strict=True):
         P = m.sensors[p.sensor].map_points.get(int(stamps_ns[p.pose_index]))
         if P is None or not len(P):
             continue
         W = transform_points(T_os, P)
         q = lm_coeffs[p.landmark]
-        near = np.abs(W @ q[:3] + q[3]) < PLANE_BAND_M
-        for v, w in zip(np.floor(W[near] / EXTENT_VOXEL_M).astype(np.int64), W[near], strict=True):
-            key = (p.landmark, int(v[0]), int(v[1]), int(v[2]))
-            entry = cells.get(key)
-            bit = 1 << sensor_idx[p.sensor]
-            if entry is None:
-                cells[key] = [w, 1, bit]
-            else:
-                entry[0] = entry[0] + w
-                entry[1] += 1
-                entry[2] |= bit
-    if not cells:
+        W = W[np.abs(W @ q[:3] + q[3]) < PLANE_BAND_M]
+        points.append(W)
+        labels.append(np.full(len(W), p.landmark, np.int64))
+        bits.append(np.full(len(W), 1 << sensor_idx[p.sensor], np.int64))
+    if not points or not sum(len(w) for w in points):
         return np.zeros((0, 3), np.float32), np.zeros(0, np.int64), np.zeros(0, np.int64)
-    keys = sorted(cells)
-    xyz = np.array([cells[k][0] / cells[k][1] for k in keys], np.float32)
-    return xyz, np.array([k[0] for k in keys], np.int64), np.array([cells[k][2] for k in keys], np.int64)
+    W, lm, bit = np.concatenate(points), np.concatenate(labels), np.concatenate(bits)
+    keys = np.column_stack([lm, np.floor(W / EXTENT_VOXEL_M).astype(np.int64)])
+    cells, cell_of = np.unique(keys, axis=0, return_inverse=True)
+    cell_of = cell_of.reshape(-1)
+    sums = np.zeros((len(cells), 3))
+    np.add.at(sums, cell_of, W)
+    mask = np.zeros(len(cells), np.int64)
+    np.bitwise_or.at(mask, cell_of, bit)
+    xyz = (sums / np.bincount(cell_of, minlength=len(cells))[:, None]).astype(np.float32)
+    return xyz, cells[:, 0].copy(), mask
