@@ -37,13 +37,7 @@ from calibtool.sim.specs import StartPose
 
 ROOT = Path(__file__).resolve().parents[2]
 STRAIGHT = ROOT / "sample_logs" / "jeeves_room_straight"
-REDUCED = {
-    "sensors": {
-        "re05": {"rate_hz": 4.0, "azimuth_steps": 200, "quantum_m": 0.001953125},
-        "kinect": {"rate_hz": 5.0, "resolution": [40, 30]},
-        "xtion": {"rate_hz": 5.0, "resolution": [32, 24]},
-    }
-}
+SCENARIO = ROOT / "configs" / "sim" / "scenarios" / "jeeves_room_straight.yaml"  # the sample's recording
 
 
 @pytest.fixture(scope="module")
@@ -204,17 +198,19 @@ def test_closed_loop_realized_sigma_matches_prediction(straight_run: Path, tmp_p
     from calibtool.planning.plan_file import write_plan_file
 
     write_plan_file(plan_path, outcome.plan)
-    # the straight sample starts at (-2, -0.5) in the room and returns to its start
+    # the straight sample returns to where its scenario started it; drive on from there with its robot
+    scenario = yaml.safe_load(SCENARIO.read_text())
     truth = np.loadtxt(STRAIGHT.with_name("jeeves_room_straight.trajectory.tum"))[-1]
     assert abs(truth[1]) < 0.01 and abs(truth[2]) < 0.01
     log = tmp_path / "next"
-    robot = tmp_path / "robot.yaml"
-    base = yaml.safe_load((ROOT / "configs/sim/robots/jeeves.yaml").read_text())
-    for name, over in REDUCED["sensors"].items():
-        base["sensors"][name].update(over)
-    robot.write_text(yaml.safe_dump(base))
     simulate(
-        "room", str(robot), str(plan_path), log, seed=11, start_pose=StartPose(xy_m=(-2.0, -0.5), yaw_rad=0.0)
+        scenario["world"],
+        scenario["robot"],
+        str(plan_path),
+        log,
+        seed=11,
+        start_pose=StartPose(**scenario["start_pose"]),
+        robot_overrides=scenario["robot_overrides"],
     )
     run2 = tmp_path / "run2"
     write_run_dir(solve_logs([STRAIGHT, log], config_from_dict({})), run2, html=False)
