@@ -6,7 +6,9 @@ the default wheel-odometry noise and with its fractions multiplied by ``--noise-
 each sensor's offset error, sigma and the correlation of the offsets (docs/observability.md,
 "Known limits"). ``--perfect-odometry`` simulates encoders without noise, quantization or slips;
 ``--sensors`` solves with a subset of the sensors; ``--no-lidar-kiss-deskew`` measures the LiDAR
-without KISS-ICP's own deskew (its poses then stamped at the header).
+without KISS-ICP's own deskew (its poses then stamped at the header); ``--wheel-deskew`` deskews
+the sweeps with the wheel odometry through the true extrinsics (as a LiDAR measured again is,
+through its solved one: ``frontend.reseed.deskew_with_wheels``).
 
 Usage (from the project root):
     .venv/bin/python bench/probe_clock_offsets.py --seed 2
@@ -44,6 +46,11 @@ def main() -> int:
     ap.add_argument("--perfect-odometry", action="store_true", help="no encoder noise, ticks or slips")
     ap.add_argument("--sensors", default="", help="comma-separated subset of the sensors (default: all)")
     ap.add_argument("--no-lidar-kiss-deskew", action="store_true", help="frontend.kiss.lidar.deskew false")
+    ap.add_argument(
+        "--wheel-deskew",
+        action="store_true",
+        help="deskew with the wheels, true extrinsics",
+    )
     args = ap.parse_args()
     defaults = config_from_dict({}).solver.odometry_noise
     scaled = {k: args.noise_scale * getattr(defaults, k) for k in NOISE_FRACTIONS}
@@ -58,7 +65,8 @@ def main() -> int:
         truth = load_calibration(f"{log}.truth.yaml")
         true_tau = {n: float(e.time_offset_s or 0.0) for n, e in truth.sensors.items()}
         front = {"frontend": {"kiss": {"lidar": {"deskew": False}}}} if args.no_lidar_kiss_deskew else {}
-        logs = measure_logs([log], config_from_dict(front), lambda f, w: None, None, true_tau)
+        deskew = {n: e.T_base_sensor for n, e in truth.sensors.items()} if args.wheel_deskew else None
+        logs = measure_logs([log], config_from_dict(front), lambda f, w: None, None, true_tau, 1, deskew)
         if args.sensors:
             keep = set(args.sensors.split(","))
             logs = [replace(m, sensors={k: v for k, v in m.sensors.items() if k in keep}) for m in logs]

@@ -234,6 +234,11 @@ class ReseedSettings(Strict):
     max_time_offset_rounds: Annotated[int, Field(ge=0, le=5)] = Field(
         default=2, description="at most this many re-runs for clock offsets"
     )
+    deskew_with_wheels: bool = Field(
+        default=True,
+        description="a LiDAR measured again deskews its sweeps with the wheel odometry through the solved "
+        "extrinsic (on the odometry's clock) instead of its own odometry",
+    )
 
 
 class FrontendConfig(Strict):

@@ -284,12 +284,15 @@ def measure_sensor(
     rng: np.random.Generator,
     guess: NDArray[np.float64] | None = None,
     time_shift_s: float = 0.0,
+    deskew_extrinsic: NDArray[np.float64] | None = None,
 ) -> SensorMeasurements:
     """KISS-ICP, keyframes, planes and the initial extrinsic of one sensor.
 
     guess: the extrinsic the front end works with (wheel-odometry seeding of kiss-icp, deskew
     fallback, floor gate, initialization); default the setup's. The prior stays on the setup's.
     time_shift_s: the sensor's clock offset as known, added to its stamps before measuring.
+    deskew_extrinsic: a solved extrinsic to deskew the sweeps with, through the wheel odometry,
+    instead of the sensor's own odometry (``frontend.reseed.deskew_with_wheels``).
     """
     shift_ns = round(time_shift_s * 1e9)
     sweep_ns = _sweep_period_ns(log, setup) if setup.type.value == "lidar" else 0
@@ -309,11 +312,15 @@ def measure_sensor(
     planes: list[PlaneObs] = []
     map_points: dict[int, NDArray[np.float32]] = {}
     wheel_sensor = sensor_pose_function(base_at, X0)
+    wheel_deskew = None if deskew_extrinsic is None else sensor_pose_function(base_at, deskew_extrinsic)
     plane_settings = fe.planes.rgbd if setup.type.value == "rgbd" else fe.planes.lidar
 
     def take(cloud: PointCloud, own_at: PoseFunction | None) -> None:
         """Planes and map points of a keyframe's cloud."""
-        P = _deskewed(cloud, own_at, wheel_sensor)
+        if wheel_deskew is None:
+            P = _deskewed(cloud, own_at, wheel_sensor)
+        else:
+            P = _deskewed(cloud, None, wheel_deskew)
         planes.extend(extract_planes(P, setup.name, cloud.stamp_ns, plane_settings))
         pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
         map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
@@ -362,6 +369,11 @@ def measure_sensor(
             f"over a {1e3 * sweep_ns / 1e9:.0f} ms sweep starting at the header stamp "
             f"({stats['azimuth_times']} of {stats['read']} clouds)"
         )
+    if deskew_extrinsic is not None and setup.type.value == "lidar":
+        notes.append(
+            f"{setup.name}: sweeps deskewed with the wheel odometry through the solved extrinsic "
+            "(frontend.reseed.deskew_with_wheels)"
+        )
     if shift_ns:
         notes.append(
             f"{setup.name}: clock offset {1e3 * time_shift_s:+.1f} ms found; its clouds were measured again "
@@ -401,6 +413,7 @@ def measure_sensors(
     time_shifts_s: Mapping[str, float],
     jobs: int = 1,
     done: SensorDone | None = None,
+    deskew_extrinsics: Mapping[str, NDArray[np.float64]] | None = None,
 ) -> dict[str, SensorMeasurements]:
     """:func:`measure_sensor` for every sensor of ``setup`` (keys in its order), ``jobs`` at once.
 
@@ -413,19 +426,19 @@ def measure_sensors(
     depend on ``jobs``.
     """
     sensors = list(setup.sensors)
+    deskew = dict(deskew_extrinsics or {})
     rngs = [np.random.default_rng([*seed, j]) for j in range(len(sensors))]
     jobs = min(jobs, len(sensors))
     out: dict[int, SensorMeasurements] = {}
     if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         for j, s in enumerate(sensors):
-            out[j] = measure_sensor(
-                log, cfg, s, odom, rngs[j], guesses.get(s.name), time_shifts_s.get(s.name, 0.0)
-            )
+            guess, shift = guesses.get(s.name), time_shifts_s.get(s.name, 0.0)
+            out[j] = measure_sensor(log, cfg, s, odom, rngs[j], guess, shift, deskew.get(s.name))
             if done is not None:
                 done(len(out), s.name)
         return {s.name: out[j] for j, s in enumerate(sensors)}
     order = sorted(range(len(sensors)), key=lambda j: not needs_sensor_odometry(sensors[j], cfg))
-    _FORKED[:] = [(path, cfg, sensors, odom, rngs, guesses, time_shifts_s)]
+    _FORKED[:] = [(path, cfg, sensors, odom, rngs, guesses, time_shifts_s, deskew)]
     try:
         with multiprocessing.get_context("fork").Pool(jobs) as pool:
             for j, m in pool.imap_unordered(_measure_forked, order):
@@ -438,10 +451,12 @@ def measure_sensors(
 
 
 def _measure_forked(j: int) -> tuple[int, SensorMeasurements]:
-    path, cfg, sensors, odom, rngs, guesses, shifts = _FORKED[0]
+    path, cfg, sensors, odom, rngs, guesses, shifts, deskew = _FORKED[0]
     s = sensors[j]
     with open_log([path]) as log:
-        m = measure_sensor(log, cfg, s, odom, rngs[j], guesses.get(s.name), shifts.get(s.name, 0.0))
+        m = measure_sensor(
+            log, cfg, s, odom, rngs[j], guesses.get(s.name), shifts.get(s.name, 0.0), deskew.get(s.name)
+        )
         m.losses = list(log.losses)
     return j, m
 

@@ -38,6 +38,7 @@ from calibtool.pipeline.measure import (
     wheel_increments,
 )
 from calibtool.result import (
+    ANGLE_PARAMS,
     CalibrationResult,
     FloorInfo,
     Observability,
@@ -86,14 +87,16 @@ def measure_logs(
     guesses: Mapping[str, NDArray[np.float64]] | None = None,
     time_shifts_s: Mapping[str, float] | None = None,
     jobs: int = 1,
+    deskew_extrinsics: Mapping[str, NDArray[np.float64]] | None = None,
 ) -> list[LogMeasurements]:
     """Run the front end on every log; the first log decides the sensors when the config has none.
 
     guesses: per sensor name, the extrinsic the front end works with instead of the log's guess
     (see :func:`calibtool.pipeline.measure.measure_sensor`). time_shifts_s: per sensor name, the
-    clock offset its stamps are moved by before measuring. jobs: sensors measured at once, each in
-    a forked process of its own (:func:`calibtool.pipeline.measure.measure_sensors`); the result
-    does not depend on it.
+    clock offset its stamps are moved by before measuring. deskew_extrinsics: per sensor name, a
+    solved extrinsic its sweeps are deskewed with through the wheel odometry. jobs: sensors
+    measured at once, each in a forked process of its own
+    (:func:`calibtool.pipeline.measure.measure_sensors`); the result does not depend on it.
     """
     out: list[LogMeasurements] = []
     sensors = None
@@ -112,7 +115,17 @@ def measure_logs(
                 progress((k + j / max(n, 1)) / len(paths), f"{name}: {what} measured")
 
             measured = measure_sensors(
-                log, path, log_cfg, setup, odom, (cfg.seed, k), guesses or {}, time_shifts_s or {}, jobs, done
+                log,
+                path,
+                log_cfg,
+                setup,
+                odom,
+                (cfg.seed, k),
+                guesses or {},
+                time_shifts_s or {},
+                jobs,
+                done,
+                deskew_extrinsics,
             )
             losses = log_losses(log, measured)
         out.append(
@@ -376,6 +389,25 @@ def time_offsets_to_remeasure(first: LogMeasurements, out: SolveOutput, cfg: Cal
     return out_shifts
 
 
+def deskew_extrinsics(out: SolveOutput, cfg: CalibConfig) -> dict[str, NDArray[np.float64]]:
+    """Per sensor, the solved extrinsic to deskew its sweeps with when it is measured again
+    (``frontend.reseed.deskew_with_wheels``): those whose rotation the data determine.
+
+    A sweep deskewed with the sensor's own odometry carries that odometry's timing into the planes
+    (on the figure-eight benchmark logs it pulled the clock offsets 2-4 ms one way); the wheel
+    odometry runs on the clock the offsets are measured against, but turns the sweep about the
+    base's axis seen through the extrinsic, so it takes a solved one: through the log's guess (3
+    degrees off) it tilted the LiDAR's planes enough to move every rotation 0.1-0.2 degrees.
+    """
+    if not cfg.frontend.reseed.deskew_with_wheels:
+        return {}
+    return {
+        name: np.asarray(est.T_base_sensor, float)
+        for name, est in out.sensors.items()
+        if all(est.observability.get(p) == "observable" for p in ANGLE_PARAMS)
+    }
+
+
 # -- the result ----------------------------------------------------------------------------
 
 
@@ -574,9 +606,12 @@ def solve_logs(
     timing = {"read": 0.0, "frontend": 0.0, "solve": 0.0}
 
     def measure_and_solve(
-        guesses: Mapping[str, NDArray[np.float64]] | None, shifts: Mapping[str, float] | None, what: str
+        guesses: Mapping[str, NDArray[np.float64]] | None,
+        shifts: Mapping[str, float] | None,
+        what: str,
+        deskew: Mapping[str, NDArray[np.float64]] | None = None,
     ) -> tuple[list[LogMeasurements], sp.CalibProblem, SolveOutput, list[_LogIndex]]:
-        logs = measure_logs(log_paths, cfg, progress, guesses, shifts, jobs)
+        logs = measure_logs(log_paths, cfg, progress, guesses, shifts, jobs, deskew)
         t1 = time.perf_counter()
         progress(0.9, what)
         problem, indices = build_problem(logs, cfg)
@@ -596,7 +631,7 @@ def solve_logs(
         known = {n: s.time_shift_s for n, s in logs[0].sensors.items() if s.time_shift_s}
         guesses = {n: s.guess for n, s in logs[0].sensors.items() if s.guess is not None}
         logs, problem, out, indices = measure_and_solve(
-            {**guesses, **far}, {**known, **shifts}, "solving again"
+            {**guesses, **far}, {**known, **shifts}, "solving again", deskew_extrinsics(out, cfg)
         )
         rounds += 1
         if out.status == "failed" or rounds >= max_rounds:

@@ -129,3 +129,39 @@ def test_a_depth_camera_whose_stamps_go_back_is_measured_on_its_sorted_stamps(mo
     assert reads == 2  # read again, keyframes chosen among the sorted stamps
     assert np.array_equal(back.keyframe_stamps_ns, straight.keyframe_stamps_ns)
     assert sorted(p.stamp_ns for p in back.planes) == sorted(p.stamp_ns for p in straight.planes)
+
+
+def test_a_lidar_measured_again_deskews_its_sweeps_with_the_wheels_through_the_solved_extrinsic(monkeypatch):
+    import calibtool.pipeline.measure as measure
+
+    log, cfg, setup, odom = _front_end({})
+    re05 = next(s for s in setup.sensors if s.name == "re05")
+    solved = re05.T_base_sensor_init.copy()
+    solved[:3, 3] += [0.01, -0.02, 0.005]
+    calls: list[tuple[object, object]] = []
+    deskewed = measure._deskewed
+
+    def spy(cloud, own_at, wheel):  # type: ignore[no-untyped-def]
+        calls.append((own_at, wheel))
+        return deskewed(cloud, own_at, wheel)
+
+    seen: list[np.ndarray] = []
+    pose_function = measure.sensor_pose_function
+
+    def spy_pose(base_at, T):  # type: ignore[no-untyped-def]
+        seen.append(np.asarray(T, float))
+        return pose_function(base_at, T)
+
+    monkeypatch.setattr(measure, "_deskewed", spy)
+    monkeypatch.setattr(measure, "sensor_pose_function", spy_pose)
+    with log:
+        m = measure_sensor(log, cfg, re05, odom, np.random.default_rng(0), deskew_extrinsic=solved)
+    assert calls and all(own_at is None for own_at, _ in calls)  # never the LiDAR's own odometry
+    assert any(np.array_equal(T, solved) for T in seen)
+    assert any("deskewed with the wheel odometry through the solved extrinsic" in n for n in m.notes)
+    calls.clear()
+    log, cfg, setup, odom = _front_end({})
+    with log:
+        first = measure_sensor(log, cfg, re05, odom, np.random.default_rng(0))
+    assert any(own_at is not None for own_at, _ in calls)  # a first measurement uses its own odometry
+    assert not any("deskewed with the wheel odometry" in n for n in first.notes)

@@ -204,3 +204,23 @@ def test_sensor_type_guess():
         cloud = PointCloud("/p", "f", 0, pts, None, None, 1, len(pts), len(pts))
         assert guess_sensor_type(cloud).value == kind
     assert T_from_vec6(np.zeros(6)).shape == (4, 4)
+
+
+def test_sensors_measured_again_are_deskewed_through_their_solution_when_its_rotation_is_determined():
+    from types import SimpleNamespace
+
+    from calibtool.pipeline.solve import deskew_extrinsics
+
+    T = np.eye(4)
+    T[:3, 3] = [0.1, 0.2, 0.3]
+    observable = dict.fromkeys(("x", "y", "z", "roll", "pitch", "yaw"), "observable")
+    out = SimpleNamespace(
+        sensors={
+            "lidar": SimpleNamespace(T_base_sensor=T, observability=observable),
+            "cam": SimpleNamespace(T_base_sensor=T, observability={**observable, "yaw": "unobservable"}),
+        }
+    )
+    chosen = deskew_extrinsics(out, config_from_dict({}))  # type: ignore[arg-type]
+    assert list(chosen) == ["lidar"] and np.array_equal(chosen["lidar"], T)
+    off = config_from_dict({"frontend": {"reseed": {"deskew_with_wheels": False}}})
+    assert deskew_extrinsics(out, off) == {}  # type: ignore[arg-type]
