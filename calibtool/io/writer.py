@@ -92,6 +92,7 @@ class LogWriter:
         with LogWriter(Path("out/run1"), "mcap") as w:
             w.write_tf([...], static=True)
             w.write_pointcloud("/points", stamp_ns, "lidar", points_xyz)
+            w.write_laser_scan("/scan", stamp_ns, "laser", angle_min_rad=..., ranges_m=ranges)
 
     Args:
         path: the log to create: a directory for ``mcap``/``db3``, a file ending ``.bag`` for ``bag``.
@@ -387,6 +388,60 @@ class LogWriter:
             row_step=rec.dtype.itemsize * width,
             data=rec.view(np.uint8).reshape(-1),
             is_dense=is_dense,
+        )
+        self._write(topic, msg, stamp_ns if log_time_ns is None else log_time_ns)
+
+    def write_laser_scan(
+        self,
+        topic: str,
+        stamp_ns: int,
+        frame_id: str,
+        *,
+        angle_min_rad: float,
+        angle_max_rad: float,
+        angle_increment_rad: float,
+        time_increment_s: float,
+        scan_time_s: float,
+        range_min_m: float,
+        range_max_m: float,
+        ranges_m: ArrayLike,
+        intensities: ArrayLike | None = None,
+        log_time_ns: int | None = None,
+    ) -> None:
+        """Write a ``sensor_msgs/LaserScan``: beam i at ``angle_min_rad + i * angle_increment_rad``.
+
+        ranges_m: (N,) metres, written as float32 (inf / NaN kept), N = ``round((angle_max_rad -
+        angle_min_rad) / angle_increment_rad) + 1``; intensities: (N,) or None (written empty);
+        time_increment_s: seconds between beams; scan_time_s: seconds between scans.
+        log_time_ns: receive time recorded in the log; default ``stamp_ns``.
+        """
+        ranges = np.asarray(ranges_m, dtype=np.float32).reshape(-1)
+        n = len(ranges)
+        if angle_increment_rad == 0 or not np.isfinite(angle_increment_rad):
+            raise OutputError(f"angle_increment_rad must be finite and non-zero, got {angle_increment_rad}")
+        n_angles = round((angle_max_rad - angle_min_rad) / angle_increment_rad) + 1
+        if n_angles != n:
+            raise OutputError(
+                one_line(
+                    f"laser scan angles [{angle_min_rad}, {angle_max_rad}] step {angle_increment_rad} give"
+                    f" {n_angles} beams, ranges_m has {n}; give one range per beam"
+                )
+            )
+        inten = np.zeros(0, np.float32) if intensities is None else np.asarray(intensities, np.float32)
+        inten = inten.reshape(-1)
+        if len(inten) not in (0, n):
+            raise OutputError(f"intensities has {len(inten)} values for {n} beams; give one per beam or none")
+        msg = self._t("sensor_msgs/msg/LaserScan")(
+            header=self._header(topic, stamp_ns, frame_id),
+            angle_min=float(angle_min_rad),
+            angle_max=float(angle_max_rad),
+            angle_increment=float(angle_increment_rad),
+            time_increment=float(time_increment_s),
+            scan_time=float(scan_time_s),
+            range_min=float(range_min_m),
+            range_max=float(range_max_m),
+            ranges=ranges,
+            intensities=inten,
         )
         self._write(topic, msg, stamp_ns if log_time_ns is None else log_time_ns)
 

@@ -264,3 +264,68 @@ def test_compression_level_changes_the_file(tmp_path: Path) -> None:
                 w.write_pointcloud("/p", T0 + k, "f", pts + k)
         sizes[level] = (path / f"l{level}.mcap").stat().st_size
     assert sizes[19] < 0.95 * sizes[1]
+
+
+def _scan_args(n: int) -> dict[str, Any]:
+    inc = np.deg2rad(0.25)
+    return {
+        "angle_min_rad": -inc * (n - 1) / 2,
+        "angle_max_rad": inc * (n - 1) / 2,
+        "angle_increment_rad": inc,
+        "time_increment_s": 1.0 / 40 / 1440,
+        "scan_time_s": 1.0 / 40,
+        "range_min_m": 0.1,
+        "range_max_m": 30.0,
+    }
+
+
+@pytest.mark.parametrize(("fmt", "name"), FORMATS)
+def test_laser_scan_round_trip_through_rosbags(tmp_path: Path, fmt: str, name: str) -> None:
+    from rosbags.highlevel import AnyReader
+
+    rng = np.random.default_rng(3)
+    ranges = rng.uniform(0.1, 30.0, 1081).astype(np.float32)
+    ranges[[0, 7]] = np.inf
+    ranges[9] = -np.inf
+    ranges[11] = np.nan
+    inten = rng.uniform(0, 255, 1081).astype(np.float32)
+    args = _scan_args(1081)
+    with LogWriter(tmp_path / name, fmt) as w:  # type: ignore[arg-type]
+        w.write_laser_scan(
+            "/scan", T0 + 5, "laser", **args, ranges_m=ranges, intensities=inten, log_time_ns=T0 + 9
+        )
+        w.write_laser_scan("/scan", T0 + 25_000_005, "laser", **args, ranges_m=ranges)
+    with AnyReader([tmp_path / name]) as r:
+        (conn,) = r.connections
+        assert conn.msgtype == "sensor_msgs/msg/LaserScan"
+        got = [(t, r.deserialize(raw, conn.msgtype)) for _, t, raw in r.messages()]
+    (t1, m1), (_, m2) = got
+    assert t1 == T0 + 9 and m1.header.frame_id == "laser"
+    assert (m1.header.stamp.sec, m1.header.stamp.nanosec) == (1_700_000_000, 5)
+    for key, field in [
+        ("angle_min_rad", "angle_min"),
+        ("angle_max_rad", "angle_max"),
+        ("angle_increment_rad", "angle_increment"),
+        ("time_increment_s", "time_increment"),
+        ("scan_time_s", "scan_time"),
+        ("range_min_m", "range_min"),
+        ("range_max_m", "range_max"),
+    ]:
+        assert getattr(m1, field) == np.float32(args[key])  # float32 fields
+    assert np.array_equal(m1.ranges, ranges, equal_nan=True)
+    assert np.array_equal(m1.intensities, inten)
+    assert len(m2.intensities) == 0 and len(m2.ranges) == 1081
+
+
+def test_bad_laser_scan_arguments(tmp_path: Path) -> None:
+    with LogWriter(tmp_path / "x", "mcap") as w:
+        with pytest.raises(OutputError, match=r"give 5 beams, ranges_m has 4; give one range per beam"):
+            w.write_laser_scan("/scan", T0, "laser", **_scan_args(5), ranges_m=np.ones(4))
+        with pytest.raises(OutputError, match=r"intensities has 3 values for 5 beams"):
+            w.write_laser_scan(
+                "/scan", T0, "laser", **_scan_args(5), ranges_m=np.ones(5), intensities=[1, 2, 3]
+            )
+        with pytest.raises(OutputError, match=r"angle_increment_rad must be finite and non-zero, got 0"):
+            w.write_laser_scan(
+                "/scan", T0, "laser", **{**_scan_args(5), "angle_increment_rad": 0.0}, ranges_m=np.ones(5)
+            )
