@@ -284,6 +284,13 @@ def simulate_cmd(
             help="base_link's start in the world frame: x, y in m, yaw in rad (default: the world's).",
         ),
     ] = None,
+    odom_tf_only: Annotated[
+        bool,
+        typer.Option(
+            "--odom-tf-only",
+            help="Wheel odometry as odom -> base_link (or base_footprint) on /tf only, no /odom topic.",
+        ),
+    ] = False,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing log.")] = False,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
@@ -294,6 +301,7 @@ def simulate_cmd(
       calibtool simulate --world room --motion room_fig8 --out /tmp/fig8 --seed 1
       calibtool simulate --scenario jeeves_corridor --out /tmp/corridor --format bag
       calibtool simulate --world room --motion run1/PLAN.yaml --start-pose 0.4,-0.2,1.57 --out /tmp/next
+      calibtool simulate --world room --robot jeeves_laser2d --motion room_fig8 --odom-tf-only --out /tmp/scan
     """
     from calibtool.errors import SimulationError
     from calibtool.pipeline.simulate import parse_start_pose, simulate, simulate_scenario
@@ -308,7 +316,14 @@ def simulate_cmd(
                     raise SimulationError(
                         "--start-pose goes with --world/--motion; a scenario sets its own start_pose"
                     )
-                summary = simulate_scenario(scenario, out, fmt=fmt, force=force, progress=bar.fraction)  # type: ignore[arg-type]
+                summary = simulate_scenario(
+                    scenario,
+                    out,
+                    fmt=fmt,  # type: ignore[arg-type]  # checked by simulate()
+                    force=force,
+                    progress=bar.fraction,
+                    odom_tf_only=odom_tf_only,
+                )
             else:
                 if world is None or motion is None:
                     raise SimulationError(
@@ -326,6 +341,7 @@ def simulate_cmd(
                     progress=bar.fraction,
                     duration_s=duration,
                     start_pose=pose,
+                    odom_tf_only=odom_tf_only,
                 )
         info = {
             "log": str(summary.log_path),

@@ -23,13 +23,23 @@ from calibtool.geometry import xyz_rpy_from_T
 from calibtool.io.writer import LOG_FORMATS, Compression, LogFormat, LogWriter
 from calibtool.planning.plan_file import is_plan_mapping, plan_from_mapping
 from calibtool.sim.engine import ProgressFn, SimulationSetup, prepare, write_messages
-from calibtool.sim.loading import load_motion, load_robot, load_scenario, load_world, read_yaml, resolve
+from calibtool.sim.loading import (
+    deep_merge,
+    load_motion,
+    load_robot,
+    load_scenario,
+    load_world,
+    read_yaml,
+    resolve,
+)
 from calibtool.sim.odometry import WheelGeometry
 from calibtool.sim.specs import MotionSpec, RobotSpec, ScenarioSpec, StartPose, WorldSpec
 from calibtool.sim.truth import build_truth, dump_truth, truth_paths, tum_text
 
 #: zstd level of simulated mcap chunks unless asked otherwise: the simulator is compression-bound
 FAST_MCAP_LEVEL = 1
+#: robot override of ``odom_tf_only``: the wheel odometry on /tf instead of a nav_msgs/Odometry topic
+ODOM_TF_ONLY_OVERRIDES: dict[str, Any] = {"drive": {"publish_odometry": False, "publish_tf": True}}
 
 
 @dataclass(frozen=True)
@@ -181,6 +191,7 @@ def simulate(
     base_dir: Path | None = None,
     compression: Compression = "default",
     compression_level: int | None = None,
+    odom_tf_only: bool = False,
 ) -> SimulationSummary:
     """Simulate a recording and write the log plus its ground truth.
 
@@ -202,6 +213,9 @@ def simulate(
             lz4 for bag; ``"bz2"`` makes ROS 1 bags about half the size of lz4 ones, slower).
         compression_level: zstd level of mcap chunks; None = ``FAST_MCAP_LEVEL`` (1: about 15 % less CPU
             than rosbags' level 3 for 13 % larger files); 19 for the small committed samples.
+        odom_tf_only: publish the wheel odometry as odom -> base_link (base_footprint when the
+            robot has one) on /tf only, without the nav_msgs/Odometry topic (applied over
+            ``robot_overrides``).
 
     Raises:
         SimulationError: invalid world/robot/motion or a colliding motion.
@@ -215,6 +229,8 @@ def simulate(
     if not isinstance(seed, int | np.integer) or seed < 0:
         raise SimulationError(f"seed must be a non-negative integer, got {seed!r}")
     w = load_world(world, base_dir, world_overrides)
+    if odom_tf_only:
+        robot_overrides = deep_merge(robot_overrides or {}, ODOM_TF_ONLY_OVERRIDES)
     r = load_robot(robot, robot_overrides, base_dir)
     m = load_motion_or_plan(motion, base_dir)
     log_path = default_log_path(Path(out), fmt)
@@ -300,10 +316,12 @@ def simulate_scenario(
     fmt: LogFormat | None = None,
     force: bool = False,
     progress: ProgressFn | None = None,
+    *,
+    odom_tf_only: bool = False,
 ) -> SimulationSummary:
     """Run a scenario file (configs/sim/scenarios/*.yaml or a path) into ``out``.
 
-    ``fmt`` None = the scenario's first format.
+    ``fmt`` None = the scenario's first format; ``odom_tf_only`` as :func:`simulate`.
     """
     spec, base_dir = load_scenario(scenario)
     fmt = fmt or spec.formats[0]
@@ -326,4 +344,5 @@ def simulate_scenario(
         base_dir=base_dir,
         compression=spec.bag_compression if fmt == "bag" else "default",
         compression_level=spec.compression_level if fmt == "mcap" else None,
+        odom_tf_only=odom_tf_only,
     )

@@ -30,8 +30,16 @@ from calibtool.sim.faults import DroppedStream, Faults, drop_mask
 from calibtool.sim.motion import Trajectory, plan_trajectory
 from calibtool.sim.odometry import OdometryStream, generate_slip_bursts, simulate_odometry
 from calibtool.sim.people import people_record, resolve_people
-from calibtool.sim.sensors import CloudFrame, DepthCameraSim, LidarSim, SensorSim
-from calibtool.sim.specs import LidarSpec, MotionSpec, RobotSpec, StartPose, WorldSpec
+from calibtool.sim.sensors import (
+    CloudFrame,
+    DepthCameraSim,
+    Laser2dSim,
+    LidarSim,
+    ScanFrame,
+    SensorFrame,
+    SensorSim,
+)
+from calibtool.sim.specs import Laser2dSpec, LidarSpec, MotionSpec, RgbdSpec, RobotSpec, StartPose, WorldSpec
 from calibtool.sim.world import World
 
 if TYPE_CHECKING:
@@ -132,12 +140,7 @@ def prepare(
     for name, spec in robot.sensors.items():
         e = sensor_extrinsics(name, spec, robot.nominal_error, stream_rng(seed, f"nominal:{name}"))
         extr[name] = e
-        rng = stream_rng(seed, f"sensor:{name}")
-        sims[name] = (
-            LidarSim(name, spec, e.T_base_frame_true, rng)
-            if isinstance(spec, LidarSpec)
-            else DepthCameraSim(name, spec, e.T_base_frame_true, rng)
-        )
+        sims[name] = _sensor_sim(name, spec, e.T_base_frame_true, stream_rng(seed, f"sensor:{name}"))
     faults = Faults(
         tuple(bursts),
         _dropped_streams(robot, odom, sims, traj.duration_ns, seed),
@@ -147,6 +150,20 @@ def prepare(
     if check_collisions:
         w.check_path(robot_xy, t_check.astype(np.float64) * 1e-9, robot.footprint_radius_m)
     return setup
+
+
+def _sensor_sim(
+    name: str,
+    spec: LidarSpec | RgbdSpec | Laser2dSpec,
+    T_base_frame: NDArray[np.float64],
+    rng: np.random.Generator,
+) -> SensorSim:
+    """The sensor model of a spec, with its true cloud-frame pose in base_link (4, 4)."""
+    if isinstance(spec, LidarSpec):
+        return LidarSim(name, spec, T_base_frame, rng)
+    if isinstance(spec, Laser2dSpec):
+        return Laser2dSim(name, spec, T_base_frame, rng)
+    return DepthCameraSim(name, spec, T_base_frame, rng)
 
 
 def _planar_in_world(
@@ -167,7 +184,11 @@ def _dropped_streams(
     out: dict[str, DroppedStream] = {}
     drive = robot.drive
     if drive.drop_fraction > 0:
-        topics = [drive.odom_topic, *([TF_TOPIC] if drive.publish_tf else []), drive.joint_state_topic]
+        topics = [
+            *([drive.odom_topic] if drive.publish_odometry else []),
+            *([TF_TOPIC] if drive.publish_tf else []),
+            drive.joint_state_topic,
+        ]
         for topic in topics:
             lost = drop_mask(len(odom.stamps_ns), drive.drop_fraction, stream_rng(seed, f"drop:{topic}"))
             out[topic] = DroppedStream(topic, odom.stamps_ns, lost)
@@ -184,26 +205,26 @@ def _quat_z(yaw: float) -> NDArray[np.float64]:
     return np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])
 
 
-def _stamp_error_ns(sim: LidarSim | DepthCameraSim) -> int:
+def _stamp_error_ns(sim: SensorSim) -> int:
     """Header stamp minus true acquisition time of a sensor's frames (``stamp_error_s``), ns."""
     return round(sim.spec.stamp_error_s * 1e9)
 
 
-def _measured_in_order(setup: SimulationSetup, sensor_events: list[tuple[str, int]]) -> Iterator[CloudFrame]:
-    """The clouds of ``sensor_events`` (sensor, stamp ns), in order, measured a few frames ahead.
+def _measured_in_order(setup: SimulationSetup, sensor_events: list[tuple[str, int]]) -> Iterator[SensorFrame]:
+    """The clouds and scans of ``sensor_events`` (sensor, stamp ns), in order, measured a few frames ahead.
 
     Ray casting runs on one worker thread (it releases the GIL) while the caller serializes and
     compresses; each sensor's random stream is still consumed in the same order, so the output does
     not depend on the timing.
     """
 
-    def measure(event: tuple[str, int]) -> CloudFrame:
+    def measure(event: tuple[str, int]) -> SensorFrame:
         name, stamp_ns = event
         return setup.sensors[name].measure(stamp_ns, setup.world, setup.world_poses)
 
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="calibtool-raycast") as pool:
         todo = iter(sensor_events)
-        pending: deque[Future[CloudFrame]] = deque(
+        pending: deque[Future[SensorFrame]] = deque(
             pool.submit(measure, e) for e in islice(todo, LOOKAHEAD_FRAMES)
         )
         while pending:
@@ -228,13 +249,33 @@ def _write_cloud(writer: LogWriter, frame: CloudFrame, t0: int, err_ns: int) -> 
     )
 
 
+def _write_scan(writer: LogWriter, frame: ScanFrame, t0: int, err_ns: int) -> None:
+    """One laser scan: header stamp shifted by the stamp error, received no earlier than stamped."""
+    writer.write_laser_scan(
+        frame.topic,
+        t0 + frame.stamp_ns + err_ns,
+        frame.frame_id,
+        angle_min_rad=frame.angle_min_rad,
+        angle_max_rad=frame.angle_max_rad,
+        angle_increment_rad=frame.angle_increment_rad,
+        time_increment_s=frame.time_increment_s,
+        scan_time_s=frame.scan_time_s,
+        range_min_m=frame.range_min_m,
+        range_max_m=frame.range_max_m,
+        ranges_m=frame.ranges_m,
+        intensities=frame.intensities,
+        log_time_ns=t0 + frame.log_ns + max(err_ns, 0),
+    )
+
+
 def write_messages(
     setup: SimulationSetup, writer: LogWriter, progress: ProgressFn | None = None
 ) -> dict[str, int]:
-    """Write /tf_static, odometry, /tf, joint states and every sensor cloud in receive-time order,
-    leaving out the messages ``setup.faults`` marks as lost.
+    """Write /tf_static, odometry, /tf, joint states and every sensor cloud and scan in receive-time
+    order, leaving out the messages ``setup.faults`` marks as lost. Without ``publish_odometry``
+    the odometry is on /tf only (same poses, no nav_msgs/Odometry topic).
 
-    Returns the number of returns (valid points) written per sensor.
+    Returns the number of returns (valid points, valid ranges) written per sensor.
     """
     robot = setup.robot
     t0 = setup.start_time_ns
@@ -259,8 +300,7 @@ def write_messages(
         sim = setup.sensors[name]
         stamps = sim.frame_stamps_ns(setup.duration_ns)
         frame_stamps[name] = stamps
-        span = sim.period_ns if isinstance(sim, LidarSim) else 0
-        span += max(_stamp_error_ns(sim), 0)  # received no earlier than stamped
+        span = sim.receive_delay_ns + max(_stamp_error_ns(sim), 0)  # received no earlier than stamped
         events.extend((int(s) + span, prio, name, k) for k, s in enumerate(stamps.tolist()))
     events.sort()
 
@@ -284,7 +324,7 @@ def write_messages(
             st = t0 + int(od.stamps_ns[k])
             pos = np.array([od.x_m[k], od.y_m[k], 0.0])
             q = _quat_z(float(od.yaw_rad[k]))
-            if not lost_odom[k]:
+            if drive.publish_odometry and not lost_odom[k]:
                 writer.write_odometry(
                     drive.odom_topic,
                     st,
@@ -312,7 +352,11 @@ def write_messages(
         else:
             frame = next(frames)  # measured even when lost: the sensor's noise stream stays in step
             if not lost_cloud[stream][k]:
-                _write_cloud(writer, frame, t0, _stamp_error_ns(setup.sensors[stream]))
+                err_ns = _stamp_error_ns(setup.sensors[stream])
+                if isinstance(frame, ScanFrame):
+                    _write_scan(writer, frame, t0, err_ns)
+                else:
+                    _write_cloud(writer, frame, t0, err_ns)
                 points[stream] += frame.n_valid
         if progress is not None:
             frac = min(1.0, log_ns / total)

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from calibtool.geometry import T_from_xyz_rpy
-from calibtool.sim.specs import LidarSpec, MountSpec, NominalErrorSpec, RgbdSpec
+from calibtool.sim.specs import Laser2dSpec, LidarSpec, MountSpec, NominalErrorSpec, RgbdSpec
 
 #: optical frame in the sensor body frame: x_opt = -y_body, y_opt = -z_body, z_opt = x_body
 R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -54,7 +54,10 @@ def perturb(T: NDArray[np.float64], err: NominalErrorSpec, rng: np.random.Genera
 
 
 def sensor_extrinsics(
-    name: str, spec: LidarSpec | RgbdSpec, default_error: NominalErrorSpec, rng: np.random.Generator
+    name: str,
+    spec: LidarSpec | RgbdSpec | Laser2dSpec,
+    default_error: NominalErrorSpec,
+    rng: np.random.Generator,
 ) -> SensorExtrinsics:
     """True and nominal cloud-frame extrinsics of one sensor (the rng is only used for the error draw)."""
     optical = isinstance(spec, RgbdSpec) and spec.optical

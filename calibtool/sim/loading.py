@@ -2,8 +2,9 @@
 
 An argument is either a *name*, looked up as ``configs/sim/<kind>s/<name>.yaml`` in the calibtool
 source tree, or a *path* to a YAML file (anything containing a path separator or ending in
-``.yaml``/``.yml``, or an existing file). Every problem is a :class:`SimulationError` naming the
-file, the key and the fix.
+``.yaml``/``.yml``, or an existing file). A file with ``extends: <name or path>`` is its base file
+deep-merged with the rest of it (as overrides are: ``null`` removes a key, e.g. a sensor). Every
+problem is a :class:`SimulationError` naming the file, the key and the fix.
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ def read_yaml(path: Path, kind: str) -> dict[str, Any]:
     return data
 
 
-_UNION_TAGS = frozenset({"lidar", "rgbd", "box", "cylinder", "plane"})
+_UNION_TAGS = frozenset({"lidar", "rgbd", "laser2d", "box", "cylinder", "plane"})
 
 
 def _clean_loc(loc: tuple[Any, ...]) -> list[str]:
@@ -136,6 +137,33 @@ def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]
     return out
 
 
+def _read_extended(kind: Kind, path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
+    """A file's mapping with its ``extends:`` base (a name or a path relative to the file) merged under it.
+
+    The base's ``name`` and ``description`` are not inherited; bases may extend bases, not in a cycle.
+    """
+    data = read_yaml(path, kind)
+    if "extends" not in data:
+        return data
+    ref = data.pop("extends")
+    if not isinstance(ref, str) or not ref:
+        raise SimulationError(
+            f"'extends' in {kind} file {path} must be a {kind} name or a YAML path, got {ref!r}"
+        )
+    here = path.resolve()
+    base_path = resolve(kind, ref, path.parent)
+    if base_path.resolve() in (*chain, here):
+        raise SimulationError(
+            one_line(
+                f"{kind} file {path} extends {ref!r}, which extends it back (a cycle); remove one 'extends'"
+            )
+        )
+    base = _read_extended(kind, base_path, (*chain, here))
+    base.pop("name", None)
+    base.pop("description", None)
+    return deep_merge(base, data)
+
+
 def _load(kind: Kind, ref: Any, base_dir: Path | None, overrides: dict[str, Any] | None) -> tuple[Any, str]:
     model = _MODELS[kind]
     if isinstance(ref, model):
@@ -153,7 +181,7 @@ def _load(kind: Kind, ref: Any, base_dir: Path | None, overrides: dict[str, Any]
             f"{kind} must be a name, a path or a {model.__name__}, got {type(ref).__name__}"
         )
     path = resolve(kind, ref, base_dir)
-    data = read_yaml(path, kind)
+    data = _read_extended(kind, path, ())
     data.setdefault("name", path.stem)
     if overrides:
         data = deep_merge(data, overrides)

@@ -344,7 +344,86 @@ class RgbdSpec(_SensorBase):
     optical: bool = True
 
 
-SensorSpec = Annotated[LidarSpec | RgbdSpec, Field(discriminator="type")]
+#: the 2D laser presets: the values a ``preset`` gives the keys a sensor leaves out
+LASER2D_PRESETS: dict[str, dict[str, Any]] = {
+    # Hokuyo UTM-30LX-like: 1081 beams over 270 deg, 0.1-30 m, 40 Hz (1440 steps per mirror turn)
+    "hokuyo_utm30lx": {
+        "rate_hz": 40.0,
+        "fov_deg": 270.0,
+        "increment_deg": 0.25,
+        "range_m": (0.1, 30.0),
+        "range_noise_m": 0.01,
+    },
+    # low-cost 360 deg triangulation scanner (RPLIDAR-like): 360 beams, 0.15-5 m, 5 Hz
+    "lowcost_360": {
+        "rate_hz": 5.0,
+        "fov_deg": 360.0,
+        "increment_deg": 1.0,
+        "range_m": (0.15, 5.0),
+        "range_noise_m": 0.02,
+    },
+}
+Laser2dPreset = Literal["hokuyo_utm30lx", "lowcost_360"]
+_LASER2D_DEFAULT_PRESET: Laser2dPreset = "hokuyo_utm30lx"
+
+
+class Laser2dSpec(_SensorBase):
+    """A 2D laser scanner writing ``sensor_msgs/LaserScan`` (Hokuyo UTM-30LX-like by default).
+
+    ``preset`` fills every key left out from :data:`LASER2D_PRESETS` (``hokuyo_utm30lx``: 270°,
+    0.25°, 0.1-30 m, 40 Hz; ``lowcost_360``: 360°, 1°, 0.15-5 m, 5 Hz); keys given win. The beams
+    lie in the sensor's x-y plane (horizontal unless ``mount`` tilts it), centred on its x axis:
+    beam i at angle ``-fov/2 + i * increment``, counter-clockwise, ``fov/increment + 1`` beams
+    (``fov/increment`` for 360°, no beam twice). The mirror turns once per ``1/rate_hz``: beam i is
+    cast at ``stamp + i * time_increment``, ``time_increment = increment/360° / rate_hz``, from
+    the pose of that time (so a moving scan is distorted and deskewing matters). Header stamp =
+    first beam, log time = last beam. No return (nothing hit, beyond ``range_m``, dropout) is +inf,
+    too close is -inf (REP 117); ``no_return: above_max`` writes the smallest float32 above
+    range_max instead for both, as older drivers do. Range noise is Gaussian, sigma
+    ``range_noise_m``; ranges are rounded to multiples of ``quantum_m``.
+    """
+
+    _OMIT_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("drop_fraction",)
+
+    type: Literal["laser2d"]
+    preset: Laser2dPreset = _LASER2D_DEFAULT_PRESET
+    rate_hz: Annotated[float, Field(gt=0, le=100)] = 40.0
+    range_m: tuple[float, float] = (0.1, 30.0)
+    fov_deg: Annotated[float, Field(gt=0, le=360)] = 270.0
+    increment_deg: Annotated[float, Field(gt=0, le=10)] = 0.25
+    range_noise_m: NonNegFloat = 0.01
+    intensities: bool = Field(default=True, description="write intensities (else an empty array)")
+    no_return: Literal["inf", "above_max"] = Field(
+        default="inf", description="inf: +inf no return, -inf too close (REP 117); above_max: above range_max"
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_preset(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        preset = data.get("preset", _LASER2D_DEFAULT_PRESET)
+        if preset not in LASER2D_PRESETS:
+            return data  # the Literal reports it with the known names
+        return {**LASER2D_PRESETS[preset], **data}
+
+    @model_validator(mode="after")
+    def _beams(self) -> Laser2dSpec:
+        steps = self.fov_deg / self.increment_deg
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise ValueError(
+                f"fov_deg {self.fov_deg} must be a whole number of increment_deg {self.increment_deg}"
+            )
+        return self
+
+    @property
+    def n_beams(self) -> int:
+        """Beams per scan: ``fov/increment + 1``, or ``fov/increment`` for a full turn."""
+        steps = round(self.fov_deg / self.increment_deg)
+        return steps if self.fov_deg == 360.0 else steps + 1
+
+
+SensorSpec = Annotated[LidarSpec | RgbdSpec | Laser2dSpec, Field(discriminator="type")]
 
 
 class WheelBiasSpec(Strict):
@@ -393,10 +472,11 @@ class DriveSpec(_OptionalKeys):
 
     Optional faults: ``slip_bursts`` (and generated ``slip``) corrupt the encoder readings, hence the
     odometry, /tf and joint states; ``drop_fraction`` loses /odom, /tf and /joint_states messages,
-    each topic independently.
+    each topic independently. ``publish_odometry: false`` (with ``publish_tf``) leaves the
+    nav_msgs/Odometry topic out: the same wheel odometry is then on /tf only.
     """
 
-    _OMIT_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("slip_bursts", "slip", "drop_fraction")
+    _OMIT_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("slip_bursts", "slip", "drop_fraction", "publish_odometry")
 
     wheel_radius_m: PosFloat = 0.2413
     track_width_m: PosFloat = 0.5382
@@ -408,11 +488,24 @@ class DriveSpec(_OptionalKeys):
     odom_topic: str = "/odom"
     joint_state_topic: str = "/joint_states"
     publish_tf: bool = Field(default=True, description="odom -> base_link on /tf at rate_hz")
+    publish_odometry: bool = Field(
+        default=True,
+        description="nav_msgs/Odometry on odom_topic; false with publish_tf: the odometry is on /tf only",
+    )
     slip_bursts: list[SlipBurstSpec] = Field(default_factory=list)
     slip: SlipSpec | None = Field(default=None, description="generated slip bursts, added to slip_bursts")
     drop_fraction: Fraction = Field(
         default=0.0, description="probability each /odom, /tf and /joint_states message is lost, seeded"
     )
+
+    @model_validator(mode="after")
+    def _some_odometry(self) -> DriveSpec:
+        if not (self.publish_odometry or self.publish_tf):
+            raise ValueError(
+                "publish_odometry and publish_tf are both false: the log would hold no odometry;"
+                " set one of them true"
+            )
+        return self
 
 
 class RobotSpec(Strict):

@@ -218,6 +218,33 @@ def test_overrides_merge_and_remove() -> None:
     assert r.sensors["re05"].beams == 4  # type: ignore[union-attr]
 
 
+def test_robot_files_extend_a_base() -> None:
+    jeeves = load_robot("jeeves")
+    with_laser = load_robot("jeeves_laser2d")
+    assert with_laser.name == "jeeves_laser2d" and with_laser.description != jeeves.description
+    assert with_laser.drive == jeeves.drive and set(with_laser.sensors) == {*jeeves.sensors, "laser"}
+    assert with_laser.sensors["re05"] == jeeves.sensors["re05"]
+    alone = load_robot("laser2d_base")
+    assert set(alone.sensors) == {"laser"} and alone.drive == jeeves.drive  # null removed the 3D sensors
+
+
+def test_extends_chains_and_refuses_cycles(tmp_path: Path) -> None:
+    (tmp_path / "a.yaml").write_text("extends: jeeves_laser2d\nsensors: {laser: {rate_hz: 20.0}}\n")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\nfootprint_radius_m: 0.5\n")
+    b = load_robot(tmp_path / "b.yaml")
+    assert (b.name, b.footprint_radius_m, b.sensors["laser"].rate_hz) == ("b", 0.5, 20.0)
+    (tmp_path / "c.yaml").write_text("extends: d.yaml\n")
+    (tmp_path / "d.yaml").write_text("extends: c.yaml\n")
+    with pytest.raises(SimulationError, match=r"extends 'c\.yaml', which extends it back \(a cycle\)"):
+        load_robot(tmp_path / "c.yaml")
+    (tmp_path / "e.yaml").write_text("extends: [jeeves]\n")
+    with pytest.raises(SimulationError, match=r"'extends' in robot file .*e\.yaml must be a robot name"):
+        load_robot(tmp_path / "e.yaml")
+    (tmp_path / "f.yaml").write_text("extends: no_such_robot\n")
+    with pytest.raises(SimulationError, match=r"unknown robot 'no_such_robot'; built-in robots: jeeves"):
+        load_robot(tmp_path / "f.yaml")
+
+
 def test_bad_seed_and_format(
     tmp_path: Path, small_room: dict[str, Any], short_motion: dict[str, Any]
 ) -> None:
