@@ -3,11 +3,11 @@
 :func:`prepare` derives the true trajectory, the encoder odometry, the true and nominal extrinsics
 and the sensor models (all random draws come from per-purpose streams of one seed, so adding a
 sensor does not change the others' noise). :func:`write_messages` merges all streams by receive
-time and writes them through a :class:`calibtool.io.writer.LogWriter`; clouds are ray-cast on one
-worker thread a few frames ahead of the writer (same bytes as a serial run: each sensor's random
-stream is consumed in the same order). Optional faults (walking people, wheel slip, lost messages)
-are decided in :func:`prepare` too (:class:`calibtool.sim.faults.Faults`); a lost cloud is still
-measured, so the clouds that are written do not depend on which ones were lost.
+time and writes them through a :class:`calibtool.io.writer.LogWriter`; clouds and laser scans are
+ray-cast on one worker thread a few frames ahead of the writer (same bytes as a serial run: each
+sensor's random stream is consumed in the same order). Optional faults (walking people, wheel
+slip, lost messages) are decided in :func:`prepare` too (:class:`calibtool.sim.faults.Faults`); a
+lost cloud is still measured, so the clouds that are written do not depend on which ones were lost.
 """
 
 from __future__ import annotations
