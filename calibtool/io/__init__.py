@@ -10,16 +10,28 @@ from calibtool.io.collect import (
     load_imu,
     load_joint_states,
     load_odometry,
+    load_tf_odometry,
 )
-from calibtool.io.decode import IMU, JOINT_STATE, ODOMETRY, POINTCLOUD2, TF_MESSAGE, TF_TYPES, Record
+from calibtool.io.decode import (
+    IMU,
+    JOINT_STATE,
+    LASER_SCAN,
+    ODOMETRY,
+    POINTCLOUD2,
+    TF_MESSAGE,
+    TF_TYPES,
+    Record,
+)
+from calibtool.io.laserscan import ScanSkippedError, laserscan_from_msg
 from calibtool.io.log import Log, open_log
 from calibtool.io.loss import Loss, LostTopic
 from calibtool.io.pointcloud2 import decode_pointcloud2
-from calibtool.io.tf_buffer import TfBuffer, TfEdge
+from calibtool.io.tf_buffer import RigidLookup, TfBuffer, TfEdge
 
 __all__ = [
     "IMU",
     "JOINT_STATE",
+    "LASER_SCAN",
     "ODOMETRY",
     "POINTCLOUD2",
     "TF_MESSAGE",
@@ -31,11 +43,15 @@ __all__ = [
     "LostTopic",
     "OdometryTrack",
     "Record",
+    "RigidLookup",
+    "ScanSkippedError",
     "TfBuffer",
     "TfEdge",
     "decode_pointcloud2",
+    "laserscan_from_msg",
     "load_imu",
     "load_joint_states",
     "load_odometry",
+    "load_tf_odometry",
     "open_log",
 ]

@@ -13,6 +13,7 @@ from typing import Any, Union
 import numpy as np
 from numpy.typing import NDArray
 
+from calibtool.io.laserscan import laserscan_from_msg
 from calibtool.io.pointcloud2 import pointcloud_from_msg
 from calibtool.io.source import normalize_frame
 from calibtool.model import Imu, JointState, Odometry, PointCloud, TransformStamped
@@ -21,11 +22,13 @@ POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 ODOMETRY = "nav_msgs/msg/Odometry"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 IMU = "sensor_msgs/msg/Imu"
+LASER_SCAN = "sensor_msgs/msg/LaserScan"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 LEGACY_TF_MESSAGE = "tf/msg/tfMessage"
 TF_TYPES: tuple[str, ...] = (TF_MESSAGE, LEGACY_TF_MESSAGE)
 
 #: What ``Log.messages`` yields: one record per message; a TF message gives a list of edges.
+#: A LaserScan gives a ``PointCloud`` too (z = 0, in the scan frame).
 Record = Union[PointCloud, Odometry, JointState, Imu, list[TransformStamped]]  # noqa: UP007
 
 
@@ -49,6 +52,14 @@ def _cov6(values: Any) -> NDArray[np.float64]:
 def decode_pointcloud(msg: Any, topic: str, stamp_ns: int) -> PointCloud:
     """``sensor_msgs/PointCloud2`` -> ``PointCloud`` (see ``pointcloud2.py``)."""
     return pointcloud_from_msg(msg, topic, stamp_ns, normalize_frame(msg.header.frame_id))
+
+
+def decode_laserscan(msg: Any, topic: str, stamp_ns: int) -> PointCloud:
+    """``sensor_msgs/LaserScan`` -> ``PointCloud`` in the scan frame, z = 0 (see ``laserscan.py``).
+
+    Raises ``ScanSkippedError`` for a scan that gives no point (the reader counts and skips it).
+    """
+    return laserscan_from_msg(msg, topic, stamp_ns, normalize_frame(msg.header.frame_id))
 
 
 def decode_odometry(msg: Any, topic: str, stamp_ns: int) -> Odometry:
@@ -110,6 +121,7 @@ def decode_tf(msg: Any, is_static: bool) -> list[TransformStamped]:
 #: Decoders of stamped messages: (message, topic, stamp_ns) -> record.
 STAMPED_DECODERS: dict[str, Callable[[Any, str, int], Record]] = {
     POINTCLOUD2: decode_pointcloud,
+    LASER_SCAN: decode_laserscan,
     ODOMETRY: decode_odometry,
     JOINT_STATE: decode_joint_state,
     IMU: decode_imu,

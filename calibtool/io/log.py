@@ -3,8 +3,10 @@
 ``open_log(paths)`` opens one log made of one or several files / directories (split bags, a robot's
 per-sensor bags), merged in log-time order. ``Log.topics`` comes from indexes and metadata only;
 ``Log.messages`` streams decoded records (``PointCloud``, ``Odometry``, ``JointState``, ``Imu``, and
-``list[TransformStamped]`` per TF message) one message at a time. What was skipped or repaired on
-the way is listed in ``Log.warnings`` (and logged on the ``calibtool.io`` logger); what a damaged
+``list[TransformStamped]`` per TF message; a ``sensor_msgs/LaserScan`` gives a ``PointCloud`` in
+its frame, z = 0) one message at a time. What was skipped or repaired on the way is listed in
+``Log.warnings`` (and logged on the ``calibtool.io`` logger), counted per topic and reason in
+``Log.skipped`` / ``Log.repaired`` for messages that were read but gave no record; what a damaged
 file lost (a file cut short, an unreadable chunk) is in ``Log.losses``, one ``Loss`` per region.
 """
 
@@ -25,6 +27,7 @@ from rosbags.typesys.msg import normalize_msgtype
 from calibtool.errors import LogError
 from calibtool.io.decode import (
     DECODED_TYPES,
+    LASER_SCAN,
     LEGACY_TF_MESSAGE,
     POINTCLOUD2,
     STAMPED_DECODERS,
@@ -36,6 +39,7 @@ from calibtool.io.decode import (
     is_static_tf_topic,
 )
 from calibtool.io.detect import LogKind, detect
+from calibtool.io.laserscan import ScanSkippedError, laserscan_from_msg
 from calibtool.io.loss import Loss
 from calibtool.io.mcap_source import McapSource
 from calibtool.io.pointcloud2_cdr import has_standard_pointcloud2, parse_pointcloud2_cdr
@@ -92,6 +96,8 @@ class Log:
         self._bad: Counter[str] = Counter()
         self._first_error: dict[str, str] = {}
         self._zero_stamp: set[str] = set()
+        self._skipped: dict[str, Counter[str]] = {}
+        self._repaired: dict[str, Counter[str]] = {}
         self._closed_losses: list[Loss] = []
         try:
             self._open_all()
@@ -181,9 +187,29 @@ class Log:
             )
         for topic in sorted(self._zero_stamp):
             out.append(f"topic {topic}: header stamps are zero; the log time is used instead")
+        for topic, counts in sorted(self._skipped.items()):
+            reasons = "; ".join(f"{n} with {why}" for why, n in sorted(counts.items()))
+            out.append(
+                f"topic {topic}: {sum(counts.values())} message(s) gave no data and were skipped ({reasons})"
+            )
+        for topic, counts in sorted(self._repaired.items()):
+            for why, n in sorted(counts.items()):
+                out.append(f"topic {topic}: {n} message(s): {why}")
         origin = self.start_ns
         out += [loss.describe(origin) for loss in self.losses]
         return out
+
+    @property
+    def skipped(self) -> dict[str, dict[str, int]]:
+        """Per topic, per reason: messages read so far that gave no record (a scan without a valid
+        range, say); each topic also has a line in ``warnings``."""
+        return {t: dict(sorted(c.items())) for t, c in sorted(self._skipped.items())}
+
+    @property
+    def repaired(self) -> dict[str, dict[str, int]]:
+        """Per topic, per repair: messages read so far that were decoded after a repair (a scan's
+        ``range_max`` 0 read as no upper limit, say); each repair also has a line in ``warnings``."""
+        return {t: dict(sorted(c.items())) for t, c in sorted(self._repaired.items())}
 
     @property
     def losses(self) -> list[Loss]:
@@ -229,8 +255,9 @@ class Log:
         """Decoded records of ``topics`` / ``types`` (default: all decodable), in log-time order.
 
         Log time ``start_ns <= t < stop_ns``. Ties keep path order, then each file's order. A
-        message that cannot be deserialized is skipped and counted in ``warnings``; a malformed
-        PointCloud2 raises LogError naming the topic.
+        message that cannot be deserialized is skipped and counted in ``warnings``, a LaserScan
+        that gives no point too (and in ``skipped``); a malformed PointCloud2 raises LogError
+        naming the topic.
         """
         selected = self._select(
             [topics] if isinstance(topics, str) else topics, [types] if isinstance(types, str) else types
@@ -252,6 +279,9 @@ class Log:
                 record = self._record(route, msg, stamp)
             except (AttributeError, TypeError) as err:  # a damaged definition renamed a field
                 self._note_bad(route, err)
+                continue
+            except ScanSkippedError as skip:
+                self._count(self._skipped, route.topic, skip.reason)
                 continue
             yield record
 
@@ -305,6 +335,12 @@ class Log:
             LOGGER.warning("topic %s: cannot deserialize a message (%s)", route.topic, describe(err))
         self._bad[route.topic] += 1
 
+    def _count(self, table: dict[str, Counter[str]], topic: str, reason: str, n: int = 1) -> None:
+        counts = table.setdefault(topic, Counter())
+        if reason not in counts:
+            LOGGER.warning("topic %s: %s", topic, reason)
+        counts[reason] += n
+
     def _record(self, route: _Route, msg: Any, log_ns: int) -> Record:
         if route.msgtype in TF_TYPES:
             return decode_tf(msg, is_static_tf_topic(route.topic))
@@ -314,6 +350,15 @@ class Log:
                 self._zero_stamp.add(route.topic)
                 LOGGER.warning("topic %s: header stamps are zero; using log time", route.topic)
             stamp_ns = log_ns
+        if route.msgtype == LASER_SCAN:
+            notes: Counter[str] = Counter()
+            try:
+                return laserscan_from_msg(
+                    msg, route.topic, stamp_ns, normalize_frame(msg.header.frame_id), notes
+                )
+            finally:
+                for why, n in notes.items():
+                    self._count(self._repaired, route.topic, why, n)
         return STAMPED_DECODERS[route.msgtype](msg, route.topic, stamp_ns)
 
     def first_message(self, topic: str) -> Any | None:

@@ -5,6 +5,8 @@ into the parent frame). ``lookup(target, source, stamp_ns)`` returns ``T_target_
 the tree in either direction. Static edges hold at any time (the latest published value is used).
 Dynamic edges are interpolated (linear translation, slerp rotation) and answer only inside their
 recorded span, widened by ``tolerance_ns`` (values are then held, never extrapolated).
+``lookup_rigid`` answers for a chain that must not move (a sensor mounting), static or constant
+on ``/tf``; ``dynamic_stamps`` gives the times a moving chain (odometry on ``/tf``) was sampled.
 """
 
 from __future__ import annotations
@@ -18,10 +20,27 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calibtool.errors import TransformError
-from calibtool.geometry import T_from_xyz_quat, interpolate_T
+from calibtool.geometry import T_from_xyz_quat, interpolate_T, pose_error
 from calibtool.model import TransformStamped
 
 DEFAULT_TOLERANCE_NS = 100_000_000
+#: A chain on ``/tf`` counts as constant when it moves less than this over its common span.
+RIGID_TOLERANCE_M = 1e-3
+RIGID_TOLERANCE_RAD = float(np.radians(0.1))
+_RIGID_SAMPLES = 25
+
+
+@dataclass(frozen=True)
+class RigidLookup:
+    """A chain that holds still: ``T_target_source`` (4, 4); ``static`` when every edge on it is
+    static; ``dynamic_edges`` the ``/tf`` edges on it (parent, child), each constant; ``spread_m`` /
+    ``spread_rad`` the most it moved over their common span (0 for a static chain)."""
+
+    T_target_source: NDArray[np.float64]
+    static: bool
+    dynamic_edges: tuple[tuple[str, str], ...]
+    spread_m: float
+    spread_rad: float
 
 
 @dataclass(frozen=True)
@@ -188,6 +207,60 @@ class TfBuffer:
             else:
                 out = out @ _inverse_many(self._edge_at(b, a, query))
         return out
+
+    def path_edges(self, target_frame: str, source_frame: str) -> list[TfEdge]:
+        """The edges along ``chain(target, source)``, in that order (each as stored, parent -> child)."""
+        path = self.chain(target_frame, source_frame)
+        edges = {(e.parent, e.child): e for e in self.edges()}
+        return [edges[(a, b)] if (a, b) in edges else edges[(b, a)] for a, b in pairwise(path)]
+
+    def dynamic_stamps(self, target_frame: str, source_frame: str) -> NDArray[np.int64]:
+        """(M,) sorted unique stamps ns of the dynamic edges between the two frames, inside the span
+        every one of them covers (empty for a static chain or when their spans do not overlap)."""
+        dynamic = [e for e in self.path_edges(target_frame, source_frame) if not e.is_static]
+        if not dynamic:
+            return np.zeros(0, np.int64)
+        lo, hi = max(e.start_ns for e in dynamic), min(e.end_ns for e in dynamic)
+        stamps = np.unique(np.concatenate([self._edges[(e.parent, e.child)].freeze()[0] for e in dynamic]))
+        return stamps[(stamps >= lo) & (stamps <= hi)]
+
+    def lookup_rigid(
+        self,
+        target_frame: str,
+        source_frame: str,
+        tolerance_m: float = RIGID_TOLERANCE_M,
+        tolerance_rad: float = RIGID_TOLERANCE_RAD,
+    ) -> RigidLookup:
+        """``T_target_source`` of a chain that must hold still (a mounting), static or on ``/tf``.
+
+        Dynamic edges on the chain are sampled over their common span; raises TransformError when
+        the chain is not connected, when those spans do not overlap, or when it moves by more than
+        ``tolerance_m`` / ``tolerance_rad`` (a joint or an odometry, not a mounting).
+        """
+        edges = self.path_edges(target_frame, source_frame)
+        dynamic = tuple((e.parent, e.child) for e in edges if not e.is_static)
+        if not dynamic:
+            return RigidLookup(self.lookup(target_frame, source_frame), True, (), 0.0, 0.0)
+        spans = [e for e in edges if not e.is_static]
+        lo, hi = max(e.start_ns for e in spans), min(e.end_ns for e in spans)
+        names = ", ".join(f"{p}->{c}" for p, c in dynamic)
+        if hi < lo:
+            raise TransformError(
+                f"the /tf edges between {target_frame!r} and {source_frame!r} ({names}) share no common "
+                "time; publish the mounting on /tf_static"
+            )
+        Ts = self.lookup_many(
+            target_frame, source_frame, np.linspace(lo, hi, _RIGID_SAMPLES).astype(np.int64)
+        )
+        errs = np.array([pose_error(T, Ts[0]) for T in Ts])
+        d_m, d_rad = (float(v) for v in errs.max(axis=0))
+        if d_m > tolerance_m or d_rad > tolerance_rad:
+            raise TransformError(
+                f"the transform {target_frame} -> {source_frame} on /tf ({names}) moves during the log "
+                f"by up to {1e3 * d_m:.1f} mm / {np.degrees(d_rad):.2f} deg (a mounting must stay within "
+                f"{1e3 * tolerance_m:.1f} mm / {np.degrees(tolerance_rad):.2f} deg)"
+            )
+        return RigidLookup(Ts[0], False, dynamic, d_m, d_rad)
 
     def _edge_at(self, parent: str, child: str, query: NDArray[np.int64]) -> NDArray[np.float64]:
         """(K, 4, 4) T_parent_child at ``query`` (K,), checking the edge's span."""
