@@ -40,9 +40,15 @@ class OdometryConfig(Strict):
     ``twist_scale``: ``nav_msgs/Odometry`` on ``topic``; bias = linear and angular scale factors.
     ``diff_drive``: ``sensor_msgs/JointState`` on ``joint_state_topic``; bias = left and right wheel
     radius and track width, around the nominal values in ``diff_drive``.
+    ``source``: where the odometry poses come from: ``topic`` (nav_msgs/Odometry), ``tf`` (the
+    ``robot.odom_frame -> robot.base_frame`` chain on ``/tf``), ``auto`` (the topic when the log has
+    one, else TF).
     """
 
     model: Literal["twist_scale", "diff_drive"] = "twist_scale"
+    source: Literal["auto", "topic", "tf"] = Field(
+        default="auto", description="odometry poses: topic, tf (odom_frame -> base_frame), auto"
+    )
     topic: str | None = Field(default=None, description="nav_msgs/Odometry topic; None = the only one")
     joint_state_topic: str | None = Field(default=None, description="JointState topic for diff_drive")
     diff_drive: DiffDriveNominal = DiffDriveNominal()
@@ -99,11 +105,12 @@ class TimeOffsetConfig(Strict):
 
 
 class SensorConfig(Strict):
-    """One 3D sensor giving ``sensor_msgs/PointCloud2``."""
+    """One sensor: a 3D one giving ``sensor_msgs/PointCloud2`` (lidar, rgbd) or a 2D laser giving
+    ``sensor_msgs/LaserScan`` (laser2d: read and discovered; ``solve`` calibrates lidar and rgbd sensors)."""
 
     name: str
     topic: str
-    type: Literal["lidar", "rgbd"]
+    type: Literal["lidar", "rgbd", "laser2d"]
     frame_id: str | None = Field(default=None, description="None = the clouds' header.frame_id")
     initial_guess: InitialGuess = InitialGuess()
     prior_sigma: PriorSigma = PriorSigma()

@@ -14,10 +14,15 @@ from numpy.typing import NDArray
 
 
 class SensorType(str, enum.Enum):
-    """Closed set of sensor kinds calibtool models."""
+    """Closed set of sensor kinds calibtool models.
+
+    ``laser2d`` (a ``sensor_msgs/LaserScan`` planar scanner) is read and discovered; ``solve``
+    calibrates ``lidar`` and ``rgbd`` sensors.
+    """
 
     LIDAR = "lidar"
     RGBD = "rgbd"
+    LASER2D = "laser2d"
 
 
 @dataclass(frozen=True)

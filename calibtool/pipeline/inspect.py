@@ -1,8 +1,8 @@
 """``calibtool inspect LOG...``: what a log holds and what a calibration would still need.
 
 Fast on large logs: counts, rates and spans come from indexes and metadata; only a bounded sample
-of clouds (the first ``cloud_sample`` per topic), the odometry (small), the first message of other
-topics (for their frame) and the TF messages are deserialized. Damage found on the way (a log cut
+of clouds and scans (the first ``cloud_sample`` per topic), the odometry (small), the first message
+of other topics (for their frame) and the TF messages are deserialized. Damage found on the way (a log cut
 short, an unreadable chunk: ``Log.losses``) is in ``losses`` and in the text's "lost data" section;
 a damaged chunk of an indexed file is found when a read reaches it (every chunk holding odometry).
 """
@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from calibtool.errors import LogError
+from calibtool.errors import LogError, TransformError
 from calibtool.io import (
     JOINT_STATE,
+    LASER_SCAN,
     ODOMETRY,
     POINTCLOUD2,
     TF_TYPES,
@@ -55,6 +56,31 @@ class CloudSummary:
 
 
 @dataclass(frozen=True)
+class ScanSummary:
+    """LaserScan geometry from the first message, valid beams from the first ``sampled`` ones.
+
+    beams: the first scan's beam count; angle_first_rad / angle_last_rad: its first and last beam
+    directions (``angle_min`` and ``angle_min + (beams - 1) * angle_increment``; the last is below
+    the first for a negative increment); range limits in metres as the message gives them;
+    valid_min / valid_median / valid_max: beams per scan inside the limits (skipped scans count 0);
+    intensities: whether the first scan carries one per beam.
+    """
+
+    sampled: int
+    beams: int
+    angle_first_rad: float
+    angle_last_rad: float
+    angle_increment_rad: float
+    range_min_m: float
+    range_max_m: float
+    time_increment_s: float
+    intensities: bool
+    valid_min: int
+    valid_median: float
+    valid_max: int
+
+
+@dataclass(frozen=True)
 class MotionSummary:
     """What an odometry topic says the robot did: path length (m) and summed rotation (rad)."""
 
@@ -75,6 +101,7 @@ class TopicSummary:
     end_s: float | None
     frame_id: str | None
     cloud: CloudSummary | None = None
+    scan: ScanSummary | None = None
     motion: MotionSummary | None = None
     joints: tuple[str, ...] = ()
 
@@ -239,6 +266,8 @@ def _summarize(log: Log, info: TopicInfo, cloud_sample: int, warnings: list[str]
     try:
         if info.msgtype == POINTCLOUD2:
             return _with_cloud(log, base, cloud_sample)
+        if info.msgtype == LASER_SCAN:
+            return _with_scan(log, base, cloud_sample)
         if info.msgtype == ODOMETRY:
             return _with_motion(log, base)
         if info.msgtype == JOINT_STATE:
@@ -275,6 +304,38 @@ def _with_cloud(log: Log, base: TopicSummary, sample: int) -> TopicSummary:
     return _replace(base, frame_id=first.frame_id, cloud=summary)
 
 
+def _with_scan(log: Log, base: TopicSummary, sample: int) -> TopicSummary:
+    first = log.first_message(base.topic)
+    if first is None:
+        return base
+    valid: list[int] = []
+    for record in log.messages(topics=[base.topic]):
+        if isinstance(record, PointCloud):
+            valid.append(len(record.points_xyz))
+        if len(valid) >= sample:
+            break
+    skipped = sum(log.skipped.get(base.topic, {}).values())
+    read = min(sample, len(valid) + skipped)
+    valid += [0] * (read - len(valid))
+    n = len(first.ranges)
+    inc = float(first.angle_increment)
+    summary = ScanSummary(
+        sampled=read,
+        beams=n,
+        angle_first_rad=float(first.angle_min),
+        angle_last_rad=float(first.angle_min) + (n - 1) * inc,
+        angle_increment_rad=inc,
+        range_min_m=float(first.range_min),
+        range_max_m=float(first.range_max),
+        time_increment_s=float(first.time_increment),
+        intensities=n > 0 and len(first.intensities) == n,
+        valid_min=min(valid, default=0),
+        valid_median=float(statistics.median(valid)) if valid else 0.0,
+        valid_max=max(valid, default=0),
+    )
+    return _replace(base, frame_id=str(first.header.frame_id).lstrip("/"), scan=summary)
+
+
 def _with_motion(log: Log, base: TopicSummary) -> TopicSummary:
     track = load_odometry(log, base.topic)
     steps = np.diff(track.positions_xyz, axis=0)
@@ -294,13 +355,20 @@ def _missing(topics: Sequence[TopicSummary], tf: TfBuffer, base_frame: str) -> l
     """What a calibration needs and the log lacks, one line each."""
     missing = []
     types = {t.msgtype for t in topics if t.count}
-    if not types & {ODOMETRY, JOINT_STATE}:
-        missing.append("no nav_msgs/Odometry or sensor_msgs/JointState topic")
+    tf_odometry = _has_tf_odometry(tf, base_frame)
+    if not types & {ODOMETRY, JOINT_STATE} and not tf_odometry:
+        missing.append("no nav_msgs/Odometry or sensor_msgs/JointState topic, and no odom -> base on /tf")
     motions = [t.motion for t in topics if t.motion is not None]
     if motions and all(m.distance_m < 0.05 and m.rotation_rad < 0.05 for m in motions):
         missing.append("no motion: the odometry moves less than 5 cm and 0.05 rad")
     clouds = [t for t in topics if t.msgtype == POINTCLOUD2 and t.count]
-    if not clouds:
+    lasers = [t.topic for t in topics if t.msgtype == LASER_SCAN and t.count]
+    if not clouds and lasers:
+        missing.append(
+            f"no PointCloud2 topic: LaserScan {', '.join(lasers)} is a 2D laser (laser2d); solve calibrates "
+            "lidar and rgbd sensors from PointCloud2"
+        )
+    elif not clouds:
         missing.append("no PointCloud2 topic")
     frames = tf.frames()
     if base_frame not in frames:
@@ -316,7 +384,24 @@ def _missing(topics: Sequence[TopicSummary], tf: TfBuffer, base_frame: str) -> l
     return missing
 
 
+def _has_tf_odometry(tf: TfBuffer, base_frame: str) -> bool:
+    """Whether the TF tree moves ``odom -> base_frame`` on /tf (what a solve would take as odometry)."""
+    from calibtool.config import RobotConfig
+
+    try:
+        return len(tf.dynamic_stamps(RobotConfig().odom_frame, base_frame)) >= 2
+    except TransformError:
+        return False
+
+
 def _details(t: TopicSummary) -> str:
+    if t.scan is not None:
+        c = t.scan
+        limits = f"{c.range_min_m:g}-{c.range_max_m:g} m"
+        angles = f"{np.degrees(c.angle_first_rad):.1f} to {np.degrees(c.angle_last_rad):.1f} deg"
+        valid = f"{c.valid_min}/{c.valid_median:g}/{c.valid_max} valid (min/med/max of {c.sampled})"
+        extra = ", intensities" if c.intensities else ""
+        return f"{c.beams} beams, {angles}, {limits}, {valid}{extra}"
     if t.cloud is not None:
         c = t.cloud
         shape = f"organized {c.height}x{c.width}" if c.organized else f"{c.width} wide"

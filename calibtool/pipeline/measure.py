@@ -40,7 +40,7 @@ from calibtool.geometry import (
     rotation_angle_rad,
     vec6_from_T,
 )
-from calibtool.io import Log, Loss, load_joint_states, load_odometry, open_log
+from calibtool.io import Log, Loss, load_joint_states, load_odometry, load_tf_odometry, open_log
 from calibtool.model import PlaneObs, PointCloud
 from calibtool.pipeline.discover import LogSetup, SensorSetup
 
@@ -124,7 +124,10 @@ class LogMeasurements:
 
 def load_wheel_odometry(log: Log, setup: LogSetup, cfg: CalibConfig) -> WheelOdometry:
     """Odometry poses (deduplicated, time-sorted) and, for diff_drive, wheel angles at the same stamps."""
-    track = load_odometry(log, setup.odom_topic)
+    if setup.odom_tf_frames is not None:
+        track = load_tf_odometry(log, *setup.odom_tf_frames)
+    else:
+        track = load_odometry(log, setup.odom_topic)
     stamps, idx = np.unique(track.stamps_ns, return_index=True)
     where = ", ".join(map(str, log.paths))
     if len(stamps) < 2:

@@ -23,6 +23,7 @@ PC2 = "sensor_msgs/msg/PointCloud2"
 ODOM = "nav_msgs/msg/Odometry"
 JOINTS = "sensor_msgs/msg/JointState"
 IMU = "sensor_msgs/msg/Imu"
+SCAN = "sensor_msgs/msg/LaserScan"
 TF2 = "tf2_msgs/msg/TFMessage"
 LEGACY_TF = "tf/msg/tfMessage"
 STRING = "std_msgs/msg/String"
@@ -223,6 +224,36 @@ def imu(ts: Typestore, stamp_ns: int, q: Sequence[float], gyro: Sequence[float],
         angular_velocity_covariance=zeros,
         linear_acceleration=vec3(ts, acc),
         linear_acceleration_covariance=zeros,
+    )
+
+
+def laser_scan(
+    ts: Typestore,
+    stamp_ns: int,
+    frame_id: str,
+    ranges: Sequence[float],
+    *,
+    angle_min: float = -np.pi / 2,
+    angle_increment: float = np.pi / 180,
+    range_min: float = 0.05,
+    range_max: float = 10.0,
+    intensities: Sequence[float] = (),
+    time_increment: float = 1e-4,
+    scan_time: float = 0.1,
+) -> Any:
+    """A sensor_msgs/LaserScan; angle_max from the beam count (as drivers fill it)."""
+    n = len(ranges)
+    return ts.types[SCAN](
+        header=header(ts, stamp_ns, frame_id),
+        angle_min=float(angle_min),
+        angle_max=float(angle_min + max(n - 1, 0) * angle_increment),
+        angle_increment=float(angle_increment),
+        time_increment=float(time_increment),
+        scan_time=float(scan_time),
+        range_min=float(range_min),
+        range_max=float(range_max),
+        ranges=np.asarray(ranges, dtype=np.float32),
+        intensities=np.asarray(intensities, dtype=np.float32),
     )
 
 
