@@ -119,6 +119,7 @@ _GENERIC_WORDS = frozenset(
         "points", "point", "points2", "pointcloud", "pointcloud2", "cloud", "clouds", "pcl", "pc",
         "depth", "registered", "raw", "color", "rgb", "image", "rect", "filtered", "organized",
         "sensors", "sensor", "optical", "frame", "link", "data", "scan", "scans",
+        "base",
     }
 )  # fmt: skip
 # Trailing words of a driver's node name (`os_cloud_node`, `zed_node`): a device, if nothing better.
