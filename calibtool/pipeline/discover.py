@@ -441,12 +441,12 @@ def sensor_configs(log: Log, cfg: CalibConfig, include_laser2d: bool = False) ->
     out = []
     for t, cloud in first.items():
         if t in laser_set:
-            extra = {}
-            if cloud.frame_id == base:
-                extra["prior_sigma"] = PriorSigma(
-                    translation_m=UNKNOWN_MOUNT_SIGMA_M, rotation_rad=UNKNOWN_MOUNT_SIGMA_RAD
-                )
-            out.append(SensorConfig(name=names[t], topic=t, type=SensorType.LASER2D.value, **extra))
+            prior = (
+                PriorSigma(translation_m=UNKNOWN_MOUNT_SIGMA_M, rotation_rad=UNKNOWN_MOUNT_SIGMA_RAD)
+                if cloud.frame_id == base
+                else PriorSigma()
+            )
+            out.append(SensorConfig(name=names[t], topic=t, type=SensorType.LASER2D.value, prior_sigma=prior))
         else:
             out.append(SensorConfig(name=names[t], topic=t, type=guess_sensor_type(cloud).value))
     return out

@@ -396,12 +396,12 @@ def _has_tf_odometry(tf: TfBuffer, base_frame: str) -> bool:
 
 def _details(t: TopicSummary) -> str:
     if t.scan is not None:
-        c = t.scan
-        limits = f"{c.range_min_m:g}-{c.range_max_m:g} m"
-        angles = f"{np.degrees(c.angle_first_rad):.1f} to {np.degrees(c.angle_last_rad):.1f} deg"
-        valid = f"{c.valid_min}/{c.valid_median:g}/{c.valid_max} valid (min/med/max of {c.sampled})"
-        extra = ", intensities" if c.intensities else ""
-        return f"{c.beams} beams, {angles}, {limits}, {valid}{extra}"
+        s = t.scan
+        limits = f"{s.range_min_m:g}-{s.range_max_m:g} m"
+        angles = f"{np.degrees(s.angle_first_rad):.1f} to {np.degrees(s.angle_last_rad):.1f} deg"
+        valid = f"{s.valid_min}/{s.valid_median:g}/{s.valid_max} valid (min/med/max of {s.sampled})"
+        extra = ", intensities" if s.intensities else ""
+        return f"{s.beams} beams, {angles}, {limits}, {valid}{extra}"
     if t.cloud is not None:
         c = t.cloud
         shape = f"organized {c.height}x{c.width}" if c.organized else f"{c.width} wide"
