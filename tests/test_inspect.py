@@ -188,3 +188,28 @@ def test_inspect_says_where_heights_are_measured_from(tmp_path) -> None:
     report = inspect_logs(sample)
     assert report.floor["source"] == "assumed" and "assuming base_link lies on it" in report.to_text()
     assert report.to_dict()["floor"]["z_base_m"] == 0.0
+
+
+def test_laserscan_topics_are_summarized_and_tf_odometry_counts(tmp_path: Path) -> None:
+    ts = F.store(1)
+    msgs = []
+    for k in range(6):
+        t = T0 + k * STEP
+        ranges = [1.0, np.nan, 2.0, 30.0] if k != 3 else [np.nan] * 4  # one scan without a valid beam
+        scan = F.laser_scan(ts, t, "laser", ranges, angle_min=-0.5, angle_increment=0.25, range_max=20.0)
+        msgs.append(F.Msg("/scan", F.SCAN, t, scan))
+        edge = (t, "odom", "base_link", (0.1 * k, 0.0, 0.0), (0, 0, 0, 1))
+        msgs.append(F.Msg("/tf", F.LEGACY_TF, t, F.tf_message(ts, [edge], F.LEGACY_TF)))
+    path = F.write_ros1(tmp_path / "scan.bag", msgs, ts)
+    report = inspect_logs(path)
+    (scan,) = [t for t in report.topics if t.topic == "/scan"]
+    assert scan.frame_id == "laser" and scan.scan is not None
+    s = scan.scan
+    assert (s.beams, s.angle_first_rad, s.angle_last_rad, s.range_max_m) == (4, -0.5, 0.25, 20.0)
+    assert (s.sampled, s.valid_min, s.valid_max, s.intensities) == (5, 0, 2, False)
+    _, rows = report.topic_table()
+    (row,) = [r for r in rows if r[0] == "/scan"]
+    assert "4 beams, -28.6 to 14.3 deg, 0.05-20 m" in row[-1]
+    assert any("/scan is a 2D laser (laser2d)" in m for m in report.missing)
+    assert not any("Odometry" in m for m in report.missing)  # odom -> base_link on /tf is odometry
+    assert json.dumps(report.to_dict())

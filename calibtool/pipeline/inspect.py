@@ -57,7 +57,8 @@ class CloudSummary:
 
 @dataclass(frozen=True)
 class ScanSummary:
-    """LaserScan geometry from the first message, valid beams from the first ``sampled`` ones.
+    """LaserScan geometry from the first message, valid beams from the first ``sampled`` ones
+    (``cloud_sample`` scans, or a few more when skipped scans come between the decoded ones).
 
     beams: the first scan's beam count; angle_first_rad / angle_last_rad: its first and last beam
     directions (``angle_min`` and ``angle_min + (beams - 1) * angle_increment``; the last is below
@@ -308,15 +309,19 @@ def _with_scan(log: Log, base: TopicSummary, sample: int) -> TopicSummary:
     first = log.first_message(base.topic)
     if first is None:
         return base
+
+    def skipped() -> int:
+        return sum(log.skipped.get(base.topic, {}).values())
+
     valid: list[int] = []
+    before = skipped()
     for record in log.messages(topics=[base.topic]):
         if isinstance(record, PointCloud):
             valid.append(len(record.points_xyz))
-        if len(valid) >= sample:
+        if len(valid) + skipped() - before >= sample:
             break
-    skipped = sum(log.skipped.get(base.topic, {}).values())
-    read = min(sample, len(valid) + skipped)
-    valid += [0] * (read - len(valid))
+    valid += [0] * (skipped() - before)  # scans read that gave no point
+    read = len(valid)
     n = len(first.ranges)
     inc = float(first.angle_increment)
     summary = ScanSummary(
@@ -357,7 +362,7 @@ def _missing(topics: Sequence[TopicSummary], tf: TfBuffer, base_frame: str) -> l
     types = {t.msgtype for t in topics if t.count}
     tf_odometry = _has_tf_odometry(tf, base_frame)
     if not types & {ODOMETRY, JOINT_STATE} and not tf_odometry:
-        missing.append("no nav_msgs/Odometry or sensor_msgs/JointState topic, and no odom -> base on /tf")
+        missing.append("no nav_msgs/Odometry or sensor_msgs/JointState topic")
     motions = [t.motion for t in topics if t.motion is not None]
     if motions and all(m.distance_m < 0.05 and m.rotation_rad < 0.05 for m in motions):
         missing.append("no motion: the odometry moves less than 5 cm and 0.05 rad")
