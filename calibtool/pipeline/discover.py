@@ -495,13 +495,10 @@ def discover(
     setups = []
     for sc in chosen:
         if sc.topic not in log.topics:
-            known = log.topics_of_type(POINTCLOUD2) + (
-                log.topics_of_type(LASER_SCAN) if include_laser2d else []
-            )
-            raise LogError(
-                f"sensor {sc.name}: topic {sc.topic} not in {where}; sensor topics there: "
-                f"{', '.join(known) or 'none'}"
-            )
+            known = f"PointCloud2 topics there: {', '.join(log.topics_of_type(POINTCLOUD2)) or 'none'}"
+            if include_laser2d:
+                known += f"; LaserScan topics there: {', '.join(log.topics_of_type(LASER_SCAN)) or 'none'}"
+            raise LogError(f"sensor {sc.name}: topic {sc.topic} not in {where}; {known}")
         frame_id = sc.frame_id or log.frame_id(sc.topic) or ""
         if not frame_id:
             raise LogError(
