@@ -18,12 +18,19 @@ NonNegativeFloat = Annotated[float, Field(ge=0)]
 PositiveInt = Annotated[int, Field(gt=0)]
 
 
-def sensor_type_key(sensor_type: str) -> Literal["lidar", "rgbd"]:
-    """``"lidar"`` or ``"rgbd"`` from a string or a :class:`calibtool.model.SensorType`."""
+SensorTypeKey = Literal["lidar", "rgbd", "laser2d"]
+
+
+def sensor_type_key(sensor_type: str) -> SensorTypeKey:
+    """``"lidar"``, ``"rgbd"`` or ``"laser2d"`` from a string or a :class:`calibtool.model.SensorType`."""
     key = str(getattr(sensor_type, "value", sensor_type)).lower()
-    if key not in ("lidar", "rgbd"):
-        raise ValueError(f"sensor type must be 'lidar' or 'rgbd', got {sensor_type!r}")
-    return "lidar" if key == "lidar" else "rgbd"
+    if key == "lidar":
+        return "lidar"
+    if key == "rgbd":
+        return "rgbd"
+    if key == "laser2d":
+        return "laser2d"
+    raise ValueError(f"sensor type must be 'lidar', 'rgbd' or 'laser2d', got {sensor_type!r}")
 
 
 class KissSettings(Strict):
@@ -78,15 +85,33 @@ def _rgbd_kiss() -> KissSettings:
     )
 
 
+def _laser2d_kiss() -> KissSettings:
+    """A 2D scan (z = 0 in its frame) has a few hundred to a thousand points: a fine voxel keeps the
+    walls' lines dense enough for point-to-point ICP; kiss-icp registers the planar points as 3D
+    ones, and a planar scan against a planar map keeps z, roll and pitch at zero."""
+    return KissSettings(
+        voxel_size_m=0.05,
+        max_points_per_voxel=20,
+        max_range_m=30.0,
+        min_range_m=0.1,
+        initial_threshold_m=0.5,
+        min_motion_th_m=0.05,
+        min_points_per_frame=50,
+        deskew=True,
+    )
+
+
 class KissByType(Strict):
     """KISS-ICP settings per sensor type."""
 
     lidar: KissSettings = Field(default_factory=KissSettings)
     rgbd: KissSettings = Field(default_factory=_rgbd_kiss)
+    laser2d: KissSettings = Field(default_factory=_laser2d_kiss)
 
     def for_type(self, sensor_type: str) -> KissSettings:
-        """Settings of ``sensor_type`` (``"lidar"`` or ``"rgbd"``)."""
-        return self.lidar if sensor_type_key(sensor_type) == "lidar" else self.rgbd
+        """Settings of ``sensor_type`` (``"lidar"``, ``"rgbd"`` or ``"laser2d"``)."""
+        key: KissSettings = getattr(self, sensor_type_key(sensor_type))
+        return key
 
 
 class KeyframeSettings(Strict):
@@ -121,15 +146,47 @@ def _rgbd_planes() -> PlaneSettings:
     return PlaneSettings(voxel_size_m=0.04, distance_threshold_m=0.04, min_inliers=100, min_extent_m=0.2)
 
 
+class LineSettings(Strict):
+    """Line extraction from one 2D scan (``calibtool.frontend.lines``): repeated RANSAC on the scan
+    points, least-squares refit, split at gaps. Each line is the trace of a vertical plane."""
+
+    distance_threshold_m: PositiveFloat = Field(default=0.05, description="RANSAC and refit inlier band")
+    max_lines: PositiveInt = Field(default=8, description="lines kept per scan")
+    min_inliers: PositiveInt = Field(default=20, description="points of a kept line (one run, no gap)")
+    min_length_m: PositiveFloat = Field(
+        default=0.5, description="minimum 2-sigma half length along the line (shorter: furniture legs)"
+    )
+    max_gap_m: PositiveFloat = Field(
+        default=0.3, description="a line's inliers are split where consecutive ones lie farther apart"
+    )
+    min_incidence_rad: NonNegativeFloat = Field(
+        default=0.15, description="median angle between the beams and the line; lower = grazing"
+    )
+    ransac_iterations: PositiveInt = 200
+    refit_iterations: PositiveInt = Field(default=3, description="inlier re-selection rounds after RANSAC")
+    tilt_sigma_rad: PositiveFloat = Field(
+        default=0.5,
+        description="sigma of the plane's tilt about the line: a horizontal scan does not measure it "
+        "(a wide sigma lets 3D sensors' planes decide the tilt of a shared landmark)",
+    )
+    seed: int = Field(default=0, description="seed of the RANSAC sampler")
+
+
 class PlanesByType(Strict):
-    """Plane extraction settings per sensor type (RGB-D range noise grows with range squared)."""
+    """Plane extraction settings per sensor type (RGB-D range noise grows with range squared);
+    ``laser2d``: vertical planes from the lines of a 2D scan."""
 
     lidar: PlaneSettings = Field(default_factory=PlaneSettings)
     rgbd: PlaneSettings = Field(default_factory=_rgbd_planes)
+    laser2d: LineSettings = Field(default_factory=LineSettings)
 
     def for_type(self, sensor_type: str) -> PlaneSettings:
-        """Settings of ``sensor_type`` (``"lidar"`` or ``"rgbd"``)."""
-        return self.lidar if sensor_type_key(sensor_type) == "lidar" else self.rgbd
+        """Plane settings of ``sensor_type`` (``"lidar"`` or ``"rgbd"``; ``laser2d`` sensors extract
+        lines with ``laser2d``, :class:`LineSettings`)."""
+        key = sensor_type_key(sensor_type)
+        if key == "laser2d":
+            raise ValueError("laser2d sensors extract lines: use frontend.planes.laser2d (LineSettings)")
+        return self.lidar if key == "lidar" else self.rgbd
 
 
 class FloorSettings(Strict):

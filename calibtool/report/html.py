@@ -61,6 +61,14 @@ def _status_section(result: CalibrationResult, deployment: str = "") -> str:
         names = [p.label for p in params if p.verdict is verdict]
         if names:
             parts.append(f"<p>Parameters {words}: <code>{escape(', '.join(names))}</code>.</p>")
+    held: dict[str, list[str]] = {}
+    for p in params:
+        if p.verdict is Observability.NOT_ESTIMATED:
+            held.setdefault(p.reason or "held at the initial guess", []).append(p.label)
+    for why, names in held.items():
+        parts.append(
+            f"<p>Parameters not estimated: <code>{escape(', '.join(names))}</code> ({escape(why)}).</p>"
+        )
     return f'<div class="status status-{escape(status)}">{"".join(parts)}</div>'
 
 

@@ -47,6 +47,8 @@ def result_summary_text(result: CalibrationResult) -> str:
     lines.append(f"{'parameter':<28} {'value':>16} {'sigma':>14}  verdict")
     for p in result.parameters():
         verdict = p.verdict.value if p.verdict else "-"
+        if p.reason:
+            verdict += f" ({p.reason})"
         value, sigma = format_quantity(p.value, p.unit), format_quantity(p.sigma, p.unit)
         lines.append(f"{p.label:<28} {value:>16} {sigma:>14}  {verdict}")
     return "\n".join(lines)

@@ -119,6 +119,7 @@ def _sensor_to_json(s: SensorEstimate) -> dict[str, Any]:
         "covariance": to_plain(s.covariance),
         "sigma": s.sigma,
         "observable": to_plain(s.observable),
+        "not_estimated": dict(s.not_estimated),
         "initial": {
             "translation_m": to_plain(t0),
             "rotation_rpy_rad": to_plain(rpy0),
@@ -156,6 +157,10 @@ def _sensor_from_json(doc: Doc, value: Any, name: str, base: str) -> SensorEstim
         T_base_sensor_initial=T0,
         time_offset_s=doc.number(d.get(TIME_OFFSET, 0.0), f"{where}.{TIME_OFFSET}"),
         time_offset_initial_s=doc.number(init.get(TIME_OFFSET, 0.0), f"{where}.initial.{TIME_OFFSET}"),
+        not_estimated={
+            str(k): doc.text(v, f"{where}.not_estimated.{k}")
+            for k, v in doc.mapping(d.get("not_estimated", {}), f"{where}.not_estimated").items()
+        },
     )
 
 

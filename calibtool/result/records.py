@@ -136,6 +136,8 @@ class SensorEstimate(_Record):
     T_base_sensor_initial: (4, 4) the starting guess (the log's ``/tf_static`` or the config).
     time_offset_s / time_offset_initial_s: the clock offset (the sensor saw the world at odometry
         time ``stamp + time_offset_s``) and its start, seconds.
+    not_estimated: per parameter held at its start (verdict ``not_estimated``), why: e.g. a 2D
+        laser's ``z``, ``roll``, ``pitch`` ("a horizontal 2D scan sees no height or tilt").
     """
 
     name: str
@@ -149,9 +151,17 @@ class SensorEstimate(_Record):
     T_base_sensor_initial: NDArray[np.float64]
     time_offset_s: float = 0.0
     time_offset_initial_s: float = 0.0
+    not_estimated: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._set("type", SensorType(self.type))
+        unknown = sorted(set(self.not_estimated) - set(SENSOR_PARAM_NAMES))
+        if unknown:
+            raise ValueError(
+                f"{self.name}.not_estimated: unknown parameters {unknown}; expected some of "
+                f"{list(SENSOR_PARAM_NAMES)}"
+            )
+        self._set("not_estimated", {str(k): str(v) for k, v in self.not_estimated.items()})
         self._set("T_base_sensor", _rigid(self.T_base_sensor, f"{self.name}.T_base_sensor"))
         self._set("T_base_sensor_initial", _rigid(self.T_base_sensor_initial, f"{self.name}.initial"))
         n = 6 if self.covariance is not None and np.shape(self.covariance) == (6, 6) else 7
@@ -315,6 +325,8 @@ class ParameterValue:
     verdict: Observability | None
     unit: str
     initial: float | None = None
+    reason: str = ""
+    """Why the parameter was not estimated (verdict ``not_estimated``), else empty."""
 
     @property
     def label(self) -> str:
@@ -419,7 +431,14 @@ class CalibrationResult(_Record):
             for p, v, v0 in values:
                 out.append(
                     ParameterValue(
-                        name, p, float(v), sigma.get(p), s.observable.get(p), param_unit(p), float(v0)
+                        name,
+                        p,
+                        float(v),
+                        sigma.get(p),
+                        s.observable.get(p),
+                        param_unit(p),
+                        float(v0),
+                        s.not_estimated.get(p, ""),
                     )
                 )
         if self.odometry is not None:

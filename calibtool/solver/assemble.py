@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calibtool.geometry import PARAM_NAMES_6DOF
-from calibtool.solver.calibration import TIME_OFFSET
+from calibtool.solver.calibration import TIME_OFFSET, calib_params
 from calibtool.solver.graph import BIAS_KEY, GraphIndex
 from calibtool.solver.observability import CalibParam, ObservabilityResult
 from calibtool.solver.problem import CalibProblem
@@ -47,6 +47,7 @@ def sensor_estimates(
     verdicts and clock offset."""
     out = {}
     slices, _ = _param_slices(problem, index)
+    reasons = {p.label: p.reason for p in calib_params(problem) if p.fixed}
     for s in problem.sensors:
         sl = slices[s.name]
         cov = cov_user[sl, sl]
@@ -60,6 +61,7 @@ def sensor_estimates(
             sigma=dict(zip(names, sig.tolist(), strict=True)),
             observability=dict(zip(names, verdicts[sl], strict=True)),
             time_offset_s=tau,
+            not_estimated={n: reasons[f"{s.name}.{n}"] for n in names if f"{s.name}.{n}" in reasons},
         )
     return out
 

@@ -21,6 +21,7 @@ from calibtool.solver.settings import Tolerances
 from calibtool.solver.tangent import xyzrpy_from_tangent_jacobian
 
 TIME_OFFSET = "time_offset_s"
+TIME_OFFSET_HELD_REASON = "held by the config (time_offset.estimate: false)"
 
 
 def calib_params(problem: CalibProblem) -> list[CalibParam]:
@@ -30,17 +31,23 @@ def calib_params(problem: CalibProblem) -> list[CalibParam]:
     for s in problem.sensors:
         for k, name in enumerate(PARAM_NAMES_6DOF):
             is_t = k < 3
+            reason = s.held_pose_params.get(name, "")
             out.append(
                 CalibParam(
                     s.name,
                     name,
                     tol.translation_m if is_t else tol.rotation_rad,
                     s.prior_sigma_translation_m if is_t else s.prior_sigma_rotation_rad,
+                    name in s.held_pose_params,
+                    reason,
                 )
             )
         if has_time_offsets(problem):
             fixed = not s.estimate_time_offset
-            out.append(CalibParam(s.name, TIME_OFFSET, tol.time_offset_s, s.time_offset_prior_sigma_s, fixed))
+            why = TIME_OFFSET_HELD_REASON if fixed else ""
+            out.append(
+                CalibParam(s.name, TIME_OFFSET, tol.time_offset_s, s.time_offset_prior_sigma_s, fixed, why)
+            )
     odo = problem.odometry
     for name, sig in zip(odo.param_names, odo.prior_sigma_vector(), strict=True):
         if name == "curvature_radpm":

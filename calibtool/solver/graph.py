@@ -20,10 +20,12 @@ from calibtool.geometry import inv_T, rotation_angle_rad
 from calibtool.solver import factors
 from calibtool.solver.noise import isotropic_pose_noise, plane_noise, pose_noise, robust
 from calibtool.solver.odometry import OdometryIntegrator, interval_sigmas
-from calibtool.solver.problem import CalibProblem, LandmarkKey, SensorMotionObs, TrajectoryData
+from calibtool.solver.problem import CalibProblem, LandmarkKey, SensorMotionObs, SensorSpec, TrajectoryData
 
 BIAS_KEY = B(0)
 FIXED_TIME_OFFSET_SIGMA_S = 1e-6
+HELD_POSE_SIGMA = 1e-6
+"""Prior sigma (m, rad) holding a sensor's ``held_pose_params`` at the prior mean."""
 """Prior sigma holding a clock offset that is not estimated (``SensorSpec.estimate_time_offset``)."""
 
 
@@ -154,9 +156,7 @@ def _add_calibration_priors(
     problem: CalibProblem, graph: gtsam.NonlinearFactorGraph, index: GraphIndex
 ) -> None:
     for s in problem.sensors:
-        noise = isotropic_pose_noise(
-            translation_m=s.prior_sigma_translation_m, rotation_rad=s.prior_sigma_rotation_rad
-        )
+        noise = extrinsic_prior_noise(s)
         prior = gtsam.PriorFactorPose3(index.extrinsic_keys[s.name], gtsam.Pose3(s.prior_mean), noise)
         index.calib_priors.append(index.add(graph, "calibration_prior", prior))
     for s in problem.sensors:
@@ -173,6 +173,25 @@ def _add_calibration_priors(
     noise = gtsam.noiseModel.Diagonal.Sigmas(odo.prior_sigma_vector())
     prior_b = gtsam.PriorFactorVector(BIAS_KEY, odo.initial_vector(), noise)
     index.calib_priors.append(index.add(graph, "calibration_prior", prior_b))
+
+
+def extrinsic_prior_noise(s: SensorSpec) -> gtsam.noiseModel.Diagonal:
+    """The extrinsic prior's noise: the sensor's prior sigmas, :data:`HELD_POSE_SIGMA` on its
+    ``held_pose_params`` (along the sensor's own axes: the base's for a level sensor)."""
+    t, r = s.prior_sigma_translation_m, s.prior_sigma_rotation_rad
+    held = s.held_pose_params
+
+    def sig(name: str, free: float) -> float:
+        return HELD_POSE_SIGMA if name in held else free
+
+    return pose_noise(
+        x_m=sig("x", t),
+        y_m=sig("y", t),
+        z_m=sig("z", t),
+        roll_rad=sig("roll", r),
+        pitch_rad=sig("pitch", r),
+        yaw_rad=sig("yaw", r),
+    )
 
 
 def _add_trajectory(

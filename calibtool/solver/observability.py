@@ -50,13 +50,15 @@ _HINTS: dict[str, str] = {
 @dataclass(frozen=True)
 class CalibParam:
     """One calibration parameter: group (sensor name or 'odometry'), name, tolerance, prior sigma;
-    ``fixed``: held at its start by the config (verdict 'not_estimated', left out of the analysis)."""
+    ``fixed``: held at its start (by the config, or because the sensor cannot see it: verdict
+    'not_estimated', left out of the analysis), ``reason`` why."""
 
     group: str
     name: str
     tolerance: float
     prior_sigma: float
     fixed: bool = False
+    reason: str = ""
 
     @property
     def label(self) -> str:

@@ -39,7 +39,7 @@ ODOMETRY_PARAMS: dict[str, tuple[str, ...]] = {
     "twist_scale": TWIST_SCALE_PARAMS,
     "diff_drive": DIFF_DRIVE_PARAMS,
 }
-SENSOR_TYPES: tuple[str, ...] = ("lidar", "rgbd")
+SENSOR_TYPES: tuple[str, ...] = ("lidar", "rgbd", "laser2d")
 TIME_SHIFT_STEP_S = 0.002
 """Grid step of :class:`TimeShiftTable` (s)."""
 
@@ -69,6 +69,11 @@ class SensorSpec:
     """The offset is searched in ``time_offset_init_s +- time_offset_range_s``."""
     estimate_time_offset: bool = True
     """False holds the offset at ``time_offset_init_s`` (reported 'not_estimated')."""
+    held_pose_params: Mapping[str, str] = field(default_factory=dict)
+    """Pose parameters (``x y z roll pitch yaw`` names) held at the prior mean, with the reason the
+    data cannot determine them (a 2D laser's z, roll and pitch): a tight prior along the sensor's
+    own axes holds them (the base's axes for a level sensor), and they are reported
+    'not_estimated' with that reason instead of counting as decided by their prior."""
 
     @property
     def prior_mean(self) -> NDArray[np.float64]:

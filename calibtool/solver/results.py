@@ -31,13 +31,15 @@ Status = Literal["ok", "degenerate", "failed"]
 class SensorSolution:
     """The solved extrinsic of one sensor: T_base_sensor (4, 4), covariance (6, 6) xyz-rpy, or
     (7, 7) with the clock offset last, per-parameter sigma (m / rad / s), verdicts keyed ``x y z
-    roll pitch yaw`` (and ``time_offset_s``) and the clock offset (s)."""
+    roll pitch yaw`` (and ``time_offset_s``) and the clock offset (s); not_estimated: why each
+    parameter with verdict 'not_estimated' was held."""
 
     T_base_sensor: NDArray[np.float64]
     covariance: NDArray[np.float64]
     sigma: dict[str, float]
     observability: dict[str, Verdict]
     time_offset_s: float = 0.0
+    not_estimated: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)

@@ -80,11 +80,18 @@ def _rgbd_motion_default() -> MotionNoise:
     return MotionNoise(use=False, sigma_translation_m=0.2, sigma_rotation_rad=math.radians(1.5))
 
 
+def _laser2d_motion_default() -> MotionNoise:
+    """A 2D scan's ICP odometry: as good as a LiDAR's in a room with walls in range (planar only:
+    the out-of-plane parts of its motion are zero by construction, as the base's are)."""
+    return MotionNoise(sigma_translation_m=0.018, sigma_rotation_rad=math.radians(0.4))
+
+
 class MotionFactors(Strict):
     """Sensor motion factor noise per sensor type."""
 
     lidar: MotionNoise = MotionNoise()
     rgbd: MotionNoise = Field(default_factory=_rgbd_motion_default)
+    laser2d: MotionNoise = Field(default_factory=_laser2d_motion_default)
 
 
 class OdometryNoise(Strict):

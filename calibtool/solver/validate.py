@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from calibtool.errors import SolverError, one_line
+from calibtool.geometry import PARAM_NAMES_6DOF
 from calibtool.solver.problem import (
     ODOMETRY_PARAMS,
     SENSOR_TYPES,
@@ -67,7 +68,20 @@ def _check_sensors(sensors: tuple[SensorSpec, ...]) -> None:
         raise _fail("sensors", "unique names", f"{names}", "name each sensor once")
     for s in sensors:
         if s.type not in SENSOR_TYPES:
-            raise _fail(f"sensor {s.name}", f"type in {SENSOR_TYPES}", repr(s.type), "use 'lidar' or 'rgbd'")
+            raise _fail(
+                f"sensor {s.name}",
+                f"type in {SENSOR_TYPES}",
+                repr(s.type),
+                "use 'lidar', 'rgbd' or 'laser2d'",
+            )
+        unknown = sorted(set(s.held_pose_params) - set(PARAM_NAMES_6DOF))
+        if unknown:
+            raise _fail(
+                f"sensor {s.name} held_pose_params",
+                f"names among {PARAM_NAMES_6DOF}",
+                f"{unknown}",
+                "name pose parameters x y z roll pitch yaw",
+            )
         if not (is_rigid(s.T_base_sensor_init, 1e-5) and is_rigid(s.prior_mean, 1e-5)):
             raise _fail(
                 f"sensor {s.name} T_base_sensor_init",
