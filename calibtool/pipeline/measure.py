@@ -10,7 +10,7 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ from calibtool.frontend.floor import find_floor_in_sensor
 from calibtool.frontend.handeye import HandEyeInit, ParamStatus, init_extrinsic
 from calibtool.frontend.keyframes import KeyframeStream, select_keyframes
 from calibtool.frontend.kiss import SensorTrajectory, run_sensor_odometry, wheel_motion_predictor
+from calibtool.frontend.lines import SCAN_UNSEEN_PARAMS, extract_lines
 from calibtool.frontend.motion import (
     PoseFunction,
     make_motion_pairs,
@@ -103,8 +104,9 @@ class SensorMeasurements:
         if self.init is None:
             return guess
         v = vec6_from_T(self.init.T_base_sensor)
+        held = held_pose_params(self.setup)
         for k, name in enumerate(PARAM_NAMES_6DOF):
-            if self.init.status.get(name) != ParamStatus.OBSERVABLE:
+            if self.init.status.get(name) != ParamStatus.OBSERVABLE or name in held:
                 v[k] = nominal[k]
         return T_from_vec6(v)
 
@@ -265,6 +267,24 @@ def _deskewed(
     return deskew_points(P, cloud.point_stamps_ns, wheel_sensor, cloud.stamp_ns)
 
 
+def held_pose_params(setup: SensorSetup) -> dict[str, str]:
+    """The pose parameters of ``setup``'s sensor that its data cannot determine, with the reason
+    (a 2D laser's z, roll, pitch: :data:`calibtool.frontend.lines.SCAN_UNSEEN_PARAMS`); held at
+    the guess."""
+    return dict(SCAN_UNSEEN_PARAMS) if setup.type.value == "laser2d" else {}
+
+
+def _plane_extractor(
+    setup: SensorSetup, cfg: CalibConfig
+) -> Callable[[NDArray[np.float64], str, int], list[PlaneObs]]:
+    """``(points_xyz, sensor, stamp_ns) -> planes`` of the sensor's type: vertical planes from the
+    lines of a 2D scan, planes of a 3D cloud otherwise."""
+    planes = cfg.frontend.planes
+    if setup.type.value == "laser2d":
+        return partial(extract_lines, settings=planes.laser2d)
+    return partial(extract_planes, settings=planes.for_type(setup.type.value))
+
+
 def needs_sensor_odometry(setup: SensorSetup, cfg: CalibConfig) -> bool:
     """Whether the sensor's own odometry (KISS-ICP over every cloud) buys anything.
 
@@ -312,12 +332,12 @@ def measure_sensor(
     planes: list[PlaneObs] = []
     map_points: dict[int, NDArray[np.float32]] = {}
     wheel_sensor = sensor_pose_function(base_at, X0)
-    plane_settings = fe.planes.rgbd if setup.type.value == "rgbd" else fe.planes.lidar
+    extract = _plane_extractor(setup, cfg)
 
     def take(cloud: PointCloud, own_at: PoseFunction | None) -> None:
         """Planes and map points of a keyframe's cloud."""
         P = _deskewed(cloud, own_at, wheel_sensor)
-        planes.extend(extract_planes(P, setup.name, cloud.stamp_ns, plane_settings))
+        planes.extend(extract(P, setup.name, cloud.stamp_ns))
         pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
         map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
 

@@ -31,6 +31,7 @@ from calibtool.pipeline.discover import LogSetup, discover
 from calibtool.pipeline.measure import (
     LogMeasurements,
     WheelOdometry,
+    held_pose_params,
     load_wheel_odometry,
     log_losses,
     measure_sensors,
@@ -101,7 +102,8 @@ def measure_logs(
     for k, (path, name) in enumerate(zip(paths, names, strict=True)):
         t0 = time.perf_counter()
         with open_log([path]) as log:
-            setup = discover(log, cfg, sensors)  # the first log decides the sensors (odometry checked first)
+            # the first log decides the sensors (odometry checked first); 2D lasers are calibrated too
+            setup = discover(log, cfg, sensors, include_laser2d=True)
             sensors = list(setup.sensor_configs)
             odom = load_wheel_odometry(log, setup, cfg)
             log_cfg = with_floor(cfg, setup)
@@ -258,6 +260,7 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
             s.setup.time_offset.prior_sigma_s,
             s.setup.time_offset.range_s,
             s.setup.time_offset.estimate,
+            held_pose_params(s.setup),
         )
         for s in first.sensors.values()
     )
@@ -459,6 +462,7 @@ def _result(
             s.T_base_sensor_init,
             est.time_offset_s + logs[0].sensors[name].time_shift_s,
             s.time_offset.initial_s,
+            est.not_estimated,
         )
     o = out.odometry
     odometry = OdometryEstimate(
