@@ -42,7 +42,8 @@ COLUMNS: tuple[str, ...] = (
 class ParamComparison:
     """One parameter, SI values: ``error`` is estimate - truth; ``unit`` is 'm', 'rad' or ''.
 
-    within_3sigma: ``|error| <= 3 sigma``, None without a sigma. observable: the result's verdict.
+    within_3sigma: ``|error| <= 3 sigma``, None without a sigma or for a parameter the result did not
+    estimate (verdict ``not_estimated``: held at its guess). observable: the result's verdict.
     """
 
     owner: str
@@ -203,10 +204,10 @@ def _param(side: _Side, owner: str, name: str, estimate: float, truth: float) ->
     if name in ANGLE_PARAMS:
         error = wrap_angle_rad(error)
     sigma = side.sigma.get(f"{owner}.{name}")
-    within = None if sigma is None else bool(abs(error) <= 3.0 * sigma)
-    return ParamComparison(
-        owner, name, unit, estimate, truth, error, sigma, within, side.verdict.get(f"{owner}.{name}")
-    )
+    verdict = side.verdict.get(f"{owner}.{name}")
+    held = verdict == "not_estimated"  # held at the guess: its sigma is the hold's, not checked
+    within = None if sigma is None or held else bool(abs(error) <= 3.0 * sigma)
+    return ParamComparison(owner, name, unit, estimate, truth, error, sigma, within, verdict)
 
 
 def _compare_sensors(

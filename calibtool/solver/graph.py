@@ -16,11 +16,12 @@ import numpy as np
 from gtsam.symbol_shorthand import B, E, L, X
 from numpy.typing import NDArray
 
-from calibtool.geometry import inv_T, rotation_angle_rad
+from calibtool.geometry import PARAM_NAMES_6DOF, inv_T, rotation_angle_rad
 from calibtool.solver import factors
 from calibtool.solver.noise import isotropic_pose_noise, plane_noise, pose_noise, robust
 from calibtool.solver.odometry import OdometryIntegrator, interval_sigmas
 from calibtool.solver.problem import CalibProblem, LandmarkKey, SensorMotionObs, SensorSpec, TrajectoryData
+from calibtool.solver.tangent import xyzrpy_from_tangent_jacobian
 
 BIAS_KEY = B(0)
 FIXED_TIME_OFFSET_SIGMA_S = 1e-6
@@ -175,23 +176,22 @@ def _add_calibration_priors(
     index.calib_priors.append(index.add(graph, "calibration_prior", prior_b))
 
 
-def extrinsic_prior_noise(s: SensorSpec) -> gtsam.noiseModel.Diagonal:
-    """The extrinsic prior's noise: the sensor's prior sigmas, :data:`HELD_POSE_SIGMA` on its
-    ``held_pose_params`` (along the sensor's own axes: the base's for a level sensor)."""
+def extrinsic_prior_noise(s: SensorSpec) -> gtsam.noiseModel.Base:
+    """The extrinsic prior's noise: the sensor's prior sigmas, isotropic in its tangent; with
+    ``held_pose_params``, a Gaussian whose information holds those parameters (``x y z roll pitch
+    yaw`` of ``T_base_sensor``, base axes) to :data:`HELD_POSE_SIGMA` at the prior mean, mapped
+    into the tangent there (``J^T diag(sigma)^-2 J``, J = d xyz-rpy / d tangent)."""
     t, r = s.prior_sigma_translation_m, s.prior_sigma_rotation_rad
-    held = s.held_pose_params
-
-    def sig(name: str, free: float) -> float:
-        return HELD_POSE_SIGMA if name in held else free
-
-    return pose_noise(
-        x_m=sig("x", t),
-        y_m=sig("y", t),
-        z_m=sig("z", t),
-        roll_rad=sig("roll", r),
-        pitch_rad=sig("pitch", r),
-        yaw_rad=sig("yaw", r),
+    if not s.held_pose_params:
+        return isotropic_pose_noise(translation_m=t, rotation_rad=r)
+    sigma_user = np.array(
+        [
+            HELD_POSE_SIGMA if name in s.held_pose_params else (t if k < 3 else r)
+            for k, name in enumerate(PARAM_NAMES_6DOF)
+        ]
     )
+    J = xyzrpy_from_tangent_jacobian(s.prior_mean)
+    return gtsam.noiseModel.Gaussian.Information(J.T @ np.diag(sigma_user**-2) @ J)
 
 
 def _add_trajectory(
