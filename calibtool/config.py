@@ -106,7 +106,7 @@ class TimeOffsetConfig(Strict):
 
 class SensorConfig(Strict):
     """One sensor: a 3D one giving ``sensor_msgs/PointCloud2`` (lidar, rgbd) or a 2D laser giving
-    ``sensor_msgs/LaserScan`` (laser2d: read and discovered; ``solve`` calibrates lidar and rgbd sensors)."""
+    ``sensor_msgs/LaserScan`` (laser2d: ``solve`` calibrates its x, y and yaw; z, roll, pitch held)."""
 
     name: str
     topic: str

@@ -16,8 +16,8 @@ from numpy.typing import NDArray
 class SensorType(str, enum.Enum):
     """Closed set of sensor kinds calibtool models.
 
-    ``laser2d`` (a ``sensor_msgs/LaserScan`` planar scanner) is read and discovered; ``solve``
-    calibrates ``lidar`` and ``rgbd`` sensors.
+    ``laser2d`` (a ``sensor_msgs/LaserScan`` planar scanner): ``solve`` calibrates its x, y and yaw
+    (z, roll and pitch held at the guess, docs/observability.md).
     """
 
     LIDAR = "lidar"
