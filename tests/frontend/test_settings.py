@@ -41,3 +41,17 @@ def test_sensor_type_key() -> None:
     assert sensor_type_key("RGBD") == "rgbd"
     with pytest.raises(ValueError, match="radar"):
         sensor_type_key("radar")
+
+
+def test_laser2d_has_its_own_strict_sections() -> None:
+    cfg = FrontendConfig()
+    assert sensor_type_key(SensorType.LASER2D) == "laser2d"
+    assert cfg.kiss.for_type("laser2d") is cfg.kiss.laser2d and cfg.kiss.laser2d.deskew
+    assert cfg.kiss.laser2d.voxel_size_m < cfg.kiss.lidar.voxel_size_m
+    assert cfg.planes.laser2d.tilt_sigma_rad > 0
+    with pytest.raises(ValueError, match=r"planes\.laser2d"):
+        cfg.planes.for_type("laser2d")
+    with pytest.raises(pydantic.ValidationError, match="max_line"):
+        FrontendConfig.model_validate({"planes": {"laser2d": {"max_line": 3}}})
+    with pytest.raises(pydantic.ValidationError, match="voxel_size_m"):
+        FrontendConfig.model_validate({"planes": {"laser2d": {"voxel_size_m": 0.05}}})  # lines have no voxel
