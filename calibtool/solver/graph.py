@@ -16,14 +16,17 @@ import numpy as np
 from gtsam.symbol_shorthand import B, E, L, X
 from numpy.typing import NDArray
 
-from calibtool.geometry import inv_T, rotation_angle_rad
+from calibtool.geometry import PARAM_NAMES_6DOF, inv_T, rotation_angle_rad
 from calibtool.solver import factors
 from calibtool.solver.noise import isotropic_pose_noise, plane_noise, pose_noise, robust
 from calibtool.solver.odometry import OdometryIntegrator, interval_sigmas
-from calibtool.solver.problem import CalibProblem, LandmarkKey, SensorMotionObs, TrajectoryData
+from calibtool.solver.problem import CalibProblem, LandmarkKey, SensorMotionObs, SensorSpec, TrajectoryData
+from calibtool.solver.tangent import xyzrpy_from_tangent_jacobian
 
 BIAS_KEY = B(0)
 FIXED_TIME_OFFSET_SIGMA_S = 1e-6
+HELD_POSE_SIGMA = 1e-6
+"""Prior sigma (m, rad) holding a sensor's ``held_pose_params`` at the prior mean."""
 """Prior sigma holding a clock offset that is not estimated (``SensorSpec.estimate_time_offset``)."""
 
 
@@ -154,9 +157,7 @@ def _add_calibration_priors(
     problem: CalibProblem, graph: gtsam.NonlinearFactorGraph, index: GraphIndex
 ) -> None:
     for s in problem.sensors:
-        noise = isotropic_pose_noise(
-            translation_m=s.prior_sigma_translation_m, rotation_rad=s.prior_sigma_rotation_rad
-        )
+        noise = extrinsic_prior_noise(s)
         prior = gtsam.PriorFactorPose3(index.extrinsic_keys[s.name], gtsam.Pose3(s.prior_mean), noise)
         index.calib_priors.append(index.add(graph, "calibration_prior", prior))
     for s in problem.sensors:
@@ -173,6 +174,24 @@ def _add_calibration_priors(
     noise = gtsam.noiseModel.Diagonal.Sigmas(odo.prior_sigma_vector())
     prior_b = gtsam.PriorFactorVector(BIAS_KEY, odo.initial_vector(), noise)
     index.calib_priors.append(index.add(graph, "calibration_prior", prior_b))
+
+
+def extrinsic_prior_noise(s: SensorSpec) -> gtsam.noiseModel.Base:
+    """The extrinsic prior's noise: the sensor's prior sigmas, isotropic in its tangent; with
+    ``held_pose_params``, a Gaussian whose information holds those parameters (``x y z roll pitch
+    yaw`` of ``T_base_sensor``, base axes) to :data:`HELD_POSE_SIGMA` at the prior mean, mapped
+    into the tangent there (``J^T diag(sigma)^-2 J``, J = d xyz-rpy / d tangent)."""
+    t, r = s.prior_sigma_translation_m, s.prior_sigma_rotation_rad
+    if not s.held_pose_params:
+        return isotropic_pose_noise(translation_m=t, rotation_rad=r)
+    sigma_user = np.array(
+        [
+            HELD_POSE_SIGMA if name in s.held_pose_params else (t if k < 3 else r)
+            for k, name in enumerate(PARAM_NAMES_6DOF)
+        ]
+    )
+    J = xyzrpy_from_tangent_jacobian(s.prior_mean)
+    return gtsam.noiseModel.Gaussian.Information(J.T @ np.diag(sigma_user**-2) @ J)
 
 
 def _add_trajectory(
