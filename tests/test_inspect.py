@@ -125,7 +125,7 @@ def test_no_clouds_no_tf(tmp_path: Path) -> None:
         for i in range(3)
     ]
     report = inspect_logs(F.write_rosbag2(tmp_path / "joints", msgs, ts))
-    assert report.missing == ("no PointCloud2 topic", "no base_link frame in TF")
+    assert report.missing == ("no PointCloud2 or LaserScan topic", "no base_link frame in TF")
     assert report.topics[0].joints == ("l", "r")
 
 
@@ -210,6 +210,6 @@ def test_laserscan_topics_are_summarized_and_tf_odometry_counts(tmp_path: Path) 
     _, rows = report.topic_table()
     (row,) = [r for r in rows if r[0] == "/scan"]
     assert "4 beams, -28.6 to 14.3 deg, 0.05-20 m" in row[-1]
-    assert any("/scan is a 2D laser (laser2d)" in m for m in report.missing)
+    assert not any("PointCloud2" in m or "LaserScan" in m for m in report.missing)  # a laser is a sensor
     assert not any("Odometry" in m for m in report.missing)  # odom -> base_link on /tf is odometry
     assert json.dumps(report.to_dict())

@@ -6,9 +6,9 @@ topic (else the ``odom -> base_link`` chain on ``/tf``), the base frame the odom
 (or the configured one) and each sensor's initial guess its ``/tf_static`` transform from the base
 frame, or a ``/tf`` one that stays constant over the log. A config overrides any of it.
 
-``sensor_msgs/LaserScan`` topics are 2D lasers (``laser2d``): discovered only when asked
-(``include_laser2d=True``), since ``solve`` calibrates lidar and rgbd sensors; otherwise they are
-named in a note, or in the refusal when the log has no PointCloud2 topic.
+``sensor_msgs/LaserScan`` topics are 2D lasers (``laser2d``): discovered when asked
+(``include_laser2d=True``, as ``solve`` does); otherwise they are named in a note, or in the
+refusal when the log has no PointCloud2 topic.
 
 A sensor whose driver stamps its data in the base frame itself (a scan with ``frame_id:
 base_link``) has no mounting anywhere: it starts from identity with a wide prior
@@ -42,7 +42,6 @@ _NARROW_FOV_CONCENTRATION = 0.5
 UNKNOWN_MOUNT_SIGMA_M = 0.3
 UNKNOWN_MOUNT_SIGMA_RAD = float(np.radians(30.0))
 #: What ``solve`` calibrates today.
-SOLVED_TYPES = (SensorType.LIDAR, SensorType.RGBD)
 
 
 @dataclass(frozen=True)
@@ -400,14 +399,14 @@ def _refusal(log: Log) -> str:
     lasers = log.topics_of_type(LASER_SCAN)
     if not lasers:
         return (
-            f"no sensor_msgs/PointCloud2 topic in {where}; calibtool calibrates 3D sensors from their point "
-            "clouds"
+            f"no sensor_msgs/PointCloud2 or LaserScan topic in {where}; calibtool calibrates sensors from "
+            "their point clouds or laser scans"
         )
     plural = "s" if len(lasers) > 1 else ""
     return (
         f"no sensor_msgs/PointCloud2 topic in {where}; found LaserScan topic{plural} {_laser_listing(log)}: "
-        "solve calibrates 3D sensors (lidar, rgbd) from their PointCloud2 clouds; record a 3D sensor's "
-        "PointCloud2 in the same log to calibrate with it (`calibtool inspect` describes the scans)"
+        "2D lasers were not asked for (include_laser2d=False); ask for them to calibrate the scans "
+        "(`calibtool inspect` describes them)"
     )
 
 
@@ -473,8 +472,8 @@ def discover(
         lasers = [sc for sc in chosen if sc.type == SensorType.LASER2D.value]
         if lasers:
             raise ConfigError(
-                f"sensor {lasers[0].name} ({lasers[0].topic}) is a laser2d sensor; solve calibrates "
-                "lidar and rgbd sensors from PointCloud2: remove it from sensors, or add a 3D sensor"
+                f"sensor {lasers[0].name} ({lasers[0].topic}) is a laser2d sensor, but 2D lasers were not "
+                "asked for (include_laser2d=False): ask for them, or remove it from sensors"
             )
     notes: list[str] = []
     if odom_tf is not None:
@@ -489,8 +488,7 @@ def discover(
     left_out = [t for t in log.topics_of_type(LASER_SCAN) if t not in {sc.topic for sc in chosen}]
     if left_out and not include_laser2d:
         notes.append(
-            f"LaserScan topic(s) {', '.join(left_out)} (laser2d) left out: solve calibrates lidar and "
-            "rgbd sensors"
+            f"LaserScan topic(s) {', '.join(left_out)} (laser2d) left out: 2D lasers were not asked for"
         )
     setups = []
     for sc in chosen:

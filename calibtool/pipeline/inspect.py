@@ -368,13 +368,8 @@ def _missing(topics: Sequence[TopicSummary], tf: TfBuffer, base_frame: str) -> l
         missing.append("no motion: the odometry moves less than 5 cm and 0.05 rad")
     clouds = [t for t in topics if t.msgtype == POINTCLOUD2 and t.count]
     lasers = [t.topic for t in topics if t.msgtype == LASER_SCAN and t.count]
-    if not clouds and lasers:
-        missing.append(
-            f"no PointCloud2 topic: LaserScan {', '.join(lasers)} is a 2D laser (laser2d); solve calibrates "
-            "lidar and rgbd sensors from PointCloud2"
-        )
-    elif not clouds:
-        missing.append("no PointCloud2 topic")
+    if not clouds and not lasers:
+        missing.append("no PointCloud2 or LaserScan topic")
     frames = tf.frames()
     if base_frame not in frames:
         missing.append(f"no {base_frame} frame in TF")

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calibtool.config import CalibConfig
-from calibtool.errors import LogError
+from calibtool.errors import LogError, SolverError
 from calibtool.frontend.association import PlaneAssociation, associate_planes
 from calibtool.frontend.motion import MotionPairs, gate_motion_pairs, relative_motions
 from calibtool.frontend.settings import AssociationSettings
@@ -479,6 +479,11 @@ def _result(
     from calibtool.solver.calibration import calib_params  # imports gtsam
 
     setup: LogSetup = logs[0].setup
+    if not np.all(np.isfinite(out.calib_covariance)):
+        raise SolverError(
+            f"the solve failed and has no uncertainty to report ({out.message}); the data leave some "
+            "variable undetermined: record a longer drive that turns both ways with walls in view"
+        )
     sensors = {}
     for name, est in out.sensors.items():
         s = logs[0].sensors[name].setup

@@ -30,6 +30,7 @@ from scipy.linalg import solveh_banded
 
 from calibtool.config import CalibConfig
 from calibtool.frontend.keyframes import select_keyframes
+from calibtool.frontend.lines import LineFit, line_plane_covariance
 from calibtool.frontend.planes import plane_covariances
 from calibtool.geometry import inv_T
 from calibtool.planning.belief import Belief, LogBelief, direction_bins
@@ -117,8 +118,35 @@ class MeasurementModel:
     def incidence_rad(self, sensor: str) -> float:
         """The front end's least incidence of a plane for ``sensor``'s type."""
         s = self.belief.sensors[self.belief.sensor_index(sensor)]
-        return float(self.cfg.frontend.planes.for_type(s.type).min_incidence_rad)
+        return Extraction.of(self.cfg, s.type).min_incidence_rad
 
+
+@dataclass(frozen=True)
+class Extraction:
+    """What the front end asks of a plane (or a 2D laser's line) before it keeps it, per sensor type:
+    the least incidence, inliers and extent (the smaller in-plane spread's 2-sigma half width; a
+    line's 2-sigma half length), at most ``max_planes`` per keyframe; ``tilt_sigma_rad`` > 0 for a
+    2D laser, whose lines leave the plane's tilt unmeasured (:mod:`calibtool.frontend.lines`)."""
+
+    min_incidence_rad: float
+    min_inliers: int
+    min_extent_m: float
+    max_planes: int
+    tilt_sigma_rad: float = 0.0
+
+    @staticmethod
+    def of(cfg: CalibConfig, sensor_type: str) -> Extraction:
+        if sensor_type == "laser2d":
+            ls = cfg.frontend.planes.laser2d
+            return Extraction(
+                ls.min_incidence_rad, ls.min_inliers, ls.min_length_m, ls.max_lines, ls.tilt_sigma_rad
+            )
+        ps = cfg.frontend.planes.for_type(sensor_type)
+        return Extraction(ps.min_incidence_rad, ps.min_inliers, ps.min_extent_m, ps.max_planes)
+
+
+SCAN_BAND_M = 0.1
+"""A 2D laser sees the seen-part samples (10 cm voxels) within this distance of its scan plane."""
 
 POLAR_BINS = 1440
 """Angular bins of the occlusion map around a sensor (0.25 degree)."""
@@ -182,7 +210,11 @@ def visible_samples(
     r = np.sqrt(np.sum(Q * Q, axis=2))
     ok = (r >= model.range_m[0]) & (r <= model.range_m[1])
     e, a = direction_bins(Q.reshape(-1, 3))
-    ok &= model.direction_mask[e, a].reshape(ok.shape)
+    if model.type == "laser2d":  # its scan plane: the azimuths it saw, samples near the plane
+        azimuths: NDArray[np.bool_] = np.any(np.asarray(model.direction_mask, bool), axis=0)
+        ok &= azimuths[a].reshape(ok.shape) & (np.abs(Q[:, :, 2]) <= SCAN_BAND_M)
+    else:
+        ok &= model.direction_mask[e, a].reshape(ok.shape)
     sin_inc = np.abs(np.sum(rays * parts.normal[None], axis=2)) / np.maximum(r, 1e-9)
     ok &= sin_inc >= np.sin(min_incidence_rad)
     if not len(parts.occupied_xy):
@@ -213,7 +245,7 @@ def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
     out: dict[str, SensorNoise] = {}
     parts = [SeenParts.of(lg) for lg in belief.logs]
     for k, s in enumerate(belief.sensors):
-        inc = float(cfg.frontend.planes.for_type(s.type).min_incidence_rad)
+        inc = Extraction.of(cfg, s.type).min_incidence_rad
         ratios, sig2, sig2_r2 = [], [], []
         for lg, sp_ in zip(belief.logs, parts, strict=True):
             rows = [
@@ -235,7 +267,7 @@ def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
                     sig2_r2.append(rms**2 / max(rng, 0.1) ** 2)
         rgbd = s.type == "rgbd"
         density = float(np.median(ratios)) if ratios else 0.0
-        settings = cfg.frontend.planes.for_type(s.type)
+        settings = Extraction.of(cfg, s.type)
         out[s.name] = SensorNoise(
             inliers_per_sample=density,
             sigma2_m2=float(np.median(sig2)) if sig2 else 0.0,
@@ -474,7 +506,7 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
             continue
         keys = sensor_keys[s.name]
         X = b.T_base_sensor[s.name]
-        settings = cfg.frontend.planes.for_type(s.type)
+        settings = Extraction.of(cfg, s.type)
         noise = model.noise[s.name]
         rows = [pose_of[int(t)] for t in keys]
         T_os = np.array([_sensor_pose(T_kf[i], times_table, i, tau.get(s.name, 0.0)) @ X for i in rows])
@@ -557,13 +589,16 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     e1 = np.cross(n, helper)
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
     E = np.stack([e1, np.cross(n, e1)], axis=2)  # (G, 3, 2) in-plane basis
-    w2, V2 = np.linalg.eigh(np.transpose(E, (0, 2, 1)) @ S @ E)  # ascending
-    wide = 2.0 * np.sqrt(np.maximum(w2[:, 0], 0.0) / n_vis) >= settings.min_extent_m
-    axes = np.concatenate([E @ V2[:, :, 1:2], E @ V2[:, :, 0:1], n[:, :, None]], axis=2)
     n_pred = n_vis * noise.inliers_per_sample
-    eig = np.stack([w2[:, 1], w2[:, 0], np.zeros(len(g))], axis=1) * (n_pred / n_vis)[:, None]
     sigma2 = np.array([noise.variance_m2(r) for r in ranges[g] / n_vis])
-    cov = plane_covariances(axes, c, eig, np.round(n_pred), sigma2)
+    if settings.tilt_sigma_rad > 0:  # a 2D laser: the line its scan plane cuts from each plane
+        wide, cov = _line_covariances(n, c, S, n_vis, n_pred, sigma2, settings)
+    else:
+        w2, V2 = np.linalg.eigh(np.transpose(E, (0, 2, 1)) @ S @ E)  # ascending
+        wide = 2.0 * np.sqrt(np.maximum(w2[:, 0], 0.0) / n_vis) >= settings.min_extent_m
+        axes = np.concatenate([E @ V2[:, :, 1:2], E @ V2[:, :, 0:1], n[:, :, None]], axis=2)
+        eig = np.stack([w2[:, 1], w2[:, 0], np.zeros(len(g))], axis=1) * (n_pred / n_vis)[:, None]
+        cov = plane_covariances(axes, c, eig, np.round(n_pred), sigma2)
     # the solver adds a noise floor F to each plane's tangent covariance; a robust weight w keeps
     # w of the information of the sum: (C + F) / w = (C / w + (1 / w - 1) F) + F
     w = model.plane_weight(sensor)
@@ -579,6 +614,24 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
         if wide[i] and len(found[ck[i]]) < settings.max_planes:
             found[ck[i]].append((int(log.landmark_ids[cl[i]]), coeffs[i], cov[i]))
     return found
+
+
+def _line_covariances(  # type: ignore[no-untyped-def]
+    n: NDArray, c: NDArray, S: NDArray, n_vis: NDArray, n_pred: NDArray, sigma2: NDArray, settings
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Per predicted line (planes ``n`` (G, 3) in the scan frame, visible samples' centroid ``c``
+    (G, 3) and scatter ``S`` (G, 3, 3)): whether it is long enough, and the (4, 4) covariance the
+    front end gives it (:func:`calibtool.frontend.lines.line_plane_covariance`, the same model)."""
+    nxy = n[:, :2] / np.maximum(np.linalg.norm(n[:, :2], axis=1, keepdims=True), 1e-9)
+    u = np.column_stack([-nxy[:, 1], nxy[:, 0]])
+    along = np.einsum("ga,gab,gb->g", u, S[:, :2, :2], u)  # samples' scatter along the line
+    wide = 2.0 * np.sqrt(np.maximum(along, 0.0) / n_vis) >= settings.min_extent_m
+    cov = np.empty((len(n), 4, 4))
+    for i in range(len(n)):
+        N = max(round(float(n_pred[i])), 3)
+        fit = LineFit(nxy[i], 0.0, u[i], c[i, :2], float(along[i] * N / n_vis[i]), N, float(sigma2[i]))
+        cov[i] = line_plane_covariance(fit, settings.tilt_sigma_rad)
+    return wide, cov
 
 
 def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:

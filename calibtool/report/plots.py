@@ -131,7 +131,7 @@ def residuals_png(result: CalibrationResult) -> bytes | None:
 def _sigma_groups(result: CalibrationResult) -> dict[str, list[ParameterValue]]:
     groups: dict[str, list[ParameterValue]] = {}
     for p in result.parameters():
-        if p.sigma is not None:
+        if p.sigma is not None and p.verdict is not Observability.NOT_ESTIMATED:  # held: no uncertainty
             groups.setdefault(display_value(1.0, p.unit)[1] or "unitless", []).append(p)
     return groups
 

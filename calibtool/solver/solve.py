@@ -110,7 +110,7 @@ def _output(
         cov, info = calibration_information(graph, values, problem, index)
     except _NUMERICAL_ERRORS as err:
         cov, info = np.full((n, n), np.nan), np.zeros((n, n))
-        status, message = "failed", one_line(f"marginal covariance failed: {err}")
+        status, message = "failed", "marginal covariance failed: " + one_line(str(err)).split(". ")[0]
     post_sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     obs = analyse_observability(info, params, post_sigma, problem.settings.observability)
     if status == "ok" and obs.degenerate:

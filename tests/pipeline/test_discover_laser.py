@@ -210,7 +210,7 @@ def test_laser_only_log_is_refused_by_solve_discovery_naming_the_scans(tmp_path:
         "found LaserScan topics /base_scan (laser2d, frame base_link), /scan (laser2d, frame neato_laser)"
         in msg
     )
-    assert "solve calibrates 3D sensors (lidar, rgbd)" in msg and "\n" not in msg
+    assert "2D lasers were not asked for" in msg and "\n" not in msg
 
 
 def test_configured_laser2d_sensor_is_refused_unless_asked(tmp_path: Path) -> None:
@@ -218,7 +218,7 @@ def test_configured_laser2d_sensor_is_refused_unless_asked(tmp_path: Path) -> No
     path = _tf_log(tmp_path, 2)
     with open_log(path) as log:
         with pytest.raises(
-            ConfigError, match=r"sensor neato \(/scan\) is a laser2d sensor; solve calibrates"
+            ConfigError, match=r"sensor neato \(/scan\) is a laser2d sensor, but 2D lasers were not asked"
         ):
             discover(log, cfg)
         (neato,) = discover(log, cfg, include_laser2d=True).sensors
