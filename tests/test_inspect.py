@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
-from types import ModuleType
 
+import io_bagfactory as F  # noqa: N812 (the factory, F.Msg, F.write_ros1 ...)
 import numpy as np
 import pytest
 
@@ -19,19 +17,6 @@ T0 = 1_700_000_000_000_000_000
 STEP = 100_000_000
 
 
-def _factory() -> ModuleType:
-    """The synthetic-log factory of tests/io (that directory is not a package)."""
-    path = Path(__file__).resolve().parent / "io" / "io_bagfactory.py"
-    spec = importlib.util.spec_from_file_location("io_bagfactory", path)
-    assert spec is not None and spec.loader is not None
-    module = sys.modules.get("io_bagfactory") or importlib.util.module_from_spec(spec)
-    if "io_bagfactory" not in sys.modules:
-        sys.modules["io_bagfactory"] = module
-        spec.loader.exec_module(module)
-    return module
-
-
-F = _factory()
 XYZ = np.dtype({"names": ["x", "y", "z"], "formats": ["<f4"] * 3, "offsets": [0, 4, 8], "itemsize": 16})
 
 

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from collections.abc import Sequence
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
+import io_bagfactory as F  # noqa: N812 (the factory, F.Msg, F.write_ros1 ...)
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -28,19 +26,6 @@ STEP = 100_000_000
 N = 30
 
 
-def _factory() -> ModuleType:
-    """The synthetic-log factory of tests/io (that directory is not a package)."""
-    path = ROOT / "tests" / "io" / "io_bagfactory.py"
-    spec = importlib.util.spec_from_file_location("io_bagfactory", path)
-    assert spec is not None and spec.loader is not None
-    module = sys.modules.get("io_bagfactory") or importlib.util.module_from_spec(spec)
-    if "io_bagfactory" not in sys.modules:
-        sys.modules["io_bagfactory"] = module
-        spec.loader.exec_module(module)
-    return module
-
-
-F = _factory()
 XYZ = np.dtype({"names": ["x", "y", "z"], "formats": ["<f4"] * 3, "offsets": [0, 4, 8], "itemsize": 12})
 LASER_XYZ, LASER_Q = (0.10, 0.0, 0.05), tuple(Rotation.from_euler("z", 0.3).as_quat())
 NEATO_XYZ, NEATO_Q = (0.02, 0.01, 0.03), tuple(Rotation.from_euler("z", np.pi).as_quat())
