@@ -441,6 +441,147 @@ def solve_cmd(
         raise typer.Exit(code)
 
 
+@app.command("batch")
+def batch_cmd(
+    manifest: Annotated[
+        str,
+        typer.Argument(
+            help="Manifest (.csv: robot,recorded,log[,config,group]; .yaml: jobs:), a directory of logs "
+            "or a quoted glob ('logs/*.mcap').",
+            show_default=False,
+        ),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Batch directory (created; reused on a rerun).")],
+    config: Annotated[
+        Path | None, typer.Option("--config", "-c", help="Config of the jobs whose row names none.")
+    ] = None,
+    jobs: Annotated[
+        int | None,
+        typer.Option("--jobs", "-j", min=1, help="Workers, one log each at a time (default: the cores)."),
+    ] = None,
+    dask: Annotated[
+        bool, typer.Option("--dask", help="Run on a Dask LocalCluster of --jobs workers.")
+    ] = False,
+    scheduler: Annotated[
+        str | None, typer.Option("--scheduler", help="Run on an existing Dask cluster, e.g. tcp://head:8786.")
+    ] = None,
+    timeout_s: Annotated[
+        float, typer.Option("--timeout-s", min=0.1, help="How long to wait for --scheduler to answer, s.")
+    ] = 10.0,
+    retries: Annotated[
+        int, typer.Option("--retries", min=0, help="Times a job whose worker died is run again.")
+    ] = 2,
+    em: Annotated[bool, typer.Option("--em/--no-em", help="EM refinement in every solve (as solve).")] = True,
+    force: Annotated[
+        bool, typer.Option("--force", help="Redo jobs already finished with the same inputs.")
+    ] = False,
+    no_html: Annotated[bool, typer.Option("--no-html", help="Skip fleet.html.")] = False,
+    run_html: Annotated[
+        bool, typer.Option("--run-html", help="Write report.html in every run directory.")
+    ] = False,
+    grr_study: Annotated[
+        Path | None,
+        typer.Option(
+            "--grr-study", help="Also write a Gauge R&R study file (part = robot, operator = group)."
+        ),
+    ] = None,
+    as_json: JsonOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Solve many logs (a fleet) as `calibtool solve` would, one run directory each, and report drift.
+
+    Writes OUT/runs/<job>/, OUT/batch.json (every job's status, exit code, time, inputs),
+    OUT/fleet.csv (one row per job, every parameter with sigma and verdict), OUT/fleet.json and
+    OUT/fleet.html (per robot: parameter histories and flags: re-calibrate, record a better drive,
+    failed). A rerun skips jobs finished with the same inputs and config. See docs/batch.md.
+
+    Exit status: 0 every job gave a result; 7 some job failed (batch.json says why); 2 a bad
+    manifest or option, no Dask, a scheduler not answering.
+
+    Examples:
+      calibtool batch fleet.csv --out fleet/ --jobs 2
+      calibtool batch 'logs/*.mcap' --out fleet/ --dask
+      calibtool batch fleet.yaml --out fleet/ --scheduler tcp://head:8786 --grr-study fleet/study.yaml
+    """
+    from calibtool.batch.backends import DaskBackend, ProcessPool
+    from calibtool.batch.manifest import read_manifest
+    from calibtool.batch.run import run_batch
+    from calibtool.config import load_config
+    from calibtool.errors import BatchError
+
+    def body() -> int:
+        if config is not None:
+            load_config(config)  # refuse a bad config before any work
+        job_list = read_manifest(manifest)
+        for cfg in {j.config for j in job_list if j.config is not None}:
+            load_config(cfg)
+        if dask and scheduler:
+            raise BatchError("give either --dask (a local cluster) or --scheduler ADDRESS, not both")
+        n = jobs if jobs is not None else (os.cpu_count() or 1)
+        backend: Any = (
+            DaskBackend(n, retries, scheduler, timeout_s) if dask or scheduler else ProcessPool(n, retries)
+        )
+        with _Bar("batch", quiet or as_json) as bar, backend:
+
+            def progress(c: Any) -> None:
+                bar.fraction(
+                    c.done / max(c.total, 1),
+                    f"{c.done}/{c.total} done, {c.failed} failed, {c.running} running"
+                    + (f", {c.skipped} skipped" if c.skipped else ""),
+                )
+
+            summary = run_batch(
+                job_list,
+                out,
+                backend,
+                config=config,
+                em=em,
+                html=not no_html,
+                run_html=run_html,
+                force=force,
+                grr_study_path=grr_study,
+                progress=progress,
+                command=("calibtool", "batch", manifest),
+            )
+        c = summary.counts
+        if as_json:
+            _print_json(
+                {
+                    "out": str(out),
+                    "counts": vars(c),
+                    "flagged": summary.flagged,
+                    "files": [str(f) for f in summary.files],
+                    "jobs": summary.entries,
+                }
+            )
+        else:
+            rows = [
+                [
+                    e["name"],
+                    e["status"] + (" (skipped)" if e["skipped"] else ""),
+                    str(e["exit_code"]),
+                    "-" if e["time_s"] is None else f"{e['time_s']:.1f}",
+                    e["reason"] or "",
+                ]
+                for e in summary.entries
+            ]
+            _table(
+                f"batch -> {out} ({backend.kind}, {backend.workers} workers)",
+                ["job", "status", "exit", "time s", "reason"],
+                rows,
+            )
+            typer.echo(
+                f"{c.done} jobs: {c.done - c.failed} with a result, {c.failed} failed, {c.skipped} skipped "
+                f"as finished; {summary.time_s:.1f} s"
+            )
+            typer.echo(f"flagged robots: {', '.join(summary.flagged) or 'none'} (see {out / 'fleet.json'})")
+        return EXIT_FAILED if c.failed else 0
+
+    code = _run(body)
+    if code:
+        raise typer.Exit(code)
+
+
 @app.command("plan-next")
 def plan_next_cmd(
     run: Annotated[Path, typer.Argument(help="Run directory of a `calibtool solve` (holds belief.npz).")],

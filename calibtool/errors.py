@@ -61,6 +61,12 @@ class GrrError(CalibtoolError):
     exit_code = 2
 
 
+class BatchError(CalibtoolError):
+    """A batch manifest is invalid, or the batch cannot run (no Dask, a scheduler not answering)."""
+
+    exit_code = 2
+
+
 class PlanningError(CalibtoolError):
     """``plan-next`` cannot plan: no belief in the run directory, a failed solve, no free space
     around the start, a footprint wider than every passage, impossible limits."""
