@@ -5,9 +5,10 @@ at a time, and yields ``(index, value)`` as tasks finish, in completion order; a
 died (killed, out of memory) more often than ``retries`` allows yields a :class:`WorkerLost` instead
 of a value. Dask is imported only by the two Dask backends (``pip install calibtool[fleet]``).
 
-* :class:`ProcessPool`: ``concurrent.futures`` with spawned processes (a fresh interpreter per
-  worker: no state forked from the parent's threads). A worker that dies breaks the pool; the
-  pool is rebuilt and the tasks it held are submitted again.
+* :class:`ProcessPool`: ``concurrent.futures`` on a ``forkserver`` context: one clean server
+  process imports the solve's libraries once (``PRELOAD``; 5-10 s of gtsam, open3d, KISS-ICP), and
+  every worker is forked from it, not from the parent and its threads (progress bar, Dask). A
+  worker that dies breaks the pool; the pool is rebuilt and the tasks it held are submitted again.
 * :class:`DaskBackend`: ``client.submit(..., retries=)``; the scheduler moves the tasks of a lost
   worker to another one by itself (up to ``distributed.scheduler.allowed-failures`` deaths).
 """
@@ -26,6 +27,15 @@ from typing import Any
 from calibtool.errors import BatchError, one_line
 
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+PRELOAD = [  # what a solve imports, most of it lazily (so that `calibtool --help` stays fast)
+    "calibtool.batch.job",
+    "calibtool.pipeline.solve",
+    "calibtool.pipeline.belief",
+    "calibtool.solver.solve",
+    "calibtool.report.run_dir",
+    "kiss_icp.kiss_icp",
+    "open3d",
+]
 FLEET_HINT = "pip install calibtool[fleet]"
 
 
@@ -38,7 +48,7 @@ class WorkerLost:
 
 
 class ProcessPool:
-    """``workers`` spawned processes on this machine (BLAS limited to one thread each)."""
+    """``workers`` processes on this machine (BLAS limited to one thread each)."""
 
     kind = "process pool"
 
@@ -50,12 +60,17 @@ class ProcessPool:
 
     def __enter__(self) -> ProcessPool:
         self._env = {v: os.environ.get(v) for v in THREAD_VARS}
-        for v in THREAD_VARS:  # spawned workers read these before numpy loads
+        for v in THREAD_VARS:  # the server and its workers read these before numpy loads
             os.environ[v] = "1"
         return self
 
     def _new_pool(self) -> ProcessPoolExecutor:
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            ctx: Any = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(PRELOAD)
+        else:  # macOS / Windows without forkserver: a fresh interpreter per worker
+            ctx = multiprocessing.get_context("spawn")
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx)
         return self._pool
 
     def map_unordered(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[tuple[int, Any]]:

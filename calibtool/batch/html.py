@@ -41,9 +41,17 @@ def robot_png(robot: Mapping[str, Any]) -> bytes | None:
         return None
     ref_job = robot["comparison"]["reference"]
     rows = math.ceil(len(params) / COLUMNS)
-    fig = Figure(figsize=(3.2 * COLUMNS, 2.1 * rows), dpi=80, layout="constrained")
-    for k, (label, entry) in enumerate(params.items()):
-        ax = fig.add_subplot(rows, COLUMNS, k + 1)
+    fig = Figure(figsize=(3.2 * COLUMNS, 1.9 * rows + 0.4), dpi=80)
+    fig.subplots_adjust(
+        left=0.06, right=0.99, bottom=0.6 / (1.9 * rows + 0.4), top=0.96, hspace=0.45, wspace=0.3
+    )
+    axes = fig.subplots(rows, COLUMNS, sharex=True, squeeze=False).ravel()
+    locator = AutoDateLocator(minticks=2, maxticks=4)
+    axes[0].xaxis.set_major_locator(locator)
+    axes[0].xaxis.set_major_formatter(ConciseDateFormatter(locator))
+    for ax in axes[len(params) :]:
+        ax.set_visible(False)
+    for ax, (label, entry) in zip(axes, params.items(), strict=False):
         hist = entry["history"]
         ref = next((h for h in hist if h["job"] == ref_job), hist[0])
         scale, unit = display_value(1.0, entry["unit"])
@@ -60,9 +68,6 @@ def robot_png(robot: Mapping[str, Any]) -> bytes | None:
             ax.axhspan(-tol, tol, color="tab:blue", alpha=0.12, lw=0)
         ax.axhline(0.0, color="0.5", lw=0.6)
         ax.set_title(f"{label} [{unit or '-'}]", fontsize=8)
-        locator = AutoDateLocator()
-        ax.xaxis.set_major_locator(locator)
-        ax.xaxis.set_major_formatter(ConciseDateFormatter(locator))
         ax.tick_params(labelsize=6)
     return _png(fig)
 
