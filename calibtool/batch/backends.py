@@ -15,6 +15,7 @@ of a value. Dask is imported only by the two Dask backends (``pip install calibt
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import multiprocessing
 import os
@@ -127,6 +128,12 @@ def import_distributed() -> Any:
     return distributed
 
 
+async def _probe(distributed: Any, address: str, timeout_s: float) -> None:
+    """Connect to the scheduler and complete Dask's handshake within ``timeout_s``, then hang up."""
+    comm = await asyncio.wait_for(distributed.comm.connect(address, timeout=timeout_s), timeout_s)
+    await comm.close()
+
+
 class DaskBackend:
     """Tasks on a Dask cluster: a LocalCluster of ``workers`` processes (``address`` None) or the
     scheduler at ``address`` (refused in one line when it does not answer within ``timeout_s``)."""
@@ -161,11 +168,15 @@ class DaskBackend:
             self._client = distributed.Client(self._cluster, timeout=f"{self.timeout_s}s")
             return self
         try:
+            # Dask's connect timeout does not cover the handshake: a peer that accepts the TCP
+            # connection but never answers would hang Client() for good; probe under a deadline
+            asyncio.run(_probe(distributed, self.address, self.timeout_s))
             self._client = distributed.Client(self.address, timeout=f"{self.timeout_s}s")
         except (OSError, TimeoutError, ValueError) as err:
             raise BatchError(
                 one_line(
-                    f"Dask scheduler {self.address} did not answer within {self.timeout_s:g} s ({err}); "
+                    f"Dask scheduler {self.address} did not answer within {self.timeout_s:g} s "
+                    f"({err or type(err).__name__}); "
                     "start it with `dask scheduler` on the head node, check the address and port "
                     "(tcp://HOST:8786), or run without --scheduler"
                 )

@@ -115,7 +115,7 @@ def test_bad_yaml_manifests_are_one_line_errors(logs: Path, text: str, match: st
 def test_wrong_kinds_of_argument_are_refused(logs: Path, tmp_path: Path):
     with pytest.raises(BatchError, match="a single rosbag2 log"):
         read_manifest(logs / "c")
-    with pytest.raises(BatchError, match="expected a .csv or .yaml file"):
+    with pytest.raises(BatchError, match=r"expected a \.csv or \.yaml file"):
         read_manifest(logs / "notes.txt")
     with pytest.raises(BatchError, match="not found"):
         read_manifest(tmp_path / "missing.csv")
