@@ -128,6 +128,15 @@ def import_distributed() -> Any:
     return distributed
 
 
+def _import_all(modules: Sequence[str]) -> str:
+    """Import ``modules``; the calibtool version found (run on each Dask worker)."""
+    import importlib
+
+    for name in modules:
+        importlib.import_module(name)
+    return str(importlib.import_module("calibtool").__version__)
+
+
 async def _probe(distributed: Any, address: str, timeout_s: float) -> None:
     """Connect to the scheduler and complete Dask's handshake within ``timeout_s``, then hang up."""
     comm = await asyncio.wait_for(distributed.comm.connect(address, timeout=timeout_s), timeout_s)
@@ -166,6 +175,7 @@ class DaskBackend:
                 silence_logs=logging.ERROR,
             )
             self._client = distributed.Client(self._cluster, timeout=f"{self.timeout_s}s")
+            self._preload()
             return self
         try:
             # Dask's connect timeout does not cover the handshake: a peer that accepts the TCP
@@ -183,7 +193,30 @@ class DaskBackend:
             ) from err
         info = self._client.scheduler_info()
         self.workers = max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
+        self._preload()
         return self
+
+    def _preload(self) -> None:
+        """Import the solve's libraries on every worker now, in parallel (as the process pool's
+        forkserver does), so that a worker without calibtool is one line before any job starts."""
+        from calibtool import __version__
+
+        try:
+            versions = self._client.run(_import_all, PRELOAD)
+        except ImportError as err:
+            raise BatchError(
+                one_line(
+                    f"a Dask worker cannot import calibtool's solve ({type(err).__name__}: {err}); install "
+                    "the same calibtool version (with its system libraries) on every worker machine"
+                )
+            ) from err
+        other = {w: v for w, v in versions.items() if v != __version__}
+        if other:
+            worker, version = sorted(other.items())[0]
+            raise BatchError(
+                f"Dask worker {worker} runs calibtool {version}, this machine {__version__}; "
+                f"install calibtool {__version__} on every worker ({len(other)} differ)"
+            )
 
     def map_unordered(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[tuple[int, Any]]:
         distributed = import_distributed()

@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 from calibtool.batch.backends import DaskBackend
 from calibtool.cli import app
+from calibtool.errors import BatchError
 
 pytest.importorskip("distributed")
 runner = CliRunner()
@@ -114,3 +115,13 @@ def test_dask_and_scheduler_together_are_refused(small_logs, tmp_path):
     args = ["batch", str(_manifest(tmp_path, small_logs)), "--out", str(tmp_path / "o"), "--dask"]
     res = runner.invoke(app, [*args, "--scheduler", "tcp://127.0.0.1:1"])
     assert res.exit_code == 2 and "not both" in res.output
+
+
+def test_workers_with_another_calibtool_version_are_refused_before_any_job(monkeypatch):
+    from calibtool.batch import backends
+
+    monkeypatch.setattr(backends, "_import_all", lambda modules: "9.9.9")
+    with pytest.raises(BatchError, match=r"runs calibtool 9\.9\.9, this machine .*install calibtool") as err:
+        with DaskBackend(1, processes=False):
+            pass
+    assert "\n" not in str(err.value)
