@@ -220,15 +220,16 @@ class DaskBackend:
 
     def map_unordered(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[tuple[int, Any]]:
         distributed = import_distributed()
-        futures = [self._client.submit(fn, t, pure=False, retries=self.retries) for t in tasks]
+        futures = self._client.map(fn, list(tasks), pure=False, retries=self.retries) if tasks else []
         index = {f.key: i for i, f in enumerate(futures)}
-        try:
-            for f in distributed.as_completed(futures):
+        try:  # results come with the completions, in batches (no round trip per task)
+            for f, result in distributed.as_completed(futures, with_results=True, raise_errors=False):
                 i = index[f.key]
-                try:
-                    yield i, f.result()
-                except Exception as err:  # KilledWorker, a worker that cannot import calibtool, ...
+                if f.status == "error":  # KilledWorker, a worker that cannot import calibtool, ...
+                    err = result[1]
                     yield i, WorkerLost(one_line(f"{type(err).__name__}: {err}"), self.retries + 1)
+                else:
+                    yield i, result
         finally:
             self._client.cancel([f for f in futures if not f.done()])
 

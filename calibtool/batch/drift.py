@@ -130,17 +130,26 @@ def robot_flags(
     return flags, comparison
 
 
+HISTORY_KEYS = ("recorded", "job", "status", "value", "sigma")
+
+
 def _history(recs: list[Recording]) -> dict[str, dict[str, Any]]:
+    """Per parameter: unit, tolerance and ``history``, parallel lists over the recordings that
+    have it (``recorded``, ``job``, ``status``, ``value``, ``sigma``), in time order."""
     out: dict[str, dict[str, Any]] = {}
     for r in recs:
         when = r.recorded.isoformat(timespec="seconds")
         for label, s in r.params.items():
             entry = out.get(label)
             if entry is None:
-                entry = out[label] = {"unit": s.unit, "tolerance": s.tolerance, "history": []}
-            entry["history"].append(
-                {"recorded": when, "job": r.job, "status": r.status, "value": s.value, "sigma": s.sigma}
-            )
+                hist: dict[str, list[Any]] = {k: [] for k in HISTORY_KEYS}
+                entry = out[label] = {"unit": s.unit, "tolerance": s.tolerance, "history": hist}
+            h = entry["history"]
+            h["recorded"].append(when)
+            h["job"].append(r.job)
+            h["status"].append(r.status)
+            h["value"].append(s.value)
+            h["sigma"].append(s.sigma)
     return out
 
 

@@ -52,16 +52,16 @@ def robot_png(robot: Mapping[str, Any]) -> bytes | None:
     for ax in axes[len(params) :]:
         ax.set_visible(False)
     for ax, (label, entry) in zip(axes, params.items(), strict=False):
-        hist = entry["history"]
-        ref = next((h for h in hist if h["job"] == ref_job), hist[0])
+        h = entry["history"]
+        ref = h["value"][h["job"].index(ref_job)] if ref_job in h["job"] else h["value"][0]
         scale, unit = display_value(1.0, entry["unit"])
         for status, (marker, colour) in STATUS_MARKERS.items():
-            pts = [h for h in hist if h["status"] == status]
+            pts = [k for k, st in enumerate(h["status"]) if st == status]
             if not pts:
                 continue
-            t = date2num([datetime.fromisoformat(h["recorded"]) for h in pts])
-            y = [(h["value"] - ref["value"]) * scale for h in pts]
-            e = [0.0 if h["sigma"] is None else h["sigma"] * scale for h in pts]
+            t = date2num([datetime.fromisoformat(h["recorded"][k]) for k in pts])
+            y = [(h["value"][k] - ref) * scale for k in pts]
+            e = [0.0 if h["sigma"][k] is None else h["sigma"][k] * scale for k in pts]
             ax.errorbar(t, y, yerr=e, fmt=marker, color=colour, ms=3, lw=0.8, label=status)
         if entry["tolerance"] is not None:
             tol = entry["tolerance"] * scale

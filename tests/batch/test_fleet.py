@@ -169,7 +169,9 @@ def test_history_and_fleet_table_hold_every_job_in_manifest_order(fleet):
     out, jobs = fleet
     report = json.loads((out / "fleet.json").read_text())
     hist = report["robots"]["moved"]["parameters"]["lidar.x"]["history"]
-    assert [h["value"] for h in hist] == pytest.approx([0.100, 0.1005, 0.120])
+    assert hist["value"] == pytest.approx([0.100, 0.1005, 0.120])
+    assert hist["recorded"] == ["2024-01-01T00:00:00", "2024-02-01T00:00:00", "2024-03-01T00:00:00"]
+    assert hist["sigma"] == pytest.approx([0.001] * 3) and hist["status"] == ["ok"] * 3
     rows = list(csv.DictReader((out / "fleet.csv").open()))
     assert [r["job"] for r in rows] == [j.name for j in jobs]
     moved = rows[2]
