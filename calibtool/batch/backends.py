@@ -56,6 +56,7 @@ class ProcessPool:
     def __init__(self, workers: int, retries: int = 2) -> None:
         self.workers = max(1, int(workers))
         self.retries = retries
+        self.threads_per_job = max(1, (os.cpu_count() or 1) // self.workers)
         self._pool: ProcessPoolExecutor | None = None
         self._env: dict[str, str | None] = {}
 
@@ -161,6 +162,8 @@ class DaskBackend:
         self.timeout_s = timeout_s
         self.processes = processes
         self.kind = f"Dask scheduler {address}" if address else "Dask LocalCluster"
+        # a remote cluster's workers are started one per core (docs/batch.md)
+        self.threads_per_job = 1 if address else max(1, (os.cpu_count() or 1) // self.workers)
         self._client: Any = None
         self._cluster: Any = None
 

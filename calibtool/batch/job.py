@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from calibtool import __version__
+from calibtool.config import CalibConfig
 from calibtool.errors import EXIT_DEGENERATE, EXIT_FAILED, CalibtoolError, OutputError, one_line
 
 JOB_FILE = "job.json"
@@ -47,6 +48,8 @@ class JobTask:
     em: bool = True
     html: bool = False
     command: tuple[str, ...] = ("calibtool", "batch")
+    threads: int = 1
+    """KISS-ICP threads of the job where its config says 0 (all cores): the cores per worker."""
 
 
 @dataclass(frozen=True)
@@ -126,6 +129,21 @@ def _swap_in(tmp: Path, run_dir: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
+def with_threads(cfg: CalibConfig, threads: int) -> CalibConfig:
+    """``cfg`` with KISS-ICP's ``max_num_threads`` 0 ("all cores") set to ``threads``: workers
+    solving side by side share the cores instead of each taking all (a set value is kept)."""
+    kiss = cfg.frontend.kiss
+    update = {
+        kind: getattr(kiss, kind).model_copy(update={"max_num_threads": threads})
+        for kind in ("lidar", "rgbd")
+        if getattr(kiss, kind).max_num_threads == 0
+    }
+    if not update:
+        return cfg
+    frontend = cfg.frontend.model_copy(update={"kiss": kiss.model_copy(update=update)})
+    return cfg.model_copy(update={"frontend": frontend})
+
+
 def _worker() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
@@ -147,7 +165,7 @@ def run_job(task: JobTask) -> JobOutcome:
         from calibtool.pipeline.solve import solve_logs
         from calibtool.report.run_dir import render_into
 
-        cfg = load_config(task.config)
+        cfg = with_threads(load_config(task.config), task.threads)
         result = solve_logs(list(task.logs), cfg, em=task.em, command=list(task.command), jobs=1)
         status = result.status.value
         code = {"degenerate": EXIT_DEGENERATE, "failed": EXIT_FAILED}.get(status, 0)

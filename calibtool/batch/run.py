@@ -48,6 +48,7 @@ class Backend(Protocol):
 
     kind: str
     workers: int
+    threads_per_job: int
 
     def map_unordered(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Any: ...
 
@@ -195,6 +196,7 @@ def run_batch(
             em,
             run_html,
             (*command, job.name),
+            backend.threads_per_job,
         )
         todo.append((i, task))
     counts.running = min(backend.workers, len(todo))

@@ -63,6 +63,8 @@ def test_every_good_log_is_solved_and_the_corrupt_one_is_one_failed_entry(first_
     assert sorted(p.name for p in (out / RUNS).iterdir()) == ["r1_20240101_log0", "r2_20240102_log1"]
     fleet = json.loads((out / "fleet.json").read_text())
     assert fleet["robots"]["r1"]["flags"][0]["flag"] == "failed"
+    cfg = json.loads(Path(by_name["r1_20240101_log0"]["result"]).read_text())["effective_config"]
+    assert cfg["frontend"]["kiss"]["lidar"]["max_num_threads"] == max(1, (os.cpu_count() or 1) // 2)
     assert "1 failed" in output
 
 
@@ -136,3 +138,13 @@ def test_a_killed_pool_worker_is_replaced_and_its_task_run_again(tmp_path):
     with ProcessPool(1, retries=0) as pool:
         lost = dict(pool.map_unordered(die_first_time, [str(tmp_path / "m2")]))
     assert isinstance(lost[0], WorkerLost) and "died" in lost[0].reason
+
+
+def test_kiss_icp_threads_are_the_cores_per_worker_unless_the_config_sets_them():
+    from calibtool.config import config_from_dict
+
+    cfg = job_mod.with_threads(config_from_dict({}, "defaults"), 3)
+    assert cfg.frontend.kiss.lidar.max_num_threads == 3 and cfg.frontend.kiss.rgbd.max_num_threads == 3
+    given = config_from_dict({"frontend": {"kiss": {"lidar": {"max_num_threads": 2}}}}, "given")
+    kept = job_mod.with_threads(given, 1)
+    assert kept.frontend.kiss.lidar.max_num_threads == 2 and kept.frontend.kiss.rgbd.max_num_threads == 1

@@ -98,6 +98,7 @@ class _Synthetic:
 
     kind = "synthetic"
     workers = 2
+    threads_per_job = 1
 
     def __init__(self, outcomes: dict[str, JobOutcome]) -> None:
         self.outcomes = outcomes
