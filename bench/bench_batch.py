@@ -3,21 +3,25 @@
 (a) 8 short simulated logs (6 s of the quick figure-eight, tiny sensors, seeds 0-7, 4 robots)
     solved with ``run_batch`` (no EM, no HTML: the solve's own speed is bench_solve.py's business)
     on 1 and 2 workers of the process pool and of a Dask LocalCluster; the speed-up is the ratio of
-    wall times. Each backend's workers are started and have imported the solve before the clock
-    starts (the pool's forkserver preload, the cluster's preload), so the ratio is that of the
-    solving, as in a long batch.
+    wall times. Every job runs KISS-ICP on ``--kiss-threads`` threads (default 1, the same for 1
+    and 2 workers, so that the ratio is the batch's; ``0`` leaves the batch's own choice, the
+    cores per worker, under which one worker already uses both cores). Each backend's workers
+    are started and have imported the solve before the clock starts (the pool's forkserver
+    preload, the cluster's preload), so the ratio is that of the solving, as in a long batch.
 (b) scheduling overhead: 1000 trivial tasks (``abs``) through each backend on 2 workers, wall
     time per task.
 (c) the drift report (``fleet_report`` and fleet.json's text) over 10 000 synthetic recordings:
     100 robots x 100 recordings x 25 parameters, seeded.
 
-Usage: ``.venv/bin/python bench/bench_batch.py`` (``--skip-solves`` for (b) and (c) only).
+Usage: ``.venv/bin/python bench/bench_batch.py`` (``--skip-solves`` for (b) and (c) only,
+``--kiss-threads N``).
 Figures also go to bench/results/bench_batch.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -48,19 +52,22 @@ DURATION_S = 6.0
 TRIVIAL = 1000
 
 
-def make_logs(work: Path) -> Path:
+def make_logs(work: Path, kiss_threads: int) -> Path:
     """8 simulated logs and their manifest; returns the manifest."""
     from calibtool.pipeline.simulate import simulate
 
+    config = work / "config.yaml"
+    threads = {"max_num_threads": kiss_threads}
+    config.write_text(json.dumps({"frontend": {"kiss": {"lidar": threads, "rgbd": threads}}}))
     rows = []
     for k in range(N_LOGS):
         log = work / f"log{k}"
         simulate(
             "room", "jeeves", MOTION, log, seed=k, duration_s=DURATION_S, robot_overrides={"sensors": TINY}
         )
-        rows.append(f"r{k % 4},2024-0{1 + k // 4}-01,{log.name}")
+        rows.append(f"r{k % 4},2024-0{1 + k // 4}-01,{log.name},{config.name if kiss_threads else ''}")
     manifest = work / "fleet.csv"
-    manifest.write_text("robot,recorded,log\n" + "\n".join(rows) + "\n")
+    manifest.write_text("robot,recorded,log,config\n" + "\n".join(rows) + "\n")
     return manifest
 
 
@@ -137,6 +144,7 @@ def drift() -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-solves", action="store_true", help="only (b) and (c)")
+    ap.add_argument("--kiss-threads", type=int, default=1, help="KISS-ICP threads per job (0: the batch's)")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     out: dict[str, Any] = {"machine": machine()}
@@ -145,9 +153,11 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_solves:
         with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
             work = Path(tmp)
-            manifest = make_logs(work)
+            manifest = make_logs(work, args.kiss_threads)
             t = solves(manifest, work)
         out["solves_s"] = t
+        out["kiss_threads"] = args.kiss_threads
+        lines.append(f"{'KISS-ICP threads per job (0: cores per worker)':52s} {args.kiss_threads:12d}")
         for kind, name in (("pool", "process pool"), ("dask", "Dask LocalCluster")):
             lines.append(f"{f'{N_LOGS} solves, {name}, 1 worker (s)':52s} {t[kind + '1']:12.1f}")
             lines.append(f"{f'{N_LOGS} solves, {name}, 2 workers (s)':52s} {t[kind + '2']:12.1f}")
