@@ -12,6 +12,9 @@
     time per task.
 (c) the drift report (``fleet_report`` and fleet.json's text) over 10 000 synthetic recordings:
     100 robots x 100 recordings x 25 parameters, seeded.
+(d) what the machine allows: a fixed pure-Python loop run twice in one process against once in
+    each of two processes at the same time; the ratio is the ceiling of any 2-worker speed-up
+    at this moment (other users' load takes its share of the cores).
 
 Usage: ``.venv/bin/python bench/bench_batch.py`` (``--skip-solves`` for (b) and (c) only,
 ``--kiss-threads N``).
@@ -141,6 +144,30 @@ def drift() -> dict[str, float]:
     return {"report_s": t1 - t0, "json_s": t2 - t1, "flagged": len(report["flagged"]), "mb": len(text) / 1e6}
 
 
+def busy(n: int) -> int:
+    """A fixed amount of CPU work."""
+    total = 0
+    for i in range(n):
+        total += i * i % 7
+    return total
+
+
+def machine_ratio(n: int = 20_000_000) -> dict[str, float]:
+    """(d): wall time of two loops in one process against one loop in each of two processes."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        pool.map(busy, [1, 1])  # workers up
+        t0 = time.perf_counter()
+        pool.apply(busy, (n,))
+        pool.apply(busy, (n,))
+        t1 = time.perf_counter()
+        pool.map(busy, [n, n], chunksize=1)
+        t2 = time.perf_counter()
+    return {"serial_s": t1 - t0, "parallel_s": t2 - t1, "ratio": (t1 - t0) / (t2 - t1)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-solves", action="store_true", help="only (b) and (c)")
@@ -178,6 +205,11 @@ def main(argv: list[str] | None = None) -> int:
     lines.append(f"{'drift report, 10 000 recordings x 25 parameters (s)':52s} {d['report_s']:12.2f}  < 2")
     lines.append(f"{'  fleet.json text of it (s)':52s} {d['json_s']:12.2f}")
     lines.append(f"{'  fleet.json size (MB), robots flagged':52s} {d['mb']:8.1f} {d['flagged']:3d}")
+    m = machine_ratio()
+    out["machine_ratio"] = m
+    label = "machine: 2 loops serial / in 2 processes at once (s)"
+    lines.append(f"{label:52s} {m['serial_s']:6.1f} {m['parallel_s']:5.1f}")
+    lines.append(f"{'  ceiling of a 2-worker speed-up now':52s} {m['ratio']:12.2f}")
     print("\n".join(lines))
     return finish("bench_batch", out, t_start)
 

@@ -175,7 +175,7 @@ class DaskBackend:
                 threads_per_worker=1,
                 processes=self.processes,
                 dashboard_address=None,
-                silence_logs=logging.ERROR,
+                silence_logs=logging.CRITICAL,
             )
             self._client = distributed.Client(self._cluster, timeout=f"{self.timeout_s}s")
             self._preload()

@@ -212,3 +212,27 @@ def test_drift_rule_uses_the_last_ok_before_the_current_and_ignores_failed_ones(
         "changes": {"s.x": pytest.approx({"change": 0.03, "sigma": math.sqrt(2) * 0.001})},
     }
     assert [f["flag"] for f in robot["flags"]] == ["failed", "re-calibrate"]
+
+
+class _Interrupted(_Synthetic):
+    """Hands back the first outcome, then Ctrl-C."""
+
+    def map_unordered(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Any:
+        yield 0, self.outcomes[tasks[0].name]
+        raise KeyboardInterrupt
+
+
+def test_an_interrupted_batch_writes_batch_json_with_the_unfinished_jobs_marked(tmp_path):
+    log = tmp_path / "log.mcap"
+    log.write_bytes(b"fake")
+    jobs = [Job(f"j{k}", "r", datetime(2024, 1, 1 + k), (log,), None, None, f"row {k}") for k in range(3)]
+    first = JobOutcome("j0", "error", 3, "bad log", 0.1, None, "w", "k")
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(jobs, tmp_path / "out", _Interrupted({"j0": first}))
+    batch = json.loads((tmp_path / "out" / "batch.json").read_text())
+    assert [(j["name"], j["status"]) for j in batch["jobs"]] == [
+        ("j0", "error"),
+        ("j1", "interrupted"),
+        ("j2", "interrupted"),
+    ]
+    assert not (tmp_path / "out" / "fleet.json").exists()
