@@ -182,6 +182,8 @@ def run_batch(
         run_dir = runs / job.name
         previous = None if force else read_job_file(run_dir)
         if previous is not None and previous.get("key") == key:
+            # the run directory's own result.json (the batch directory may have been moved)
+            previous = {**previous, "result": str(run_dir / "result.json")}
             entries[i] = _entry(job, previous, records, skipped=True)
             counts.done += 1
             counts.skipped += 1
