@@ -25,7 +25,7 @@ from calibtool.solver.tangent import xyzrpy_from_tangent_jacobian
 
 BIAS_KEY = B(0)
 FIXED_TIME_OFFSET_SIGMA_S = 1e-6
-HELD_POSE_SIGMA = 1e-4
+HELD_POSE_SIGMA = 1e-5
 """Prior sigma (m, rad) holding a sensor's ``held_pose_params`` at the prior mean."""
 """Prior sigma holding a clock offset that is not estimated (``SensorSpec.estimate_time_offset``)."""
 
