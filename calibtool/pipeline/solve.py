@@ -414,19 +414,49 @@ def deskew_extrinsics(out: SolveOutput, cfg: CalibConfig) -> dict[str, NDArray[n
 # -- the result ----------------------------------------------------------------------------
 
 
-def _maps(logs: list[LogMeasurements], X: dict[str, NDArray], poses: dict[str, tuple]) -> dict[str, NDArray]:
-    """World points per sensor: keyframe samples through given base poses and extrinsics."""
-    out: dict[str, list[NDArray]] = {}
+def _keyframe_clouds(
+    logs: list[LogMeasurements], X: dict[str, NDArray], poses: dict[str, tuple]
+) -> dict[str, list[list[NDArray[np.float32]]]]:
+    """Per sensor, per log, per keyframe (in stamp order): its map points in ``odom`` through the
+    given base poses and extrinsics."""
+    out: dict[str, list[list[NDArray[np.float32]]]] = {}
     for m in logs:
         stamps, T = poses[m.name]
         at = {int(t): i for i, t in enumerate(stamps)}
         for name, s in m.sensors.items():
-            for t, P in s.map_points.items():
-                if t in at:
-                    out.setdefault(name, []).append(
-                        transform_points(T[at[t]] @ X[name], P).astype(np.float32)
-                    )
-    return {k: np.concatenate(v) for k, v in out.items()}
+            out.setdefault(name, []).append(
+                [
+                    transform_points(T[at[t]] @ X[name], s.map_points[t]).astype(np.float32)
+                    for t in sorted(s.map_points)
+                    if t in at
+                ]
+            )
+    return out
+
+
+def _maps(clouds: dict[str, list[list[NDArray[np.float32]]]]) -> dict[str, NDArray[np.float32]]:
+    """World points per sensor: every keyframe's map points, one array."""
+    return {
+        k: np.concatenate([P for log in v for P in log]).reshape(-1, 3).astype(np.float32)
+        for k, v in clouds.items()
+        if any(log for log in v)
+    }
+
+
+def _map_times_s(logs: list[LogMeasurements], poses: dict[str, tuple]) -> dict[str, NDArray[np.float32]]:
+    """Per sensor, each map point's keyframe time (s) from its log's first wheel-odometry stamp, in
+    the order of :func:`_keyframe_clouds`."""
+    out: dict[str, list[NDArray[np.float32]]] = {}
+    for m in logs:
+        at = {int(t) for t in poses[m.name][0]}
+        origin = int(m.odometry.stamps_ns[0])
+        for name, s in m.sensors.items():
+            out.setdefault(name, []).extend(
+                np.full(len(s.map_points[t]), (t - origin) / 1e9, np.float32)
+                for t in sorted(s.map_points)
+                if t in at
+            )
+    return {k: np.concatenate(v) for k, v in out.items() if v}
 
 
 DOWNWEIGHTED = 0.5
@@ -476,6 +506,7 @@ def _result(
     provenance: dict,
     indices: list[_LogIndex],
 ) -> CalibrationResult:
+    from calibtool.report.map_consistency import scan_to_map_residual
     from calibtool.solver.calibration import calib_params  # imports gtsam
 
     setup: LogSetup = logs[0].setup
@@ -521,14 +552,16 @@ def _result(
         before[m.name], after[m.name] = (t.stamps_ns, wheel), (t.stamps_ns, t.T_odom_base)
     X0 = {n: s.setup.T_base_sensor_init for n, s in logs[0].sensors.items()}
     X1 = {n: e.T_base_sensor for n, e in out.sensors.items()}
+    clouds_before, clouds_after = _keyframe_clouds(logs, X0, before), _keyframe_clouds(logs, X1, after)
     report = ReportData(
         residuals={
             k: np.linalg.norm(b.whitened, axis=1) for k, b in out.residuals.items() if len(b.whitened)
         },
         residual_units={},
-        map_before=_maps(logs, X0, before),
-        map_after=_maps(logs, X1, after),
+        map_before=_maps(clouds_before),
+        map_after=_maps(clouds_after),
         tolerances={p.label: p.tolerance for p in calib_params(problem)},  # the solver's own
+        map_times_s=_map_times_s(logs, after),
     )
     notes = [n for m in logs for s in m.sensors.values() for n in s.notes]
     notes += [n for m in logs for n in m.loss_notes]
@@ -561,6 +594,11 @@ def _result(
         floor=floor,
         data_sigma=dict(out.data_sigma),
         rejections=_rejections(logs, indices, out),
+        map_consistency={
+            k: scan_to_map_residual(clouds_before[k], clouds_after[k], cfg.seed)
+            for k in clouds_before
+            if k in clouds_after
+        },
         belief_npz=_belief_npz(logs, cfg, problem, out),
     )
 

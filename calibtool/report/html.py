@@ -1,8 +1,8 @@
 """``report.html``: one self-contained page (figures embedded as base64 PNG) describing a result.
 
 Top: the status and the undetermined directions in plain words. Then a table of every parameter
-(value, initial, change, sigma, tolerance, verdict), the figures of :mod:`calibtool.report.plots`,
-timing and provenance.
+(value, initial, change, sigma, tolerance, verdict), the figures of :mod:`calibtool.report.plots`
+(with the scan-to-map residual table under the map), timing and provenance.
 """
 
 from __future__ import annotations
@@ -125,6 +125,36 @@ def _figure_html(key: str, caption: str, png: bytes | None) -> str:
     )
 
 
+def _mm(value_m: float) -> str:
+    return "-" if not math.isfinite(value_m) else f"{1000.0 * value_m:.1f}"
+
+
+def _map_consistency_table(result: CalibrationResult) -> str:
+    """Per sensor, the scan-to-map residual before and after calibration (mm), or nothing."""
+    if not result.map_consistency:
+        return ""
+    from calibtool.report.map_consistency import MAX_RESIDUAL_M
+
+    head = "".join(
+        f"<th>{h}</th>"
+        for h in ("sensor", "median before", "median after", "p90 before", "p90 after", "points")
+    )
+    rows = "".join(
+        f'<tr><td class="name">{escape(name)}</td><td>{_mm(m.before_median_m)}</td>'
+        f"<td>{_mm(m.after_median_m)}</td><td>{_mm(m.before_p90_m)}</td><td>{_mm(m.after_p90_m)}</td>"
+        f"<td>{m.n_points}</td></tr>"
+        for name, m in result.map_consistency.items()
+    )
+    note = (
+        "<p>Scan-to-map residual (mm): each keyframe's map points (floor removed) against the nearest "
+        "point of the sensor's other keyframes, before (initial extrinsics, wheel odometry) and after "
+        f"(calibrated extrinsics, optimized trajectory); capped at {1000.0 * MAX_RESIDUAL_M:.0f} mm, "
+        "points with no neighbour that close in either map left out. Smaller after: the scans agree "
+        "better.</p>"
+    )
+    return f'<div id="map-consistency">{note}<table><tr>{head}</tr>{rows}</table></div>'
+
+
 def _kv_table(rows: Mapping[str, Any]) -> str:
     body = "".join(
         f'<tr><td class="name">{escape(str(k))}</td><td>{escape(str(v))}</td></tr>' for k, v in rows.items()
@@ -173,7 +203,10 @@ def report_html(
         f"sensors: {escape(sensors or 'none')}.</p>",
         _status_section(result, deployment),
         _parameter_table(result),
-        *(_figure_html(k, captions.get(k, k), png) for k, png in figures.items()),
+        *(
+            _figure_html(k, captions.get(k, k), png) + (_map_consistency_table(result) if k == "map" else "")
+            for k, png in figures.items()
+        ),
         _provenance_section(result, files),
     ]
     return (

@@ -65,41 +65,58 @@ def trajectories_png(result: CalibrationResult) -> bytes | None:
     return _png(fig)
 
 
-def _subsample(points: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.float32]:
-    if len(points) <= MAX_MAP_POINTS_PER_SENSOR:
-        return points
-    return points[rng.choice(len(points), MAX_MAP_POINTS_PER_SENSOR, replace=False)]
+def _subsample(index: NDArray[np.intp], rng: np.random.Generator) -> NDArray[np.intp]:
+    """At most :data:`MAX_MAP_POINTS_PER_SENSOR` of ``index`` (sorted)."""
+    if len(index) <= MAX_MAP_POINTS_PER_SENSOR:
+        return index
+    return np.sort(rng.choice(index, MAX_MAP_POINTS_PER_SENSOR, replace=False))
 
 
-def _drop_floor(points: NDArray[np.float32], band_m: float = 0.15) -> NDArray[np.float32]:
-    """Points more than ``band_m`` above the lowest ones (the floor would fill a top-down view)."""
-    if len(points) < 100:
-        return points
-    kept = points[points[:, 2] > np.percentile(points[:, 2], 2.0) + band_m]
-    return kept if len(kept) >= 0.1 * len(points) else points
+def _drop_floor(points: NDArray[np.float32]) -> NDArray[np.bool_]:
+    """Mask of the points off the floor (the floor would fill a top-down view); see
+    :func:`calibtool.report.map_consistency.floor_mask`."""
+    from calibtool.report.map_consistency import floor_mask
+
+    return floor_mask(points)
 
 
 def map_png(result: CalibrationResult) -> bytes | None:
-    """Top-down map in ``odom`` coloured by sensor, built with the initial and the calibrated extrinsics."""
+    """Top-down map in ``odom``, a row per sensor, built with the initial extrinsics on the wheel
+    odometry (left) and the calibrated ones on the optimized trajectory (right). Points are coloured
+    by their keyframe's time since the log start (one colour bar): later passes on earlier ones show
+    a consistent map. Without times, each sensor has one colour."""
     data = result.report_data
     if data is None or not (data.map_before or data.map_after):
         return None
-    fig = _figure(12.0, 6.0)
-    axes = fig.subplots(1, 2, sharex=True, sharey=True)
     sensors = sorted(set(data.map_before) | set(data.map_after))
-    panels = ((data.map_before, "before: initial extrinsics"), (data.map_after, "after: calibrated"))
-    for ax, (clouds, title) in zip(axes, panels, strict=True):
-        rng = np.random.default_rng(0)
-        for name in sensors:
+    timed = [t for t in data.map_times_s.values() if len(t)]
+    t_max = max((float(np.max(t)) for t in timed), default=0.0)
+    fig = _figure(12.0, 0.8 + 5.2 * len(sensors))
+    axes = np.atleast_2d(fig.subplots(len(sensors), 2, sharex=True, sharey=True, squeeze=False))
+    panels = (
+        (data.map_before, "before: initial extrinsics, wheel odometry"),
+        (data.map_after, "after: calibrated"),
+    )
+    scatter = None
+    for row, name in zip(axes, sensors, strict=True):
+        times = data.map_times_s.get(name)
+        for ax, (clouds, title) in zip(row, panels, strict=True):
+            rng = np.random.default_rng(0)
             if name in clouds:
-                pts = _subsample(_drop_floor(clouds[name]), rng)
-                ax.scatter(
-                    pts[:, 0], pts[:, 1], s=0.5, alpha=0.4, color=f"C{sensors.index(name) % 10}", label=name
-                )
-        ax.set(title=f"{title} (floor removed)", xlabel="x [m] (odom)", ylabel="y [m] (odom)")
-        ax.set_aspect("equal", adjustable="box")
-        ax.grid(alpha=0.3)
-        ax.legend(markerscale=12, fontsize="small", loc="upper right")
+                keep = _drop_floor(clouds[name])
+                pick = _subsample(np.flatnonzero(keep), rng)
+                pts = clouds[name][pick]
+                if times is not None:
+                    scatter = ax.scatter(
+                        pts[:, 0], pts[:, 1], s=0.5, c=times[pick], cmap="viridis", vmin=0.0, vmax=t_max
+                    )
+                else:
+                    ax.scatter(pts[:, 0], pts[:, 1], s=0.5, alpha=0.4, color=f"C{sensors.index(name) % 10}")
+            ax.set(title=f"{name} {title} (floor removed)", xlabel="x [m] (odom)", ylabel="y [m] (odom)")
+            ax.set_aspect("equal", adjustable="box")
+            ax.grid(alpha=0.3)
+    if scatter is not None:
+        fig.colorbar(scatter, ax=axes, shrink=0.6, label="keyframe time since the log start [s]")
     return _png(fig)
 
 
@@ -198,7 +215,7 @@ def convergence_png(result: CalibrationResult) -> bytes | None:
 
 FIGURES: tuple[tuple[str, str, Callable[[CalibrationResult], bytes | None]], ...] = (
     ("trajectories", "Trajectories, top-down: optimized against wheel odometry", trajectories_png),
-    ("map", "Map, top-down, coloured by sensor: before and after calibration", map_png),
+    ("map", "Map, top-down, per sensor and coloured by time: before and after calibration", map_png),
     ("residuals", "Final residuals per factor type", residuals_png),
     ("sigmas", "Each parameter's sigma against its tolerance", sigmas_png),
     ("convergence", "Convergence: cost and parameter change per iteration", convergence_png),

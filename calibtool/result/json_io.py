@@ -18,6 +18,7 @@ from calibtool.result.records import (
     TIME_OFFSET,
     CalibrationResult,
     FloorInfo,
+    MapConsistency,
     OdometryEstimate,
     ResultStatus,
     SensorEstimate,
@@ -36,6 +37,7 @@ def result_to_json_dict(result: CalibrationResult) -> dict[str, Any]:
         "floor": None if result.floor is None else to_plain(asdict(result.floor)),
         "data_sigma": {k: (v if math.isfinite(v) else None) for k, v in result.data_sigma.items()},
         "rejections": to_plain(result.rejections),
+        "map_consistency": {k: _map_consistency_to_json(m) for k, m in result.map_consistency.items()},
         "unobservable_directions": list(result.unobservable_directions),
         "notes": list(result.notes),
         "decided_by_prior": list(result.decided_by_prior),
@@ -78,6 +80,10 @@ def result_from_json_dict(data: Any, source: str = "result.json") -> Calibration
         }
         for k, v in doc.mapping(d.get("rejections", {}), "rejections").items()
     }
+    map_consistency = {  # absent from the files of older versions
+        str(k): _map_consistency_from_json(doc, v, f"map_consistency.{k}")
+        for k, v in doc.mapping(d.get("map_consistency", {}), "map_consistency").items()
+    }
     return CalibrationResult(
         status=ResultStatus(status),
         base_frame=base,
@@ -100,7 +106,34 @@ def result_from_json_dict(data: Any, source: str = "result.json") -> Calibration
         floor=floor,
         data_sigma=data_sigma,
         rejections=rejections,
+        map_consistency=map_consistency,
     )
+
+
+_MAP_CONSISTENCY_M = ("before_median_m", "after_median_m", "before_p90_m", "after_p90_m")
+
+
+def _map_consistency_to_json(m: MapConsistency) -> dict[str, Any]:
+    out: dict[str, Any] = {k: (v if math.isfinite(v := getattr(m, k)) else None) for k in _MAP_CONSISTENCY_M}
+    out["n_points"] = m.n_points
+    return out
+
+
+def _map_consistency_from_json(doc: Doc, value: Any, where: str) -> MapConsistency:
+    d = doc.mapping(value, where)
+    n = doc.get(d, "n_points", where)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        doc.fail(f"{where}.n_points", "a count >= 0", n)
+    values = {}
+    for k in _MAP_CONSISTENCY_M:
+        v = doc.get(d, k, where)
+        if v is None and n == 0:
+            values[k] = math.nan  # no point to measure: written null
+        else:
+            values[k] = doc.number(v, f"{where}.{k}")
+            if values[k] < 0:
+                doc.fail(f"{where}.{k}", "a distance >= 0 (metres)", v)
+    return MapConsistency(n_points=n, **values)
 
 
 def _sensor_to_json(s: SensorEstimate) -> dict[str, Any]:

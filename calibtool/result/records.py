@@ -282,6 +282,9 @@ class ReportData(_Record):
     residuals: per factor type, (K,) final residuals (whitened unless ``residual_units`` names a unit).
     map_before / map_after: per sensor, (N, 3) float32 map points in ``odom`` (metres), built with
         the initial and the calibrated extrinsics.
+    map_times_s: per sensor, (N,) float32 seconds from its log's first wheel-odometry stamp to the
+        keyframe each map point came from, in the order of ``map_before`` / ``map_after`` (which
+        then hold the same keyframes); empty when not recorded.
     tolerances: target sigma per parameter, looked up as ``"<sensor>.<param>"``, then ``"<param>"``,
         then ``"translation_m"`` (x y z) or ``"rotation_rad"`` (roll pitch yaw); SI units.
     """
@@ -291,6 +294,7 @@ class ReportData(_Record):
     map_before: dict[str, NDArray[np.float32]] = field(default_factory=dict)
     map_after: dict[str, NDArray[np.float32]] = field(default_factory=dict)
     tolerances: dict[str, float] = field(default_factory=dict)
+    map_times_s: dict[str, NDArray[np.float32]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._set(
@@ -302,6 +306,17 @@ class ReportData(_Record):
                 attr, {k: _frozen_array(v, (None, 3), f"{attr} {k}", np.float32) for k, v in clouds.items()}
             )
         self._set("tolerances", {k: float(v) for k, v in self.tolerances.items()})
+        times = {
+            k: _frozen_array(v, (None,), f"map_times_s {k}", np.float32) for k, v in self.map_times_s.items()
+        }
+        for k, t in times.items():
+            for attr in ("map_before", "map_after"):
+                clouds = getattr(self, attr)
+                if k in clouds and len(clouds[k]) != len(t):
+                    raise ValueError(
+                        f"map_times_s {k} has {len(t)} times for the {len(clouds[k])} points of {attr} {k}"
+                    )
+        self._set("map_times_s", times)
 
     def tolerance(self, owner: str, param: str) -> float | None:
         """Tolerance (SI) of ``param`` of ``owner`` (a sensor name or ``odometry``), None if not given."""
@@ -369,6 +384,28 @@ class FloorInfo:
 
 
 @dataclass(frozen=True, eq=False)
+class MapConsistency(_Record):
+    """One sensor's scan-to-map residual (metres): each keyframe's map points against the nearest
+    map point of its other keyframes, through the initial extrinsics on the wheel odometry
+    (``before``) and the calibrated ones on the optimized trajectory (``after``); median and 90th
+    percentile over ``n_points`` points (NaN when there are none). What counts:
+    ``calibtool.report.map_consistency``."""
+
+    before_median_m: float
+    after_median_m: float
+    before_p90_m: float
+    after_p90_m: float
+    n_points: int
+
+    def __post_init__(self) -> None:
+        for f in ("before_median_m", "after_median_m", "before_p90_m", "after_p90_m"):
+            self._set(f, float(getattr(self, f)))
+        if int(self.n_points) != self.n_points or self.n_points < 0:
+            raise ValueError(f"map consistency n_points must be a count >= 0, found {self.n_points}")
+        self._set("n_points", int(self.n_points))
+
+
+@dataclass(frozen=True, eq=False)
 class CalibrationResult(_Record):
     """Everything one ``solve`` produced; ``json_io.result_to_json_dict`` gives ``result.json``.
 
@@ -383,7 +420,8 @@ class CalibrationResult(_Record):
     directory but are not part of ``result.json``. floor: where the z values are measured from.
     data_sigma: per parameter label, the sigma the data alone give it (priors, floor and first-pose
     anchors removed; inf where the data say nothing). rejections: per sensor, how many of its
-    measurements were left out or down-weighted, by reason.
+    measurements were left out or down-weighted, by reason. map_consistency: per sensor, the
+    scan-to-map residual before and after calibration (evidence without truth that the map improved).
     """
 
     status: ResultStatus
@@ -402,6 +440,7 @@ class CalibrationResult(_Record):
     floor: FloorInfo | None = None
     data_sigma: dict[str, float] = field(default_factory=dict)
     rejections: dict[str, dict[str, int]] = field(default_factory=dict)
+    map_consistency: dict[str, MapConsistency] = field(default_factory=dict)
     belief_npz: bytes | None = None
     """``belief.npz`` for ``plan-next`` (``calibtool.planning.belief``); not part of result.json."""
 
@@ -419,6 +458,7 @@ class CalibrationResult(_Record):
         self._set("trajectories", tuple(self.trajectories))
         self._set("data_sigma", {k: float(v) for k, v in self.data_sigma.items()})
         self._set("rejections", {k: {r: int(n) for r, n in v.items()} for k, v in self.rejections.items()})
+        self._set("map_consistency", dict(self.map_consistency))
 
     def parameters(self) -> list[ParameterValue]:
         """Every calibrated scalar: each sensor's ``x y z roll pitch yaw``, then the odometry params."""

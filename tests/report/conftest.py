@@ -10,6 +10,7 @@ import pytest
 from calibtool.geometry import T_from_xyz_rpy
 from calibtool.result import (
     CalibrationResult,
+    MapConsistency,
     OdometryEstimate,
     ReportData,
     SensorEstimate,
@@ -92,6 +93,10 @@ def make_result(seed: int = 7) -> CalibrationResult:
         residual_units={"plane": "m"},
         map_before={"lidar": room[:15_000] + np.float32([0.05, 0.02, 0.0]), "kinect": room[15_000:] - 0.05},
         map_after={"lidar": room[:15_000], "kinect": room[15_000:]},
+        map_times_s={
+            "lidar": np.repeat(np.arange(50) * 0.1, 300),
+            "kinect": np.repeat(np.arange(30) * 0.2, 500),
+        },
         tolerances={
             "translation_m": 0.01,
             "rotation_rad": 0.0035,
@@ -122,6 +127,10 @@ def make_result(seed: int = 7) -> CalibrationResult:
         },
         trajectories=[_trajectory("optimized", 1.0), _trajectory("wheel_odometry", 1.02)],
         report_data=report,
+        map_consistency={
+            "lidar": MapConsistency(0.0412, 0.0123456789, 0.118, 0.0311, 3987),
+            "kinect": MapConsistency(0.0501, 0.0219, 0.166, 0.052, 2511),
+        },
     )
 
 
