@@ -84,3 +84,48 @@ def test_figures_with_jobs_are_drawn_in_other_processes(result: CalibrationResul
     assert set(render_figures(result, jobs=1).values()) == {str(os.getpid()).encode()}
     pids = set(render_figures(result, jobs=2).values())
     assert str(os.getpid()).encode() not in pids and 1 <= len(pids) <= 2
+
+
+def test_map_has_a_panel_pair_per_sensor_coloured_by_time(result: CalibrationResult) -> None:
+    from io import BytesIO
+
+    from matplotlib.image import imread
+
+    from calibtool.report.plots import map_png
+
+    def shape(r: CalibrationResult) -> tuple[int, ...]:
+        png = map_png(r)
+        assert png is not None and png.startswith(PNG_SIGNATURE)
+        return imread(BytesIO(png)).shape
+
+    timed = shape(result)
+    assert result.report_data is not None
+    one = replace(
+        result,
+        report_data=replace(
+            result.report_data,
+            map_before={"lidar": result.report_data.map_before["lidar"]},
+            map_after={"lidar": result.report_data.map_after["lidar"]},
+        ),
+    )
+    assert timed[0] > 1.8 * shape(one)[0]  # two sensors: two rows of panels
+    untimed = replace(result, report_data=replace(result.report_data, map_times_s={}))
+    assert map_png(untimed) != map_png(result)  # the times colour the points (and add the colour bar)
+
+
+def test_report_tables_the_map_residual_in_mm_next_to_the_map(
+    written: tuple[CalibrationResult, Path],
+) -> None:
+    _, run = written
+    text = (run / "report.html").read_text()
+    table = text[text.index('<div id="map-consistency">') :]
+    assert text.index('id="fig-map"') < text.index('<div id="map-consistency">')
+    row = table[table.index('<td class="name">lidar</td>') :].split("</tr>")[0]
+    assert re.findall(r"<td>([^<]*)</td>", row) == ["41.2", "12.3", "118.0", "31.1", "3987"]
+    assert "capped at 250 mm" in table
+
+
+def test_report_without_map_consistency_has_no_table(result: CalibrationResult) -> None:
+    bare = replace(result, map_consistency={})
+    text = report_html(bare, {"map": None}, {"map": "map"})
+    assert "map-consistency" not in text

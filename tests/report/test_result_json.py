@@ -61,6 +61,7 @@ def test_layout_matches_formats_doc(result: CalibrationResult) -> None:
         "floor",
         "data_sigma",
         "rejections",
+        "map_consistency",
         "timing_s",
         "convergence",
         "provenance",
@@ -193,3 +194,59 @@ def test_summary_text_lists_every_parameter(result: CalibrationResult) -> None:
     assert "status: degenerate" in text and "z of lidar" in text
     assert len([ln for ln in text.splitlines() if ln.startswith(("lidar.", "kinect.", "odometry."))]) == 14
     assert "850.000 mm" in text
+
+
+def test_map_consistency_round_trips_and_older_files_without_it_read(
+    result: CalibrationResult, tmp_path: Path
+) -> None:
+    from dataclasses import replace
+
+    from calibtool.result import MapConsistency
+
+    empty = MapConsistency(float("nan"), float("nan"), float("nan"), float("nan"), 0)
+    r = replace(result, map_consistency={**result.map_consistency, "kinect": empty})
+    data = _strict_loads(dumps_json(result_to_json_dict(r)))
+    assert data["map_consistency"]["lidar"] == {
+        "before_median_m": 0.0412,
+        "after_median_m": 0.0123456789,
+        "before_p90_m": 0.118,
+        "after_p90_m": 0.0311,
+        "n_points": 3987,
+    }
+    assert data["map_consistency"]["kinect"]["after_p90_m"] is None  # nothing measured: null
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps(data))
+    back = load_result(path)
+    assert back.map_consistency["lidar"] == result.map_consistency["lidar"]
+    assert back.map_consistency["kinect"].n_points == 0 and np.isnan(
+        back.map_consistency["kinect"].after_median_m
+    )
+    del data["map_consistency"]  # a result.json of an earlier version
+    path.write_text(json.dumps(data))
+    old = load_result(path)
+    assert old.map_consistency == {} and old.sensors.keys() == result.sensors.keys()
+    assert result_to_json_dict(old)["map_consistency"] == {}
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda m: m.update(n_points=-1), r"'map_consistency\.lidar\.n_points' must be a count >= 0"),
+        (lambda m: m.update(n_points=2.5), r"'map_consistency\.lidar\.n_points' must be a count"),
+        (
+            lambda m: m.update(after_median_m="small"),
+            r"'map_consistency\.lidar\.after_median_m' must be a finite",
+        ),
+        (lambda m: m.update(before_p90_m=None), r"'map_consistency\.lidar\.before_p90_m' must be a finite"),
+        (lambda m: m.update(before_p90_m=-0.1), r"'map_consistency\.lidar\.before_p90_m' must be a distance"),
+        (lambda m: m.pop("after_p90_m"), r"'map_consistency\.lidar\.after_p90_m' must be present"),
+    ],
+)
+def test_malformed_map_consistency(result: CalibrationResult, tmp_path: Path, edit, match: str) -> None:
+    data = copy.deepcopy(result_to_json_dict(result))
+    edit(data["map_consistency"]["lidar"])
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(CalibtoolError, match=match) as info:
+        load_result(path)
+    assert "\n" not in str(info.value)
