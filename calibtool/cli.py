@@ -448,6 +448,12 @@ def solve_cmd(
             typer.echo(f"  note: {line}")
         if result.floor is not None:
             typer.echo(f"  z: {result.floor.statement}")
+        for name, m in result.map_consistency.items():
+            typer.echo(
+                f"  map: {name} scan-to-map residual median {format_quantity(m.before_median_m, 'm')} -> "
+                f"{format_quantity(m.after_median_m, 'm')}, p90 {format_quantity(m.before_p90_m, 'm')} -> "
+                f"{format_quantity(m.after_p90_m, 'm')} (before -> after calibration)"
+            )
         typer.echo(dep.reason)
         return result.status.value
 

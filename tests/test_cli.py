@@ -205,6 +205,7 @@ def test_ok_solve_exits_0_and_deploys_the_estimate(fig8_run):
     res, out = fig8_run
     assert res.exit_code == 0, res.output
     assert res.output.strip().splitlines()[-1].startswith("ok: every parameter determined")
+    assert "  map: re05 scan-to-map residual median " in res.output  # before -> after, per sensor
     assert all((out / f).is_file() for f in DEPLOYABLE)
     assert "held_at_initial_guess" not in (out / "calibration.yaml").read_text()
 

@@ -3,7 +3,7 @@
 Each keyframe's map points (``odom``, metres) are compared with the map points of the sensor's
 other keyframes of the same log: a point's residual is its distance to the nearest of them. With
 the extrinsic and the trajectory right, the walls seen from one pose lie on the walls seen from the
-others and the residual is the scans' noise and sampling (a few cm at 400 points per keyframe);
+others and the residual is the scans' noise and the spacing of the sampled points (not zero);
 a wrong extrinsic moves each scan with the robot's pose and the residual grows.
 
 What exactly counts (the same points before and after, so the two numbers compare):
@@ -32,7 +32,7 @@ FLOOR_BAND_M = 0.15
 MAX_RESIDUAL_M = 0.25
 """Distances are capped here; farther than this in both maps, a point has no counterpart."""
 MAX_QUERY_POINTS_PER_SENSOR = 4000
-"""Query points per sensor (over all its logs): the two maps of a 90 s log take ~0.1 s."""
+"""Query points per sensor (over all its logs); the cost is mostly the two trees over every point."""
 _K_NEAREST = 16
 
 
@@ -65,7 +65,7 @@ def _nearest_other(
     out = np.full(len(queries_xyz), np.inf)
     if len(targets_xyz) == 0 or len(queries_xyz) == 0:
         return out
-    tree = cKDTree(targets_xyz)
+    tree = cKDTree(targets_xyz, balanced_tree=False, compact_nodes=False)  # built once, queried once
     k = min(_K_NEAREST, len(targets_xyz))
     dist, idx = tree.query(queries_xyz, k=k, distance_upper_bound=MAX_RESIDUAL_M)
     dist, idx = dist.reshape(len(queries_xyz), k), idx.reshape(len(queries_xyz), k)

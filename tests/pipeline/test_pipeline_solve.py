@@ -78,6 +78,26 @@ def test_solve_improves_on_the_hand_measured_guess(fig8_run):
         assert after[0] < before[0] / 4 and after[1] < before[1] / 4, name
 
 
+def test_the_map_agrees_with_itself_better_after_calibration(fig8_run):
+    """From the log's guess (off the truth) on wheel odometry to the solution on the optimized
+    trajectory, each sensor's scan-to-map residual falls; result.json carries it."""
+    import json
+
+    result, out = fig8_run
+    assert set(result.map_consistency) == set(TOPICS)
+    for name, m in result.map_consistency.items():
+        assert m.n_points > 1000, name
+        assert m.after_median_m < 0.8 * m.before_median_m, (name, m)
+        assert m.after_p90_m < 0.8 * m.before_p90_m, (name, m)
+    written = json.loads((out / "result.json").read_text())["map_consistency"]
+    assert written["re05"]["n_points"] == result.map_consistency["re05"].n_points
+    data = result.report_data
+    assert data is not None
+    for name, times in data.map_times_s.items():  # a keyframe time for every map point, from ~0 s on
+        assert len(times) == len(data.map_before[name]) == len(data.map_after[name])
+        assert 0.0 <= times.min() < 5.0 and np.all(np.diff(times) >= 0)
+
+
 def test_run_directory_has_every_output(fig8_run):
     _, out = fig8_run
     names = {p.name for p in out.iterdir()}
