@@ -227,6 +227,12 @@ def _compare_sensors(
             params.append(_param(est, name, "time_offset_s", e.time_offset_s, t.time_offset_s))
         dt, dr = pose_error(e.T_base_sensor, t.T_base_sensor)
         sensors.append(SensorComparison(name, dt, dr))
+        held = [p for p in PARAM_NAMES_6DOF if est.verdict.get(f"{name}.{p}") == "not_estimated"]
+        if held:
+            notes.append(
+                f"{name}: {', '.join(held)} not estimated (held at the guess); its whole-pose error "
+                "includes their guess's error"
+            )
     return params, sensors, notes
 
 

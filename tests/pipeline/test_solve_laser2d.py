@@ -50,6 +50,7 @@ def test_zero_config_finds_the_laser_and_calibrates_x_y_yaw(laser_run):
         assert abs(err[k]) <= 3 * s.sigma[name], (name, err[k], s.sigma[name])
     cmp = compare(out, f"{log}.truth.yaml")
     assert cmp.summary()["all_within_3sigma"] is True, cmp.pretty_str()
+    assert any("laser: z, roll, pitch not estimated (held at the guess)" in n for n in cmp.notes)
 
 
 def test_z_roll_pitch_are_held_at_the_guess_with_the_reason_everywhere(laser_run):
