@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -45,3 +47,22 @@ def write_atomic(path: Path | str, data: bytes | str, what: str) -> Path:
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
     return p
+
+
+def swap_in_dir(tmp: Path, out_dir: Path) -> None:
+    """Rename the complete directory ``tmp`` to ``out_dir``; an existing ``out_dir`` is moved aside
+    first (and moved back if the rename fails), then removed (a symlink there is unlinked)."""
+    if not out_dir.exists():
+        os.rename(tmp, out_dir)
+        return
+    old = out_dir.with_name(f".{out_dir.name}.old-{uuid.uuid4().hex[:8]}")
+    os.rename(out_dir, old)
+    try:
+        os.rename(tmp, out_dir)
+    except OSError:
+        os.rename(old, out_dir)
+        raise
+    if old.is_symlink():
+        old.unlink()
+    else:
+        shutil.rmtree(old, ignore_errors=True)

@@ -26,6 +26,7 @@ from typing import Any
 from calibtool import __version__
 from calibtool.config import CalibConfig
 from calibtool.errors import EXIT_DEGENERATE, EXIT_FAILED, CalibtoolError, OutputError, one_line
+from calibtool.files import swap_in_dir
 
 JOB_FILE = "job.json"
 TMP_MARK = ".tmp-"
@@ -114,21 +115,6 @@ def read_job_file(run_dir: Path) -> dict[str, Any] | None:
     return data if isinstance(data, dict) and (run_dir / "result.json").is_file() else None
 
 
-def _swap_in(tmp: Path, run_dir: Path) -> None:
-    """Rename the complete ``tmp`` to ``run_dir``; a previous ``run_dir`` is moved aside, then removed."""
-    if not run_dir.exists():
-        os.rename(tmp, run_dir)
-        return
-    old = run_dir.with_name(f".{run_dir.name}.old-{uuid.uuid4().hex[:8]}")
-    os.rename(run_dir, old)
-    try:
-        os.rename(tmp, run_dir)
-    except OSError:
-        os.rename(old, run_dir)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
-
-
 def with_threads(cfg: CalibConfig, threads: int) -> CalibConfig:
     """``cfg`` with KISS-ICP's ``max_num_threads`` 0 ("all cores") set to ``threads``: workers
     solving side by side share the cores instead of each taking all (a set value is kept)."""
@@ -176,7 +162,7 @@ def run_job(task: JobTask) -> JobOutcome:
             tmp.mkdir()
             render_into(result, tmp, html=task.html, jobs=1)
             (tmp / JOB_FILE).write_text(json.dumps(done.to_dict(), indent=2) + "\n", encoding="utf-8")
-            _swap_in(tmp, run_dir)
+            swap_in_dir(tmp, run_dir)
         except OSError as err:
             raise OutputError(one_line(f"cannot write the run directory {run_dir}: {err}")) from err
         return done

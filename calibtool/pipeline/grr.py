@@ -9,13 +9,12 @@ it into place only once complete, so a failed or killed run leaves nothing behin
 from __future__ import annotations
 
 import dataclasses
-import os
 import shutil
 import tempfile
-import uuid
 from pathlib import Path
 
 from calibtool.errors import GrrError, OutputError
+from calibtool.files import swap_in_dir
 from calibtool.grr.analysis import GrrSettings
 from calibtool.grr.ci import CiMethod
 from calibtool.grr.data import Design
@@ -78,16 +77,6 @@ def check_out_dir(out_dir: Path, force: bool) -> None:
         )
 
 
-def _swap_in(tmp: Path, out_dir: Path) -> None:
-    if not out_dir.exists():
-        os.rename(tmp, out_dir)
-        return
-    old = out_dir.with_name(f".{out_dir.name}.old-{uuid.uuid4().hex[:8]}")
-    os.rename(out_dir, old)
-    os.rename(tmp, out_dir)
-    shutil.rmtree(old, ignore_errors=True)
-
-
 def write_report_dir(
     result: GrrStudyResult,
     out_dir: Path,
@@ -111,7 +100,7 @@ def write_report_dir(
     try:
         write_grr_report(result, tmp, charts=charts, progress=progress)
         tmp.chmod(0o755)
-        _swap_in(tmp, out_dir)
+        swap_in_dir(tmp, out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

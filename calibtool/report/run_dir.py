@@ -8,13 +8,13 @@ held parameters at their initial guess for a degenerate solve, none at all for a
 
 from __future__ import annotations
 
-import os
 import shutil
 import uuid
 from pathlib import Path
 from typing import Any
 
 from calibtool.errors import OutputError, one_line
+from calibtool.files import swap_in_dir
 from calibtool.planning.belief import BELIEF_FILE
 from calibtool.report.deploy import Deployment, calibration_yaml_text, plan_deployment
 from calibtool.report.html import report_html
@@ -101,24 +101,6 @@ def render_into(result: CalibrationResult, run_dir: Path, *, html: bool = True, 
     return names
 
 
-def _swap_in(tmp: Path, out_dir: Path) -> None:
-    """Rename ``tmp`` to ``out_dir``; an existing ``out_dir`` is moved aside first and removed after."""
-    if not out_dir.exists():
-        os.rename(tmp, out_dir)
-        return
-    old = out_dir.with_name(f".{out_dir.name}.old-{uuid.uuid4().hex[:8]}")
-    os.rename(out_dir, old)
-    try:
-        os.rename(tmp, out_dir)
-    except OSError:
-        os.rename(old, out_dir)
-        raise
-    if old.is_symlink():
-        old.unlink()
-    else:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 def write_run_dir(
     result: CalibrationResult,
     out_dir: Path | str,
@@ -147,7 +129,7 @@ def write_run_dir(
     try:
         render_into(result, tmp, html=html, jobs=jobs)
         check_target(out_dir, force)
-        _swap_in(tmp, out_dir)
+        swap_in_dir(tmp, out_dir)
     except OSError as err:
         shutil.rmtree(tmp, ignore_errors=True)
         raise OutputError(one_line(f"cannot write the run directory {out_dir}: {err}")) from err
