@@ -20,6 +20,7 @@ from calibtool.batch.drift import Recording, Sample
 from calibtool.batch.manifest import Job
 from calibtool.files import write_atomic
 from calibtool.result import CalibrationResult, dumps_json, load_result
+from calibtool.solver.settings import Tolerances
 
 
 def parameter_tolerance(
@@ -27,15 +28,7 @@ def parameter_tolerance(
 ) -> float | None:
     """The tolerance (SI) of parameter ``owner.name`` under the config's ``tolerances`` mapping
     (keys of ``solver.observability.tolerances``); None when the mapping lacks it."""
-    if owner != "odometry":
-        key = {"time_offset_s": "time_offset_s"}.get(
-            name, "translation_m" if name in ("x", "y", "z") else "rotation_rad"
-        )
-    elif name == "curvature_radpm":
-        key = "odometry_curvature_radpm"
-    else:
-        key = "odometry_scale" if odometry_model == "twist_scale" else "odometry_geometry_m"
-    value = tolerances.get(key)
+    value = tolerances.get(Tolerances.key_of(owner, name, odometry_model))
     return float(value) if isinstance(value, (int, float)) else None
 
 

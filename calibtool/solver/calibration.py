@@ -36,7 +36,7 @@ def calib_params(problem: CalibProblem) -> list[CalibParam]:
                 CalibParam(
                     s.name,
                     name,
-                    tol.translation_m if is_t else tol.rotation_rad,
+                    tol.of(s.name, name, problem.odometry.model),
                     s.prior_sigma_translation_m if is_t else s.prior_sigma_rotation_rad,
                     name in s.held_pose_params,
                     reason,
@@ -46,15 +46,18 @@ def calib_params(problem: CalibProblem) -> list[CalibParam]:
             fixed = not s.estimate_time_offset
             why = TIME_OFFSET_HELD_REASON if fixed else ""
             out.append(
-                CalibParam(s.name, TIME_OFFSET, tol.time_offset_s, s.time_offset_prior_sigma_s, fixed, why)
+                CalibParam(
+                    s.name,
+                    TIME_OFFSET,
+                    tol.of(s.name, TIME_OFFSET, problem.odometry.model),
+                    s.time_offset_prior_sigma_s,
+                    fixed,
+                    why,
+                )
             )
     odo = problem.odometry
     for name, sig in zip(odo.param_names, odo.prior_sigma_vector(), strict=True):
-        if name == "curvature_radpm":
-            t_odo = tol.odometry_curvature_radpm
-        else:
-            t_odo = tol.odometry_scale if odo.model == "twist_scale" else tol.odometry_geometry_m
-        out.append(CalibParam("odometry", name, t_odo, float(sig)))
+        out.append(CalibParam("odometry", name, tol.of("odometry", name, odo.model), float(sig)))
     return out
 
 

@@ -187,6 +187,23 @@ class Tolerances(Strict):
         default=0.002, description="sensor clock offset against the odometry"
     )
 
+    @staticmethod
+    def key_of(owner: str, name: str, odometry_model: str) -> str:
+        """The field holding the tolerance of parameter ``owner.name`` (``owner`` a sensor name or
+        ``odometry``; ``name`` one of ``x y z roll pitch yaw time_offset_s`` or an odometry
+        parameter of ``odometry_model``)."""
+        if owner != "odometry":
+            if name == "time_offset_s":
+                return "time_offset_s"
+            return "translation_m" if name in ("x", "y", "z") else "rotation_rad"
+        if name == "curvature_radpm":
+            return "odometry_curvature_radpm"
+        return "odometry_scale" if odometry_model == "twist_scale" else "odometry_geometry_m"
+
+    def of(self, owner: str, name: str, odometry_model: str) -> float:
+        """The tolerance of parameter ``owner.name`` (:meth:`key_of`)."""
+        return float(getattr(self, self.key_of(owner, name, odometry_model)))
+
 
 class ObservabilitySettings(Strict):
     """Turns the data-only information of the calibration block into verdicts.
