@@ -400,9 +400,10 @@ def solve_cmd(
     nav_msgs/Odometry topic, the initial guesses its /tf_static. Writes result.json,
     calibration.yaml, a URDF snippet, a ROS 2 launch file, TUM trajectories and report.html.
 
-    Exit status: 0 ok (deploy the run's files); 6 degenerate (some parameter is not
-    determined by the data: calibration.yaml, the URDF and the launch file hold it at its initial
-    guess, marked as such); 7 failed (no calibration.yaml, URDF or launch file; result.json and
+    Exit status: 0 ok (every parameter determined within its tolerance: deploy the run's files);
+    6 degenerate (some parameter is not determined by the data: calibration.yaml, the URDF and the
+    launch file hold it at its initial guess, marked as such; or only weakly: its estimate, marked
+    weak); 7 failed (no calibration.yaml, URDF or launch file; result.json and
     report.html say why); 2-5 an error before a result (config, log, front end or solver, output).
 
     Examples:

@@ -201,13 +201,45 @@ def test_degenerate_deployables_hold_undetermined_parameters_at_the_tf_static_gu
             assert cal.odometry is not None and cal.odometry.params[p] == result.odometry.initial_params[p]
 
 
+@pytest.fixture(scope="module")
+def fig8_tight_wheels_run(tmp_path_factory):
+    """The figure-eight with wheel-scale tolerances of 0.1 %: more than its 35 s determine."""
+    tmp = tmp_path_factory.mktemp("fig8_tight")
+    cfg = tmp / "wheels.yaml"
+    cfg.write_text(
+        "solver:\n  observability:\n    tolerances:\n"
+        "      odometry_scale: 0.001\n      odometry_curvature_radpm: 0.001\n"
+    )
+    out = tmp / "run"
+    args = ["solve", str(SAMPLE), "--config", str(cfg), "--out", str(out), "--no-html", "-q"]
+    return runner.invoke(app, args), out
+
+
 def test_ok_solve_exits_0_and_deploys_the_estimate(fig8_run):
     res, out = fig8_run
     assert res.exit_code == 0, res.output
-    assert res.output.strip().splitlines()[-1].startswith("ok: every parameter determined")
+    last = res.output.strip().splitlines()[-1]
+    assert last.startswith("ok: every parameter determined by this data within its tolerance")
     assert "  map: re05 scan-to-map residual median " in res.output  # before -> after, per sensor
     assert all((out / f).is_file() for f in DEPLOYABLE)
-    assert "held_at_initial_guess" not in (out / "calibration.yaml").read_text()
+    text = (out / "calibration.yaml").read_text()
+    assert "held_at_initial_guess" not in text and "weak" not in text
+
+
+def test_a_weak_parameter_makes_the_solve_degenerate_and_is_deployed_marked(fig8_tight_wheels_run):
+    """Wheel scales wanted to 0.1 %, which 35 s of figure-eight do not give: exit 6, the scales
+    deployed at their estimate and marked weak, nothing held at the guess."""
+    res, out = fig8_tight_wheels_run
+    assert res.exit_code == EXIT_DEGENERATE == 6, res.output
+    last = res.output.strip().splitlines()[-1]
+    assert last.startswith("degenerate: every parameter determined by this data, but some only weakly")
+    assert "weak (deployed at the estimate, marked weak): odometry linear_scale" in last
+    assert all((out / f).is_file() for f in DEPLOYABLE)
+    cal = yaml.safe_load((out / "calibration.yaml").read_text())
+    assert "linear_scale" in cal["odometry"]["weak"] and "held_at_initial_guess" not in str(cal)
+    data = json.loads((out / "result.json").read_text())
+    assert data["status"] == "degenerate"
+    assert data["odometry"]["params"]["linear_scale"] == cal["odometry"]["params"]["linear_scale"]
 
 
 def test_failed_solve_exits_7_and_writes_no_deployable_files(failed_run):

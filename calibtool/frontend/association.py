@@ -257,29 +257,3 @@ def associate_planes(
         n_observations=np.array([len(groups[k]) for k in keep], np.int64),
         floor_landmark=keep.index(floor_k) if floor_k in keep else -1,
     )
-
-
-def association_changes(old_ids: ArrayLike, new_ids: ArrayLike) -> int:
-    """Observations whose grouping changed between two associations, whatever the numbering.
-
-    Each landmark of one is matched to the landmark most of its members had in the other; members
-    elsewhere (or moving to or from -1) count as changed. The larger count of both directions is
-    returned, so splits and merges both count.
-    """
-    old = np.asarray(old_ids, np.int64)
-    new = np.asarray(new_ids, np.int64)
-    if old.shape != new.shape:
-        raise FrontendError(f"associations differ in size: {old.shape} vs {new.shape}")
-    return max(_one_way_changes(old, new), _one_way_changes(new, old))
-
-
-def _one_way_changes(old: NDArray[np.int64], new: NDArray[np.int64]) -> int:
-    changed = 0
-    for lm in np.unique(new):
-        members = old[new == lm]
-        if lm < 0:
-            changed += int(np.sum(members >= 0))
-            continue
-        vals, counts = np.unique(members, return_counts=True)
-        changed += int(len(members) - counts.max()) if vals[np.argmax(counts)] >= 0 else len(members)
-    return changed

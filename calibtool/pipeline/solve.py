@@ -566,6 +566,8 @@ def _result(
     notes = [n for m in logs for s in m.sensors.values() for n in s.notes]
     notes += [n for m in logs for n in m.loss_notes]
     message = [out.message] if out.message else []
+    if out.noise_scale:
+        message.append(noise_fit_note(out.noise_scale))
     fl = setup.floor
     floor = None if fl is None else FloorInfo(fl.z_base_m, fl.source, fl.statement)
     return CalibrationResult(
@@ -600,6 +602,31 @@ def _result(
             if k in clouds_after
         },
         belief_npz=_belief_npz(logs, cfg, problem, out),
+    )
+
+
+_COMPONENTS = {
+    "odometry": ("roll", "pitch", "yaw", "x", "y", "z"),
+    "motion": ("roll", "pitch", "yaw", "x", "y", "z"),
+    "plane": ("normal", "normal", "distance"),
+}
+
+
+def noise_fit_note(scales: Mapping[str, Sequence[float]]) -> str:
+    """The result's note on noise models widened from the residuals (``solver.noise_fit``)."""
+    parts = []
+    for group, k in sorted(scales.items()):
+        names = _COMPONENTS.get(group.split(":")[0], ())
+        widened: dict[str, float] = {}
+        for c, v in enumerate(k):
+            if v > 1.0:
+                name = names[c] if c < len(names) else str(c)
+                widened[name] = max(widened.get(name, 0.0), float(v))
+        if widened:
+            parts.append(f"{group} " + ", ".join(f"{n} x{v:.2g}" for n, v in widened.items()))
+    return (
+        "noise models widened to match the residuals, which were wider than the models said "
+        f"(solver.noise_fit): {'; '.join(parts)}; the sigmas include it"
     )
 
 

@@ -2,15 +2,18 @@
 
 The rule, by status (docs/formats.md, "Deployable files"):
 
-- ``ok``: every parameter is determined by the data; the files hold the estimate.
-- ``degenerate``: a parameter the data do not determine (verdict ``unobservable``, or decided by its
-  prior: ``decided_by_prior``) is held at its initial guess (the log's ``/tf_static`` or the
-  config's ``initial_guess``; the odometry model's starting value), not at wherever it drifted
-  within its prior; the others hold the estimate. Each file marks the held parameters.
+- ``ok``: every estimated parameter is determined by the data within its tolerance; the files hold
+  the estimate.
+- ``degenerate``: some parameter is only ``weak`` (see below), or the data do not determine it
+  (verdict ``unobservable``, or decided by its prior: ``decided_by_prior``); such a parameter is
+  held at its initial guess (the log's ``/tf_static`` or the config's ``initial_guess``; the
+  odometry model's starting value), not at wherever it drifted within its prior; the others hold
+  the estimate. Each file marks the held parameters.
 - ``failed``: nothing is deployable; the run directory has no calibration.yaml, URDF or launch file.
 
 A ``weak`` parameter (determined, but to more than one tolerance) keeps its estimate, the best
-value there is, and is marked weak in every file. ``result.json`` keeps the solver's estimate and
+value there is, and is marked weak in every file; it makes the status ``degenerate`` (exit 6), never
+``ok``. ``result.json`` keeps the solver's estimate and
 records all of this under ``deployment``.
 """
 
@@ -127,11 +130,19 @@ def plan_deployment(result: CalibrationResult) -> Deployment:
             "in calibration.yaml, sensors.urdf.xacro and static_transforms.launch.py (the rest is the "
             "estimate); record a log that determines them (see the notes) before trusting them"
         )
+    elif result.status is ResultStatus.DEGENERATE and weak:
+        reason = (
+            "degenerate: every parameter determined by this data, but some only weakly (to more than one "
+            "tolerance); the deployable files hold the estimate; record more (calibtool plan-next says "
+            "what) before trusting them"
+        )
     elif result.status is ResultStatus.DEGENERATE:
         reason = "degenerate (see the notes); the deployable files hold the estimate"
     else:
-        some = ", some only weakly (to more than one tolerance)" if weak else ""
-        reason = f"ok: every parameter determined by this data{some}; the deployable files hold the estimate"
+        reason = (
+            "ok: every parameter determined by this data within its tolerance; the deployable files "
+            "hold the estimate"
+        )
     if weak:
         reason += f"; weak (deployed at the estimate, marked weak): {groups_text(weak)}"
     return Deployment(result.status, _held_values(result, held), held, weak, reason)

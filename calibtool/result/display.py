@@ -28,10 +28,10 @@ def format_quantity(value: float | None, unit: str, digits: int = 3) -> str:
 
 
 STATUS_WORDS: dict[ResultStatus, str] = {
-    ResultStatus.OK: "the solve converged and the data determine the calibration",
+    ResultStatus.OK: "the solve converged and the data determine every parameter within its tolerance",
     ResultStatus.DEGENERATE: (
-        "the solve converged, but the data leave some directions undetermined; those parameters stay "
-        "near their initial guess"
+        "the solve converged, but the data leave some parameters undetermined (held at their initial "
+        "guess) or determine them only to more than their tolerance (weak)"
     ),
     ResultStatus.FAILED: "the solve failed; the values are not a calibration",
 }

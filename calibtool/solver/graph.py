@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from calibtool.geometry import PARAM_NAMES_6DOF, inv_T, rotation_angle_rad
 from calibtool.solver import factors
-from calibtool.solver.noise import isotropic_pose_noise, plane_noise, pose_noise, robust
+from calibtool.solver.noise import isotropic_pose_noise, plane_noise, pose_noise, robust, widened
 from calibtool.solver.odometry import OdometryIntegrator, interval_sigmas
 from calibtool.solver.problem import CalibProblem, LandmarkKey, SensorMotionObs, SensorSpec, TrajectoryData
 from calibtool.solver.tangent import xyzrpy_from_tangent_jacobian
@@ -210,11 +210,14 @@ def _add_trajectory(
     sig = traj.odom_sigmas
     if sig is None:
         sig = interval_sigmas(integrator.integrate(problem.odometry.initial_vector()), cfg.odometry_noise)
+    k = problem.noise_scale.get("odometry")
     oop_m, oop_rad = cfg.odometry_noise.out_of_plane_sigma_m, cfg.odometry_noise.out_of_plane_sigma_rad
     for i in range(traj.n_poses - 1):
         noise: gtsam.noiseModel.Base = pose_noise(
             x_m=sig[i, 0], y_m=sig[i, 1], z_m=oop_m, roll_rad=oop_rad, pitch_rad=oop_rad, yaw_rad=sig[i, 2]
         )
+        if k is not None:
+            noise = widened(noise, k)
         if cfg.odometry_noise.robust:
             noise = robust(noise, cfg.robust)
         f = factors.odometry_factor(int(keys[i]), int(keys[i + 1]), BIAS_KEY, integrator, i, noise)
@@ -278,7 +281,9 @@ def _add_motion(
         return
     s_t = m.sigma_translation_m if m.sigma_translation_m is not None else cfg.sigma_translation_m
     s_r = m.sigma_rotation_rad if m.sigma_rotation_rad is not None else cfg.sigma_rotation_rad
-    noise = robust(isotropic_pose_noise(translation_m=s_t, rotation_rad=s_r), problem.settings.robust)
+    base: gtsam.noiseModel.Base = isotropic_pose_noise(translation_m=s_t, rotation_rad=s_r)
+    k = problem.noise_scale.get(f"motion:{m.sensor}")
+    noise = robust(base if k is None else widened(base, k), problem.settings.robust)
     keys = index.pose_keys[m.log]
     ki, kj, ke = int(keys[m.i]), int(keys[m.j]), index.extrinsic_keys[m.sensor]
     table = problem.trajectory(m.log).time_shifts
@@ -312,7 +317,9 @@ def _add_planes(
     cfg = problem.settings
     for row in rows:
         p = problem.planes[row]
-        noise = robust(plane_noise(p.coeffs, p.covariance, cfg.plane_noise), cfg.robust)
+        base: gtsam.noiseModel.Base = plane_noise(p.coeffs, p.covariance, cfg.plane_noise)
+        k = problem.noise_scale.get(f"plane:{p.sensor}")
+        noise = robust(base if k is None else widened(base, k), cfg.robust)
         keys = index.pose_keys[p.log]
         kx, ke, kl = (
             int(keys[p.pose_index]),

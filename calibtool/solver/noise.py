@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from functools import lru_cache
+from typing import cast
 
 import gtsam
 import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
-from calibtool.solver.settings import PlaneNoise, RobustKernel
+from calibtool.solver.settings import NoiseFit, PlaneNoise, RobustKernel
 from calibtool.solver.tangent import tangent_sigmas
 
 
@@ -75,3 +77,53 @@ def plane_noise(
 ) -> gtsam.noiseModel.Gaussian:
     """Gaussian noise of a plane measurement error (see :func:`plane_tangent_covariance`)."""
     return gtsam.noiseModel.Gaussian.Covariance(plane_tangent_covariance(coeffs, cov_coeffs, floor))
+
+
+def widened(base: gtsam.noiseModel.Base, scale: NDArray[np.float64]) -> gtsam.noiseModel.Base:
+    """``base`` with its whitened component i widened ``scale[i]`` times (``NoiseFit``).
+
+    A diagonal model's sigmas are multiplied; a full one's square-root information ``R`` becomes
+    ``diag(1 / scale) R``, so a residual that whitened to ``w`` whitens to ``w / scale``.
+    """
+    k = np.asarray(scale, float)
+    if isinstance(base, gtsam.noiseModel.Diagonal):
+        return gtsam.noiseModel.Diagonal.Sigmas(np.asarray(base.sigmas(), float) * k)
+    R = np.asarray(cast(gtsam.noiseModel.Gaussian, base).R(), float)
+    return gtsam.noiseModel.Gaussian.SqrtInformation(R / k[:, None])
+
+
+# median |z| of a standard normal: the robust sigma estimate of NoiseFit divides by it
+_MEDIAN_ABS_NORMAL = 0.6744897501960817
+
+
+def residual_scales(
+    whitened: Mapping[str, NDArray[np.float64]], settings: NoiseFit
+) -> dict[str, NDArray[np.float64]]:
+    """Per group, the robust scale ``(d,)`` of each component of its whitened residuals ``(n, d)``.
+
+    1.0 means the residuals are as wide as the noise model says (see ``NoiseFit``); groups with
+    fewer than ``settings.min_factors`` rows are left out.
+    """
+    out: dict[str, NDArray[np.float64]] = {}
+    for group, w in whitened.items():
+        w = np.asarray(w, float)
+        if w.ndim != 2 or len(w) < settings.min_factors:
+            continue
+        out[group] = np.array([_clipped_sigma(w[:, c]) for c in range(w.shape[1])])
+    return out
+
+
+# E[z^2 | |z| < 3] of a standard normal: a 3-sigma clipped spread is this much narrower than sigma
+_CLIPPED_VARIANCE_3 = 0.9733369246625415
+
+
+def _clipped_sigma(x: NDArray[np.float64], rounds: int = 5) -> float:
+    """Sigma of the bulk of ``x``: from the median absolute value, then the RMS of the values within
+    three sigmas, corrected for the clipping (a fifth gross outliers moves it by a few percent)."""
+    s = float(np.median(np.abs(x))) / _MEDIAN_ABS_NORMAL
+    for _ in range(rounds):
+        if s <= 0.0:
+            break
+        inner = x[np.abs(x) < 3.0 * s]
+        s = float(np.sqrt(np.mean(inner**2) / _CLIPPED_VARIANCE_3)) if len(inner) else s
+    return s

@@ -289,6 +289,7 @@ class CalibProblem:
     """Everything the back end needs; see the module docstring for frames and conventions.
 
     floor_height_m: z of the floor plane in ``base_link`` (0 when base_link lies on the floor).
+    noise_scale: see the field; groups as in ``GraphIndex.groups``.
     landmarks: keyed by ``(log name, landmark id)``.
     """
 
@@ -300,6 +301,9 @@ class CalibProblem:
     landmarks: Mapping[LandmarkKey, LandmarkInit]
     floor_height_m: float = 0.0
     settings: SolverConfig = field(default_factory=SolverConfig)
+    noise_scale: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
+    """Measurement group -> (d,) widening of each whitened component of its noise models (fitted from
+    the residuals, ``NoiseFit``; absent: as built)."""
 
     def sensor(self, name: str) -> SensorSpec:
         """The sensor called ``name``."""

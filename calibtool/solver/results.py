@@ -126,6 +126,9 @@ class SolveOutput:
     prior_dominated: tuple[str, ...] = ()
     belief: JointBelief | None = None
     """The joint belief over calibration, last poses and landmarks (None when the solve failed)."""
+    noise_scale: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    """Measurement group -> per whitened component, how many times its noise model was widened from
+    the residuals (``NoiseFit``); groups not widened are absent."""
 
     def landmark_coeffs(self) -> dict[LandmarkKey, NDArray[np.float64]]:
         """All landmarks keyed (log, id), planes (4,) in their log's odom frame."""

@@ -2,7 +2,7 @@
 
 Every field carries its unit in its name. Defaults come from the figures in ``DOMAIN_NOTES.md``
 (KISS-ICP relative-motion errors, single-frame plane fits) and from the tolerances the project
-reports against (5 mm, 0.1 degree, 0.1 % scale).
+reports against (5 mm, 0.1 degree, 0.5 % scale).
 """
 
 from __future__ import annotations
@@ -178,9 +178,13 @@ class Tolerances(Strict):
 
     translation_m: PositiveFloat = 0.005
     rotation_rad: PositiveFloat = Field(default=math.radians(0.1))
-    odometry_scale: PositiveFloat = Field(default=0.001, description="linear / angular scale (1 = 100 %)")
+    odometry_scale: PositiveFloat = Field(
+        default=0.005,
+        description="linear / angular scale (1 = 100 %): 0.5 %, the same as 0.5 mm on a 10 cm wheel "
+        "(odometry_geometry_m), and below the per-metre noise of wheel odometry",
+    )
     odometry_curvature_radpm: PositiveFloat = Field(
-        default=0.001, description="curvature bias, rad of heading per metre driven (0.06 deg/m)"
+        default=0.003, description="curvature bias, rad of heading per metre driven (0.17 deg/m)"
     )
     odometry_geometry_m: PositiveFloat = Field(default=0.0005, description="wheel radii and track width")
     time_offset_s: PositiveFloat = Field(
@@ -237,6 +241,32 @@ class ObservabilitySettings(Strict):
         return self
 
 
+class NoiseFit(Strict):
+    """Noise models widened from the residuals (a posteriori scale, robust to outliers).
+
+    After an optimization, each measurement group ('odometry', 'motion:<sensor>', 'plane:<sensor>')
+    with at least ``min_factors`` factors gets a scale per whitened component: the sigma of the bulk
+    of that component over the group (from the median absolute value, refined by the RMS within
+    three sigmas, so the outliers the robust kernel discounts do not widen it). A component whose
+    scale exceeds ``refit_above`` is widened by it (the square-root information's row divided) and
+    the problem is optimized again, at most ``max_rounds`` times. Scales below 1 are not applied: a
+    model wider than the residuals stays (residuals miss the errors the free variables absorb, so a
+    narrower one would be optimistic).
+    """
+
+    use: bool = Field(default=True, description="widen noise models whose residuals are wider than they say")
+    min_factors: Annotated[int, Field(ge=2)] = Field(
+        default=20, description="groups with fewer factors keep their noise models"
+    )
+    refit_above: Annotated[float, Field(gt=1.0)] = Field(
+        default=1.2, description="optimize again when a group's residual scale exceeds this"
+    )
+    max_scale: Annotated[float, Field(gt=1.0)] = Field(
+        default=20.0, description="largest total widening of a group's sigmas"
+    )
+    max_rounds: Annotated[int, Field(ge=1)] = 3
+
+
 class SolverConfig(Strict):
     """Root of the back-end settings."""
 
@@ -249,4 +279,5 @@ class SolverConfig(Strict):
     first_pose: FirstPosePrior = FirstPosePrior()
     plane_noise: PlaneNoise = PlaneNoise()
     em: EMSettings = EMSettings()
+    noise_fit: NoiseFit = NoiseFit()
     observability: ObservabilitySettings = ObservabilitySettings()

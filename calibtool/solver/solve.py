@@ -25,8 +25,9 @@ from calibtool.solver.calibration import (
     calibration_information,
     normalized_change,
 )
-from calibtool.solver.graph import GraphIndex, StartValues, build_graph, orient_landmarks
+from calibtool.solver.graph import BIAS_KEY, GraphIndex, StartValues, build_graph, orient_landmarks
 from calibtool.solver.lm import LMOutcome, levenberg_marquardt
+from calibtool.solver.noise import residual_scales
 from calibtool.solver.observability import CalibParam, ObservabilityResult, analyse_observability
 from calibtool.solver.odometry import OdometryIntegrator, excitation
 from calibtool.solver.problem import Association, CalibProblem, PlaneMeasurement
@@ -35,6 +36,9 @@ from calibtool.solver.settings import EMSettings
 from calibtool.solver.validate import validate_problem
 
 _NUMERICAL_ERRORS = (RuntimeError, ValueError, np.linalg.LinAlgError)
+
+Fingerprint = frozenset[frozenset[tuple[str, int, str, bytes]]]
+"""An association as a partition of the plane measurements (see :func:`association_fingerprint`)."""
 
 
 def solve(problem: CalibProblem) -> SolveOutput:
@@ -67,7 +71,12 @@ def _optimize(
 
 
 def _solve_from(problem: CalibProblem, start: StartValues) -> SolveOutput:
-    """Build, optimize and analyse, starting at ``start`` (priors stay those of the problem)."""
+    """Build, optimize and analyse, starting at ``start`` (priors stay those of the problem).
+
+    With ``settings.noise_fit`` on, a measurement group whose residuals are wider than its noise
+    model says has its sigmas widened and the problem is optimized again from the last estimate
+    (``NoiseFit``); the output's ``noise_scale`` holds the scales used.
+    """
     t0 = time.perf_counter()
     start = replace(start, landmarks=orient_landmarks(problem, start))
     odo, noise = problem.odometry, problem.settings.odometry_noise
@@ -80,18 +89,79 @@ def _solve_from(problem: CalibProblem, start: StartValues) -> SolveOutput:
         )
         for t in problem.trajectories
     }
-    graph, values, index = build_graph(problem, start, integrators)
-    t1 = time.perf_counter()
-    try:
-        outcome, trace = _optimize(graph, values, problem, index)
-    except _NUMERICAL_ERRORS as err:
-        return _output(problem, graph, values, index, [], "failed", one_line(f"optimization failed: {err}"))
+    fit = problem.settings.noise_fit
+    trace: list[ConvergenceStep] = []
+    for round_ in range(fit.max_rounds + 1 if fit.use else 1):
+        graph, values, index = build_graph(problem, start, integrators)
+        t1 = time.perf_counter()
+        try:
+            outcome, steps = _optimize(graph, values, problem, index)
+        except _NUMERICAL_ERRORS as err:
+            msg = one_line(f"optimization failed: {err}")
+            return _output(problem, graph, values, index, trace, "failed", msg)
+        trace += steps if not trace else steps[1:]
+        if not outcome.converged or not fit.use or round_ == fit.max_rounds:
+            break
+        widen = _widening(problem, graph, outcome.values, index)
+        if not widen:
+            break
+        merged = {**problem.noise_scale, **widen}
+        problem = replace(problem, noise_scale={g: k for g, k in merged.items() if np.any(k > 1.0)})
+        start = _start_from_values(outcome.values, index, start)
     t2 = time.perf_counter()
     status: Status = "ok" if outcome.converged else "failed"
     message = "" if outcome.converged else outcome.message
     out = _output(problem, graph, outcome.values, index, trace, status, message)
     timing = {"time_build_s": t1 - t0, "time_optimize_s": t2 - t1, "time_analyse_s": time.perf_counter() - t2}
-    return replace(out, diagnostics={**out.diagnostics, **timing})
+    scales = {g: tuple(float(v) for v in k) for g, k in problem.noise_scale.items()}
+    return replace(out, diagnostics={**out.diagnostics, **timing}, noise_scale=scales)
+
+
+_FITTED_GROUPS = ("odometry", "motion:", "plane:")
+
+
+def _widening(
+    problem: CalibProblem, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, index: GraphIndex
+) -> dict[str, np.ndarray]:
+    """New total scales (per whitened component, within [1, max_scale]) of the measurement groups
+    whose residuals call for a change by more than ``refit_above`` either way; {} when none does.
+
+    A scale carried from an earlier solve (an EM round that still had wrong associations) shrinks
+    back as the residuals narrow, never below 1."""
+    fit = problem.settings.noise_fit
+    blocks = assemble.residual_blocks(graph, values, index)
+    whitened = {g: b.whitened for g, b in blocks.items() if g.startswith(_FITTED_GROUPS)}
+    out = {}
+    for group, scale in residual_scales(whitened, fit).items():
+        old = np.asarray(problem.noise_scale.get(group, np.ones_like(scale)), float)
+        new = np.clip(old * scale, 1.0, fit.max_scale)
+        ratio = new / old
+        if np.any((ratio > fit.refit_above) | (ratio < 1.0 / fit.refit_above)):
+            out[group] = new
+    return out
+
+
+def _start_from_values(values: gtsam.Values, index: GraphIndex, start: StartValues) -> StartValues:
+    """Warm start at an optimization's values (landmarks without measurements keep ``start``'s)."""
+    return StartValues(
+        {k: values.atPose3(key).matrix() for k, key in index.extrinsic_keys.items()},
+        np.asarray(values.atVector(BIAS_KEY), float),
+        {
+            log: np.array([values.atPose3(int(k)).matrix() for k in keys])
+            for log, keys in index.pose_keys.items()
+        },
+        {
+            **start.landmarks,
+            **{
+                k: np.asarray(values.atOrientedPlane3(key).planeCoefficients(), float).reshape(4)
+                for k, key in index.landmark_keys.items()
+            },
+        },
+        {
+            **start.time_offset_s,
+            **{k: float(values.atVector(key)[0]) for k, key in index.time_offset_keys.items()},
+        },
+    )
 
 
 def _output(
@@ -113,7 +183,7 @@ def _output(
         status, message = "failed", "marginal covariance failed: " + one_line(str(err)).split(". ")[0]
     post_sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     obs = analyse_observability(info, params, post_sigma, problem.settings.observability)
-    if status == "ok" and obs.degenerate:
+    if status == "ok" and (obs.degenerate or "weak" in obs.verdicts):
         status, message = "degenerate", _degenerate_message(params, obs)
     return SolveOutput(
         status=status,
@@ -152,14 +222,23 @@ def _belief(
 
 
 def _degenerate_message(params: list[CalibParam], obs: ObservabilityResult) -> str:
-    """Which parameters the priors decided and which the data cannot see."""
+    """Which parameters the priors decided, which the data cannot see and which they see only weakly."""
     decided = [p.label for p, d in zip(params, obs.prior_dominated, strict=True) if d]
     unseen = [p.label for p, v in zip(params, obs.verdicts, strict=True) if v == "unobservable"]
+    weak = [
+        f"{p.label} ({s / p.tolerance:.1f} tolerances)"
+        for p, v, s in zip(params, obs.verdicts, obs.data_sigma, strict=True)
+        if v == "weak" and p.label not in decided
+    ]
     parts = []
     if decided:
         parts.append("decided by priors: " + ", ".join(decided))
     if unseen:
         parts.append("unobservable from the data: " + ", ".join(unseen))
+    if weak:
+        parts.append(
+            "determined by the data only to more than one tolerance (data-only sigma): " + ", ".join(weak)
+        )
     return "; ".join(parts)
 
 
@@ -196,7 +275,12 @@ def solve_em(
         if out.status == "failed":
             return replace(out, convergence=tuple(trace))
         assoc = reassociate(out)
-        nxt = replace(current, planes=tuple(assoc.planes), landmarks=dict(assoc.landmarks))
+        nxt = replace(
+            current,
+            planes=tuple(assoc.planes),
+            landmarks=dict(assoc.landmarks),
+            noise_scale={g: np.asarray(k, float) for g, k in out.noise_scale.items()},
+        )
         validate_problem(nxt)
         changes = count_association_changes(current.planes, nxt.planes)
         if changes == 0:  # the same problem again: the M-step would return the same optimum
@@ -227,7 +311,7 @@ class _EMState:
     """One EM round's state: the association its M-step used and that M-step's output."""
 
     round: int
-    fingerprint: frozenset[tuple[tuple[str, int, str, bytes], int]]
+    fingerprint: Fingerprint
     out: SolveOutput
 
 
@@ -240,8 +324,9 @@ def _settle_cycle(
 ) -> SolveOutput:
     """Stop EM on a cycle of associations: keep its lowest-cost state (the latest on a tie).
 
-    The status stays the kept M-step's. Parameters that differ between the cycle's states by more
-    than their tolerance become at least 'weak', and the message names them with the spread.
+    Parameters that differ between the cycle's states by more than their tolerance become at least
+    'weak', and the message names them with the spread; an 'ok' kept state then becomes 'degenerate'
+    (a weak parameter is never under 'ok'). Otherwise the status stays the kept M-step's.
     """
     costs = [s.out.final_cost for s in cycle]
     best = max((k for k, c in enumerate(costs) if c == min(costs)), default=len(cycle) - 1)
@@ -286,7 +371,8 @@ def _at_most_weak(out: SolveOutput, weak: list[CalibParam]) -> SolveOutput:
 
     sensors = {k: replace(s, observability=demote(s.observability, k)) for k, s in out.sensors.items()}
     odometry = replace(out.odometry, observability=demote(out.odometry.observability, "odometry"))
-    return replace(out, sensors=sensors, odometry=odometry)
+    status: Status = "degenerate" if out.status == "ok" and weak else out.status
+    return replace(out, sensors=sensors, odometry=odometry, status=status)
 
 
 def _start_from(out: SolveOutput, problem: CalibProblem) -> StartValues:
@@ -315,17 +401,44 @@ def _measurement_key(p: PlaneMeasurement) -> tuple[str, int, str, bytes]:
     return (p.log, p.pose_index, p.sensor, np.round(np.asarray(p.coeffs, float), 9).tobytes())
 
 
-def association_fingerprint(
-    planes: tuple[PlaneMeasurement, ...],
-) -> frozenset[tuple[tuple[str, int, str, bytes], int]]:
-    """The association as a set of (measurement key, landmark) pairs; equal sets, equal problems."""
-    return frozenset((_measurement_key(p), p.landmark) for p in planes)
+def association_fingerprint(planes: tuple[PlaneMeasurement, ...]) -> Fingerprint:
+    """The association as a partition of the measurements into landmarks, whatever the landmarks'
+    numbering (an E-step numbers them afresh); equal partitions, equal problems."""
+    groups: dict[tuple[str, int], set[tuple[str, int, str, bytes]]] = {}
+    for p in planes:
+        groups.setdefault((p.log, p.landmark), set()).add(_measurement_key(p))
+    return frozenset(frozenset(g) for g in groups.values())
 
 
 def count_association_changes(
     before: tuple[PlaneMeasurement, ...], after: tuple[PlaneMeasurement, ...]
 ) -> int:
-    """Observations whose landmark differs between two associations (added / removed ones count)."""
-    a = {_measurement_key(p): p.landmark for p in before}
-    b = {_measurement_key(p): p.landmark for p in after}
-    return sum(1 for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    """Observations whose grouping changed between two associations, whatever the numbering.
+
+    Each landmark of one is matched to the landmark most of its members had in the other; members
+    elsewhere (and measurements added or removed) count as changed. The larger count of both
+    directions is returned, so splits and merges both count.
+    """
+    a = {_measurement_key(p): (p.log, p.landmark) for p in before}
+    b = {_measurement_key(p): (p.log, p.landmark) for p in after}
+    keys = sorted(a.keys() | b.keys())
+    old, new = _coded([a.get(k) for k in keys]), _coded([b.get(k) for k in keys])
+    return max(_one_way_changes(old, new), _one_way_changes(new, old))
+
+
+def _coded(labels: list[tuple[str, int] | None]) -> np.ndarray:
+    """Labels as integers (-1 for None), numbered by first appearance."""
+    codes: dict[tuple[str, int], int] = {}
+    return np.array([-1 if x is None else codes.setdefault(x, len(codes)) for x in labels], np.int64)
+
+
+def _one_way_changes(old: np.ndarray, new: np.ndarray) -> int:
+    changed = 0
+    for lm in np.unique(new):
+        members = old[new == lm]
+        if lm < 0:
+            changed += int(np.sum(members >= 0))
+            continue
+        vals, counts = np.unique(members, return_counts=True)
+        changed += int(len(members) - counts.max()) if vals[np.argmax(counts)] >= 0 else len(members)
+    return changed

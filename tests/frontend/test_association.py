@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from calibtool.errors import FrontendError
-from calibtool.frontend.association import associate_planes, association_changes
+from calibtool.frontend.association import associate_planes
 from calibtool.frontend.floor import find_floor_in_sensor
 from calibtool.frontend.settings import AssociationSettings, FloorSettings
 from calibtool.geometry import T_from_xyz_rpy, make_T, transform_points
@@ -107,7 +107,6 @@ def test_result_does_not_depend_on_input_order() -> None:
     a = associate_planes(obs, poses, AssociationSettings(), FLOOR)
     perm = rng.permutation(len(obs))
     b = associate_planes([obs[i] for i in perm], poses[perm], AssociationSettings(), FLOOR)
-    assert association_changes(a.landmark_ids[perm], b.landmark_ids) == 0
     _check_grouping(b.landmark_ids, [truth[i] for i in perm])
     assert np.array_equal(a.landmark_ids[perm], b.landmark_ids)  # same numbering: by first sighting
     assert np.allclose(a.landmarks_world, b.landmarks_world)
@@ -129,15 +128,6 @@ def test_recent_matching_survives_heading_drift() -> None:
     # the floor is immune to planar drift: one landmark for every floor observation
     assert len(np.unique(recent.landmark_ids[truth_arr == 0])) == 1
     assert recent.floor_landmark == recent.landmark_ids[truth_arr == 0][0]
-
-
-def test_association_changes_ignores_numbering() -> None:
-    a = np.array([0, 0, 1, 1, 2, -1])
-    assert association_changes(a, np.array([5, 5, 3, 3, 4, -1])) == 0
-    assert association_changes(a, np.array([0, 0, 1, 2, 2, -1])) == 1
-    assert association_changes(a, np.array([0, 0, 0, 0, 2, -1])) == 2  # a merge
-    with pytest.raises(FrontendError, match="differ in size"):
-        association_changes(a, a[:-1])
 
 
 def test_mismatched_poses_and_empty_input() -> None:

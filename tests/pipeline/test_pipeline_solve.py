@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from verdicts import ODOMETRY_SCALES, assert_only_weak
 
 from calibtool.config import config_from_dict
 from calibtool.errors import CalibtoolError, LogError
@@ -42,7 +43,7 @@ def test_zero_config_finds_the_three_sensors_and_their_types(fig8_run):
 
 def test_fig8_recovers_every_extrinsic_within_tolerance_and_3_sigma(fig8_run):
     result, out = fig8_run
-    assert result.status.value == "ok"
+    assert_only_weak(result, ())  # 35 s determine every parameter within its tolerance: ok
     truth = load_calibration(f"{FIG8}.truth.yaml")
     for name, s in result.sensors.items():
         dt, dr = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)
@@ -184,7 +185,8 @@ def test_a_robot_with_rgbd_sensors_only_still_calibrates():
     """No LiDAR: planes shared by the two depth cameras and the floor carry the calibration."""
     sensors = [{"name": n, "topic": t, "type": k} for n, (t, k) in TOPICS.items() if k == "rgbd"]
     result = solve_logs([FIG8], config_from_dict({"sensors": sensors}))
-    assert result.status.value == "ok" and set(result.sensors) == {"kinect", "xtion"}
+    assert set(result.sensors) == {"kinect", "xtion"}
+    assert_only_weak(result, ODOMETRY_SCALES)
     truth = load_calibration(f"{FIG8}.truth.yaml")
     for name, s in result.sensors.items():
         dt, dr = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)

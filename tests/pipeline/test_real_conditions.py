@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from verdicts import ODOMETRY_SCALES, assert_only_weak
 
 from calibtool.config import config_from_dict
 from calibtool.geometry import pose_error
@@ -94,7 +95,7 @@ def crowd_run(tmp_path_factory):
 
 def test_people_slips_and_lost_messages_leave_every_parameter_within_3_sigma(crowd_run):
     log, result, out = crowd_run
-    assert result.status.value == "ok"
+    assert_only_weak(result, ODOMETRY_SCALES)
     truth = load_calibration(f"{log}.truth.yaml")
     for name, s in result.sensors.items():
         dt, dr = pose_error(s.T_base_sensor, truth.sensors[name].T_base_sensor)

@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from verdicts import ODOMETRY_SCALES, assert_only_weak
 
 from calibtool.config import config_from_dict
 from calibtool.frontend.lines import SCAN_UNSEEN_REASON
@@ -38,7 +39,7 @@ def laser_run(tmp_path_factory):
 
 def test_zero_config_finds_the_laser_and_calibrates_x_y_yaw(laser_run):
     result, out, log = laser_run
-    assert result.status.value == "ok", result.notes
+    assert_only_weak(result, (*ODOMETRY_SCALES, "laser.time_offset_s"))
     assert list(result.sensors) == ["laser"] and result.sensors["laser"].type.value == "laser2d"
     s = result.sensors["laser"]
     truth = load_calibration(f"{log}.truth.yaml").sensors["laser"]

@@ -132,9 +132,9 @@ def _alternating(problem: CalibProblem, other: CalibProblem):  # type: ignore[no
 
 def test_em_settles_a_two_state_cycle_at_its_lowest_cost() -> None:
     """E-steps alternating between two associations: EM stops when the first comes back (round 2),
-    well before its round limit, keeps the lower-cost state and says so; the status stays the
-    M-step's. Without a robust kernel the two states differ by centimetres: the parameters the
-    wrong labels pull on are judged at most 'weak' and named in the message."""
+    well before its round limit, keeps the lower-cost state and says so. Without a robust kernel the
+    two states differ by centimetres: the parameters the wrong labels pull on are judged at most
+    'weak' and named in the message, which makes the kept 'ok' state 'degenerate'."""
     cfg = SolverConfig(robust=RobustKernel(kind="none"))
     problem, _ = scenes.make_problem({"fig8": scenes.figure_eight_and_spins()}, seed=6, settings=cfg)
     bad, n_bad = _corrupt(problem)
@@ -148,7 +148,7 @@ def test_em_settles_a_two_state_cycle_at_its_lowest_cost() -> None:
     first, corrupted = solve(problem), solve(bad)
     assert first.final_cost < corrupted.final_cost
     assert out.final_cost == pytest.approx(first.final_cost, rel=1e-6)  # the correct labels cost less
-    assert out.status == first.status
+    assert first.status == "ok" and out.status == "degenerate"  # a weak parameter is never under ok
     named = [p for p in out.calib_param_names if f" {p} (" in out.message]
     assert named, out.message
     for label in named:
@@ -182,3 +182,21 @@ def test_count_association_changes() -> None:
     bad, n_bad = _corrupt(replace(problem, planes=problem.planes))
     assert count_association_changes(problem.planes, bad.planes) == n_bad > 0
     assert count_association_changes(problem.planes, problem.planes[1:]) == 1
+
+
+def test_association_changes_and_fingerprints_ignore_the_landmark_numbering() -> None:
+    problem, _ = scenes.make_problem({"spin": [(0.0, 0.8, 4.0)]}, seed=7, sensor_names=("lidar",))
+    planes = problem.planes
+    renumbered = tuple(replace(p, landmark=p.landmark + 100) for p in planes)
+    assert count_association_changes(planes, renumbered) == 0
+    assert association_fingerprint(planes) == association_fingerprint(renumbered)
+    ids = sorted({p.landmark for p in planes})
+    a, b = ids[0], ids[1]
+    n_b = sum(p.landmark == b for p in planes)
+    merged = tuple(replace(p, landmark=a) if p.landmark == b else p for p in planes)  # b joins a
+    assert count_association_changes(planes, merged) == n_b
+    assert association_fingerprint(planes) != association_fingerprint(merged)
+    one = next(k for k, p in enumerate(planes) if p.landmark == a)
+    moved = tuple(replace(p, landmark=b) if k == one else p for k, p in enumerate(planes))
+    assert count_association_changes(planes, moved) == 1
+    assert count_association_changes(planes, planes[:-1]) == 1  # a measurement dropped

@@ -9,8 +9,15 @@ import numpy as np
 import pytest
 
 from calibtool.geometry import T_from_xyz_rpy, vec6_from_T, wrap_angle_rad
-from calibtool.solver.noise import kernel_width, plane_tangent_covariance, pose_noise, robust
-from calibtool.solver.settings import PlaneNoise, RobustKernel
+from calibtool.solver.noise import (
+    kernel_width,
+    plane_tangent_covariance,
+    pose_noise,
+    residual_scales,
+    robust,
+    widened,
+)
+from calibtool.solver.settings import NoiseFit, PlaneNoise, RobustKernel
 from calibtool.solver.tangent import covariance_xyzrpy, information_xyzrpy, xyzrpy_from_tangent_jacobian
 
 OPTICAL = T_from_xyz_rpy([0.2, -0.1, 0.3], [-math.pi / 2, 0.0, -math.pi / 2])
@@ -86,3 +93,23 @@ def test_robust_width_follows_the_chi_square_quantile() -> None:
         0.5, abs=1e-3
     )
     assert robust(base, RobustKernel(kind="none")) is base
+
+
+def test_residual_scales_are_robust_sigma_estimates_per_component() -> None:
+    rng = np.random.default_rng(3)
+    w = rng.standard_normal((4000, 3)) * np.array([1.0, 3.0, 0.5])
+    w[:800] *= 40.0  # a fifth gross outliers: the median hardly moves
+    scales = residual_scales({"plane:a": w, "plane:few": w[:5]}, NoiseFit())
+    assert set(scales) == {"plane:a"}  # fewer than min_factors rows: left out
+    np.testing.assert_allclose(scales["plane:a"], [1.0, 3.0, 0.5], rtol=0.2)
+    assert scales["plane:a"][1] > 2.5  # an outlier-free estimate would be 3; a mean-based one ~18
+
+
+def test_widened_noise_divides_each_whitened_component() -> None:
+    e = np.array([0.3, -0.2, 0.5])
+    k = np.array([2.0, 1.0, 4.0])
+    diag = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.1, 0.2, 0.3]))
+    np.testing.assert_allclose(widened(diag, k).whiten(e), diag.whiten(e) / k)
+    C = np.array([[4.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 9.0]]) * 1e-4
+    full = gtsam.noiseModel.Gaussian.Covariance(C)
+    np.testing.assert_allclose(widened(full, k).whiten(e), full.whiten(e) / k)

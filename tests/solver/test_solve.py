@@ -108,7 +108,7 @@ def test_straight_line_flags_the_lever_arm_and_turning_scale() -> None:
     for name, est in out.sensors.items():
         assert est.observability["x"] != "observable" and est.observability["y"] != "observable", name
         assert est.observability["z"] == "observable"
-    assert out.odometry.observability["angular_scale"] == "unobservable"
+    assert out.odometry.observability["angular_scale"] in ("weak", "unobservable")  # no turn to see it
     assert any("x/y" in d and "curvatures" in d for d in out.unobservable_directions)
     _assert_truth_within_3_sigma(out, truth)
 
@@ -130,7 +130,7 @@ def test_two_degenerate_logs_together_calibrate_the_shared_parameters() -> None:
     spin_only, _ = scenes.make_problem({"spin": SPIN}, seed=2)
     alone = solve(spin_only)
     assert alone.status == "degenerate"
-    assert alone.odometry.observability["linear_scale"] == "unobservable"
+    assert alone.odometry.observability["linear_scale"] in ("weak", "unobservable")  # spins drive nowhere
 
 
 def test_sensor_without_measurements_is_decided_by_its_prior() -> None:
@@ -181,3 +181,43 @@ def test_the_cauchy_kernel_converges_from_30_cm_and_17_degrees_off() -> None:
     for name, s in out.sensors.items():
         dt, dr = pose_error(s.T_base_sensor, truth.T_base_sensor[name])
         assert dt < 0.005 and dr < np.radians(0.1), (name, dt, np.degrees(dr))
+
+
+def _overconfident_odometry(noise_fit: bool) -> tuple[CalibProblem, Truth]:
+    """The figure-eight with the wheel odometry claiming sigmas 10 times too small."""
+    settings = SolverConfig.model_validate({"noise_fit": {"use": noise_fit}})
+    problem, truth = scenes.make_problem({"fig8": scenes.figure_eight_and_spins()}, seed=0, settings=settings)
+    trajs = tuple(replace(t, odom_sigmas=np.asarray(t.odom_sigmas) / 10.0) for t in problem.trajectories)
+    return replace(problem, trajectories=trajs), truth
+
+
+def _odometry_z(out: SolveOutput, truth: Truth) -> np.ndarray:
+    odo = out.odometry
+    return np.abs(np.array(list(odo.params.values())) - truth.omega) / np.array(list(odo.sigma.values()))
+
+
+def test_plane_noise_narrower_than_the_residuals_is_widened_by_the_right_factor() -> None:
+    settings = SolverConfig.model_validate(
+        {"plane_noise": {"floor_normal_rad": 1e-7, "floor_distance_m": 1e-7}}
+    )
+    problem, truth = scenes.make_problem({"fig8": scenes.figure_eight_and_spins()}, seed=0, settings=settings)
+    planes = tuple(replace(p, covariance=p.covariance / 25.0) for p in problem.planes)  # sigmas 5x too small
+    out = solve(replace(problem, planes=planes))
+    for sensor in ("lidar", "kinect", "xtion"):
+        scale = np.asarray(out.noise_scale[f"plane:{sensor}"])
+        assert np.all((scale > 3.5) & (scale < 6.5)), (sensor, scale)
+    assert "odometry" not in out.noise_scale  # its model is right: left as it is
+    assert out.status == "ok", out.message
+    _assert_truth_within_3_sigma(out, truth)
+
+
+def test_odometry_heading_noise_narrower_than_the_residuals_is_widened_and_its_sigma_follows() -> None:
+    naive, truth = _overconfident_odometry(noise_fit=False)
+    fitted, _ = _overconfident_odometry(noise_fit=True)
+    out_naive, out_fit = solve(naive), solve(fitted)
+    assert out_naive.noise_scale == {}
+    assert _odometry_z(out_naive, truth).max() > 3.0  # the claimed sigmas make it optimistic
+    scale = np.asarray(out_fit.noise_scale["odometry"])
+    assert scale[2] > 5.0, scale  # the heading, claimed 10 times too narrow
+    assert out_fit.odometry.sigma["angular_scale"] > 2.0 * out_naive.odometry.sigma["angular_scale"]
+    assert _odometry_z(out_fit, truth)[1] < _odometry_z(out_naive, truth)[1]
