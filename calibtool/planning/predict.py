@@ -23,6 +23,7 @@ visible samples with that count and noise.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -61,19 +62,23 @@ class DrivePath:
         t = np.clip(np.asarray(t_s, float), self.t_s[0], self.t_s[-1])
         x = np.interp(t, self.t_s, self.xy_m[:, 0])
         y = np.interp(t, self.t_s, self.xy_m[:, 1])
-        th = np.interp(t, self.t_s, np.unwrap(self.yaw_rad))
+        th = np.interp(t, self.t_s, self._yaw_unwrapped)
         return planar_poses(x, y, th)
+
+    @cached_property
+    def _yaw_unwrapped(self) -> NDArray[np.float64]:
+        return np.unwrap(self.yaw_rad)
 
 
 def planar_poses(x: NDArray, y: NDArray, th: NDArray, z: float = 0.0) -> NDArray[np.float64]:
     """(K, 4, 4) poses from planar coordinates."""
     n = len(x)
-    T = np.zeros((n, 4, 4))
+    T = np.zeros((n, 16))  # filled by flat columns: faster than strided (n, 4, 4) writes
     c, s = np.cos(th), np.sin(th)
-    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
-    T[:, 2, 2] = T[:, 3, 3] = 1.0
-    T[:, 0, 3], T[:, 1, 3], T[:, 2, 3] = x, y, z
-    return T
+    T[:, 0], T[:, 1], T[:, 4], T[:, 5] = c, -s, s, c
+    T[:, 10] = T[:, 15] = 1.0
+    T[:, 3], T[:, 7], T[:, 11] = x, y, z
+    return T.reshape(n, 4, 4)
 
 
 # ------------------------------------------------------------------------------ measurement model
@@ -92,6 +97,12 @@ class SensorNoise:
     def variance_m2(self, range_m: float) -> float:
         """Point-to-plane variance at ``range_m``."""
         return self.sigma2_m2 if self.sigma2_per_range2 <= 0 else self.sigma2_per_range2 * range_m**2
+
+    def variances_m2(self, range_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`variance_m2` of each range of ``range_m``."""
+        if self.sigma2_per_range2 <= 0:
+            return np.full(len(range_m), self.sigma2_m2)
+        return self.sigma2_per_range2 * np.asarray(range_m, float) ** 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,34 +220,42 @@ def visible_samples(
     Q = np.matmul(rays, R)  # in the sensor frame: Q[k, p] = R[k]^T rays[k, p]
     r = np.sqrt(np.sum(Q * Q, axis=2))
     ok = (r >= model.range_m[0]) & (r <= model.range_m[1])
-    e, a = direction_bins(Q.reshape(-1, 3))
+    # the other tests on the (pose, sample) pairs in range only
+    kk, pp = np.nonzero(ok)
+    q = Q[kk, pp]
+    e, a = direction_bins(q)
     if model.type == "laser2d":  # its scan plane: the azimuths it saw, samples near the plane
         azimuths: NDArray[np.bool_] = np.any(np.asarray(model.direction_mask, bool), axis=0)
-        ok &= azimuths[a].reshape(ok.shape) & (np.abs(Q[:, :, 2]) <= SCAN_BAND_M)
+        keep = azimuths[a] & (np.abs(q[:, 2]) <= SCAN_BAND_M)
     else:
-        ok &= model.direction_mask[e, a].reshape(ok.shape)
-    sin_inc = np.abs(np.sum(rays * parts.normal[None], axis=2)) / np.maximum(r, 1e-9)
-    ok &= sin_inc >= np.sin(min_incidence_rad)
+        keep = model.direction_mask[e, a]
+    kk, pp = kk[keep], pp[keep]
+    ray, rk = rays[kk, pp], r[kk, pp]
+    sin_inc = np.abs(np.sum(ray * parts.normal[pp], axis=1)) / np.maximum(rk, 1e-9)
+    keep = sin_inc >= np.sin(min_incidence_rad)
+    kk, pp, ray, rk, sin_inc = kk[keep], pp[keep], ray[keep], rk[keep], sin_inc[keep]
+    ok = np.zeros_like(ok)
+    ok[kk, pp] = True
     if not len(parts.occupied_xy):
         return ok
+    # occlusion, every pose at once: the nearest occupied cell per polar bin around each sensor
     bin_rad = 2 * np.pi / POLAR_BINS
-    for k in range(len(T)):
-        wall = ok[k] & ~parts.floor
-        if not wall.any():
-            continue
-        o = t[k, :2]
-        d_occ = parts.occupied_xy - o
-        b_occ = ((np.arctan2(d_occ[:, 1], d_occ[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
-        nearest = np.full(POLAR_BINS, np.inf)
-        np.minimum.at(nearest, b_occ, np.hypot(d_occ[:, 0], d_occ[:, 1]))
-        w = np.flatnonzero(wall)
-        d = rays[k, w, :2]
-        r2 = np.hypot(d[:, 0], d[:, 1])
-        bb = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
-        si = np.clip(sin_inc[k, w], 0.0, 1.0)
-        tan_inc = np.maximum(si / np.maximum(np.sqrt(1.0 - si**2), 1e-9), 0.05)
-        margin = OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc
-        ok[k, w[nearest[bb] < r2 - margin]] = False
+    wall = ~parts.floor[pp]
+    kw, w, d, si = kk[wall], pp[wall], ray[wall, :2], np.clip(sin_inc[wall], 0.0, 1.0)
+    if not len(kw):
+        return ok
+    poses = np.unique(kw)  # the poses with a visible wall sample
+    d_occ = parts.occupied_xy[None, :, :] - t[poses, None, :2]  # (K', O, 2)
+    b_occ = ((np.arctan2(d_occ[..., 1], d_occ[..., 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
+    b_occ += POLAR_BINS * np.arange(len(poses))[:, None]
+    nearest = np.full(len(poses) * POLAR_BINS, np.inf)
+    np.minimum.at(nearest, b_occ.ravel(), np.hypot(d_occ[..., 0], d_occ[..., 1]).ravel())
+    r2 = np.hypot(d[:, 0], d[:, 1])
+    bb = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
+    tan_inc = np.maximum(si / np.maximum(np.sqrt(1.0 - si**2), 1e-9), 0.05)
+    margin = OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc
+    hidden = nearest[np.searchsorted(poses, kw) * POLAR_BINS + bb] < r2 - margin
+    ok[kw[hidden], w[hidden]] = False
     return ok
 
 
@@ -570,17 +589,24 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     if not ok.any():
         return found
     T_so = np.linalg.inv(T_os)
-    P = np.matmul(T_so[kk, :3, :3], parts.xyz[pp, :, None])[:, :, 0] + T_so[kk, :3, 3]
-    sums = np.zeros((K * L, 3))
-    np.add.at(sums, bins, P)
-    outer = np.zeros((K * L, 3, 3))
-    np.add.at(outer, bins, P[:, :, None] * P[:, None, :])
-    ranges = np.bincount(bins, weights=np.linalg.norm(P, axis=1), minlength=K * L)
     ck, cl = np.nonzero(ok)
     g = ck * L + cl
+    # the moments of the samples of the planes that count, per (keyframe, plane): slot of g
+    slot = np.full(K * L, -1, np.intp)
+    slot[g] = np.arange(len(g))
+    s_vis = slot[bins]
+    use = s_vis >= 0
+    kk, pp, s_vis = kk[use], pp[use], s_vis[use]
+    P = np.matmul(T_so[kk, :3, :3], parts.xyz[pp, :, None])[:, :, 0] + T_so[kk, :3, 3]
+    sums = np.column_stack([np.bincount(s_vis, weights=P[:, a], minlength=len(g)) for a in range(3)])
+    outer = np.empty((len(g), 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            outer[:, a, b] = outer[:, b, a] = np.bincount(s_vis, weights=P[:, a] * P[:, b], minlength=len(g))
+    ranges = np.bincount(s_vis, weights=np.linalg.norm(P, axis=1), minlength=len(g))
     n_vis = counts[ck, cl].astype(float)
-    c = sums[g] / n_vis[:, None]
-    S = outer[g] - n_vis[:, None, None] * c[:, :, None] * c[:, None, :]
+    c = sums / n_vis[:, None]
+    S = outer - n_vis[:, None, None] * c[:, :, None] * c[:, None, :]
     q = log.landmark_coeffs[cl]  # planes in odom, into each keyframe's sensor frame
     R_so, t_so = T_so[ck, :3, :3], T_so[ck, :3, 3]
     n = np.matmul(R_so, q[:, :3, None])[:, :, 0]
@@ -590,7 +616,7 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
     E = np.stack([e1, np.cross(n, e1)], axis=2)  # (G, 3, 2) in-plane basis
     n_pred = n_vis * noise.inliers_per_sample
-    sigma2 = np.array([noise.variance_m2(r) for r in ranges[g] / n_vis])
+    sigma2 = noise.variances_m2(ranges / n_vis)
     if settings.tilt_sigma_rad > 0:  # a 2D laser: the line its scan plane cuts from each plane
         wide, cov = _line_covariances(n, c, S, n_vis, n_pred, sigma2, settings)
     else:

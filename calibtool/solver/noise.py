@@ -7,7 +7,6 @@ from functools import lru_cache
 import gtsam
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
 from calibtool.solver.settings import PlaneNoise, RobustKernel
 from calibtool.solver.tangent import tangent_sigmas
@@ -34,6 +33,8 @@ def kernel_width(kernel: RobustKernel, dim: int) -> float:
 
 @lru_cache(maxsize=64)
 def _chi_quantile(quantile: float, dim: int) -> float:
+    from scipy.stats import chi2  # here: scipy.stats takes most of a second to import
+
     return float(np.sqrt(chi2.ppf(quantile, dim)))
 
 
