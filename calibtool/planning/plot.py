@@ -142,9 +142,12 @@ def plot_plan(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(13.0, 6.0), dpi=100, layout="constrained")
+    # fixed margins (room for the rotated parameter labels): a layout engine measures every text
+    # and would take most of the drawing time
+    fig = Figure(figsize=(13.0, 6.0), dpi=100)
     FigureCanvasAgg(fig)
     ax_map, ax_sigma = fig.subplots(1, 2, width_ratios=[1.2, 1.0])
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.3, top=0.94, wspace=0.12)
     _map_panel(ax_map, grid, ro, planes_xy, _start_pose(start), fig)
     _sigma_panel(ax_sigma, current_sigma, predicted_sigma, tolerances)
     buf = io.BytesIO()
