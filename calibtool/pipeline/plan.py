@@ -212,8 +212,12 @@ def _extender(model: MeasurementModel, jobs: int) -> Iterator[ExtendMany | None]
     with multiprocessing.get_context("fork").Pool(jobs, _init_worker, (model,)) as pool:
 
         def many(pairs: list[tuple[DriveState, DrivePath]]) -> list[DriveState]:
-            chunk = max(1, len(pairs) // (4 * jobs))
-            return pool.map(_extend_task, pairs, chunksize=chunk)
+            # one task at a time, the longest drives first: no worker idles at the end of a depth
+            # behind a long chunk of tasks (a task's transfer costs far less than its work)
+            order = sorted(range(len(pairs)), key=lambda i: -float(pairs[i][1].t_s[-1]))
+            done = pool.map(_extend_task, [pairs[i] for i in order], chunksize=1)
+            at = {i: k for k, i in enumerate(order)}
+            return [done[at[i]] for i in range(len(pairs))]
 
         yield many
 
