@@ -7,6 +7,7 @@ from functools import lru_cache
 import gtsam
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import gammaincinv
 
 from calibtool.solver.settings import PlaneNoise, RobustKernel
 from calibtool.solver.tangent import tangent_sigmas
@@ -33,9 +34,9 @@ def kernel_width(kernel: RobustKernel, dim: int) -> float:
 
 @lru_cache(maxsize=64)
 def _chi_quantile(quantile: float, dim: int) -> float:
-    from scipy.stats import chi2  # here: scipy.stats takes most of a second to import
-
-    return float(np.sqrt(chi2.ppf(quantile, dim)))
+    # chi2.ppf(q, k) is 2 gammaincinv(k / 2, q) (scipy.stats computes it so); scipy.stats itself
+    # would take half a second to import
+    return float(np.sqrt(2.0 * gammaincinv(dim / 2, quantile)))
 
 
 def robust(base: gtsam.noiseModel.Base, kernel: RobustKernel) -> gtsam.noiseModel.Base:

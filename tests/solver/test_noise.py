@@ -86,3 +86,12 @@ def test_robust_width_follows_the_chi_square_quantile() -> None:
         0.5, abs=1e-3
     )
     assert robust(base, RobustKernel(kind="none")) is base
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3, 6])
+@pytest.mark.parametrize("quantile", [0.9, 0.95, 0.99])
+def test_robust_width_is_the_chi_quantile_of_scipy_stats(dim: int, quantile: float) -> None:
+    from scipy.stats import chi2
+
+    k = RobustKernel(kind="cauchy", width_quantile=quantile)
+    assert kernel_width(k, dim) == float(np.sqrt(chi2.ppf(quantile, dim)))
