@@ -21,6 +21,7 @@ from __future__ import annotations
 import io
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,26 @@ def direction_bins(points_xyz: NDArray[np.floating]) -> tuple[NDArray[np.intp], 
     return e, a
 
 
+def view_cone(direction_mask: NDArray[np.bool_]) -> tuple[NDArray[np.float64], float]:
+    """A cone (unit axis (3,), cosine of its half angle) holding every direction of the bins set in
+    ``direction_mask`` (see :class:`SensorModel`), with a bin's diagonal to spare; a half angle
+    of 180 degrees (cosine -1) when the bins spread over more than a hemisphere."""
+    e, a = np.nonzero(np.asarray(direction_mask, bool))
+    if not len(e):
+        return np.array([1.0, 0.0, 0.0]), -1.0
+    el_lo, az_lo = e * DIRECTION_BIN_RAD - np.pi / 2, a * DIRECTION_BIN_RAD - np.pi
+    corners = [(el_lo + i * DIRECTION_BIN_RAD, az_lo + j * DIRECTION_BIN_RAD) for i in (0, 1) for j in (0, 1)]
+    el = np.concatenate([c[0] for c in corners])
+    az = np.concatenate([c[1] for c in corners])
+    u = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    axis = u.mean(axis=0)
+    if np.linalg.norm(axis) < 1e-6:
+        return np.array([1.0, 0.0, 0.0]), -1.0
+    axis /= np.linalg.norm(axis)
+    half = float(np.arccos(np.clip(u @ axis, -1.0, 1.0)).max()) + np.sqrt(2.0) * DIRECTION_BIN_RAD
+    return axis, (float(np.cos(half)) if half < np.pi / 2 else -1.0)
+
+
 @dataclass(frozen=True, eq=False)
 class SensorModel:
     """What a sensor's clouds covered, in its own frame (any convention: a camera's optical frame
@@ -66,6 +87,11 @@ class SensorModel:
     plane_weight: float = 1.0
     """Mean robust-kernel weight of its plane factors at the solution (the share of their
     information a solve keeps: residuals are never zero)."""
+
+    @cached_property
+    def cone(self) -> tuple[NDArray[np.float64], float]:
+        """:func:`view_cone` of :attr:`direction_mask`: no direction outside it is in the mask."""
+        return view_cone(self.direction_mask)
 
 
 @dataclass(frozen=True, eq=False)

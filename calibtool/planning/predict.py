@@ -220,7 +220,10 @@ def visible_samples(
     Q = np.matmul(rays, R)  # in the sensor frame: Q[k, p] = R[k]^T rays[k, p]
     r = np.sqrt(np.sum(Q * Q, axis=2))
     ok = (r >= model.range_m[0]) & (r <= model.range_m[1])
-    # the other tests on the (pose, sample) pairs in range only
+    axis, cos_half = model.cone  # no direction outside it is in the direction mask
+    if cos_half > -1.0:
+        ok &= Q @ axis >= cos_half * r
+    # the other tests on the (pose, sample) pairs in range and in the cone only
     kk, pp = np.nonzero(ok)
     q = Q[kk, pp]
     e, a = direction_bins(q)

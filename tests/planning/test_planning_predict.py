@@ -1,0 +1,128 @@
+"""Visibility of the saved planes' samples from predicted sensor poses: the vectorized test over
+all poses at once agrees with the one-pose-at-a-time definition, occlusion included."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calibtool.planning.belief import (
+    DIRECTION_BIN_RAD,
+    N_AZIMUTH_BINS,
+    N_ELEVATION_BINS,
+    SensorModel,
+    direction_bins,
+    view_cone,
+)
+from calibtool.planning.predict import OCCLUSION_MARGIN_M, POLAR_BINS, SeenParts, visible_samples
+
+
+class _Sensors:
+    """The part of a Belief visibility reads: the sensor models by name."""
+
+    def __init__(self, *sensors: SensorModel) -> None:
+        self.sensors = sensors
+
+    def sensor_index(self, name: str) -> int:
+        return next(i for i, s in enumerate(self.sensors) if s.name == name)
+
+
+def _mask(el_deg: tuple[float, float], az_deg: tuple[float, float]) -> np.ndarray:
+    e = (np.arange(N_ELEVATION_BINS) + 0.5) * DIRECTION_BIN_RAD - np.pi / 2
+    a = (np.arange(N_AZIMUTH_BINS) + 0.5) * DIRECTION_BIN_RAD - np.pi
+    el_ok = (e >= np.radians(el_deg[0])) & (e <= np.radians(el_deg[1]))
+    az_ok = (a >= np.radians(az_deg[0])) & (a <= np.radians(az_deg[1]))
+    return el_ok[:, None] & az_ok[None, :]
+
+
+def _room(rng: np.random.Generator) -> SeenParts:
+    """Four walls of a 6 x 4 m room and its floor as samples, a pillar of occupied cells."""
+    walls = []
+    for x0, y0, x1, y1, n in ((-3, -2, 3, -2, (0, 1)), (3, -2, 3, 2, (-1, 0)), (3, 2, -3, 2, (0, -1))):
+        s = rng.uniform(0, 1, 150)
+        z = rng.uniform(0.0, 2.0, 150)
+        walls.append((np.column_stack([x0 + s * (x1 - x0), y0 + s * (y1 - y0), z]), n))
+    floor = np.column_stack([rng.uniform(-3, 3, 200), rng.uniform(-2, 2, 200), np.zeros(200)])
+    xyz = np.concatenate([w for w, _ in walls] + [floor])
+    normal = np.concatenate(
+        [np.tile([*n, 0.0], (150, 1)) for _, n in walls] + [np.tile([0, 0, 1.0], (200, 1))]
+    )
+    lm = np.repeat(np.arange(4), [150, 150, 150, 200])
+    pillar = np.array([[x, y] for x in np.arange(0.5, 0.9, 0.1) for y in np.arange(-0.2, 0.2, 0.1)])
+    wall_cells = np.column_stack([np.arange(-3, 3, 0.1), np.full(60, -2.0)])
+    return SeenParts(xyz, lm, lm, normal, lm == 3, np.concatenate([pillar, wall_cells]))
+
+
+def _visible_reference(model: SensorModel, parts: SeenParts, resolution_m: float, T, inc: float):
+    """One pose at a time, every test on every sample (the definition); and how many samples
+    occlusion hid."""
+    out = np.zeros((len(T), len(parts.xyz)), bool)
+    hidden = 0
+    bin_rad = 2 * np.pi / POLAR_BINS
+    for k, Tk in enumerate(T):
+        rays = parts.xyz - Tk[:3, 3]
+        Q = rays @ Tk[:3, :3]
+        r = np.sqrt(np.sum(Q * Q, axis=1))
+        e, a = direction_bins(Q)
+        ok = (r >= model.range_m[0]) & (r <= model.range_m[1]) & model.direction_mask[e, a]
+        sin_inc = np.abs(np.sum(rays * parts.normal, axis=1)) / np.maximum(r, 1e-9)
+        ok &= sin_inc >= np.sin(inc)
+        d_occ = parts.occupied_xy - Tk[:2, 3]
+        b_occ = ((np.arctan2(d_occ[:, 1], d_occ[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
+        nearest = np.full(POLAR_BINS, np.inf)
+        np.minimum.at(nearest, b_occ, np.hypot(d_occ[:, 0], d_occ[:, 1]))
+        for p in np.flatnonzero(ok & ~parts.floor):
+            r2 = float(np.hypot(*rays[p, :2]))
+            b = int((np.arctan2(rays[p, 1], rays[p, 0]) + np.pi) / bin_rad) % POLAR_BINS
+            si = min(max(float(sin_inc[p]), 0.0), 1.0)
+            tan_inc = max(si / max(np.sqrt(1.0 - si**2), 1e-9), 0.05)
+            if nearest[b] < r2 - (OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc):
+                ok[p] = False
+                hidden += 1
+        out[k] = ok
+    return out, hidden
+
+
+@pytest.mark.parametrize(
+    ("el_deg", "az_deg", "rng_m"),
+    [
+        ((-25, 25), (-30, 30), (0.5, 4.0)),
+        ((-15, 15), (-180, 180), (0.3, 8.0)),
+        ((-60, 10), (20, 110), (0.5, 5.0)),
+    ],
+)
+def test_visibility_of_many_poses_matches_the_one_pose_definition(el_deg, az_deg, rng_m) -> None:
+    rng = np.random.default_rng(7)
+    parts = _room(rng)
+    model = SensorModel("s", "rgbd", 5.0, _mask(el_deg, az_deg), rng_m, 1.0)
+    yaw = rng.uniform(-np.pi, np.pi, 25)
+    tilt = rng.uniform(-0.4, 0.4, 25)
+    T = np.tile(np.eye(4), (25, 1, 1))
+    cy, sy, ct, st = np.cos(yaw), np.sin(yaw), np.cos(tilt), np.sin(tilt)
+    R = np.zeros((25, 3, 3))  # yaw, then pitch: x forward, tilted up or down
+    R[:, 0] = np.column_stack([cy * ct, -sy, cy * st])
+    R[:, 1] = np.column_stack([sy * ct, cy, sy * st])
+    R[:, 2] = np.column_stack([-st, np.zeros(25), ct])
+    T[:, :3, :3] = R
+    T[:, :3, 3] = np.column_stack([rng.uniform(-2.5, 2.5, 25), rng.uniform(-1.5, 1.5, 25), np.full(25, 0.5)])
+    got = visible_samples(_Sensors(model), parts, 0.1, "s", T, np.radians(10.0))  # type: ignore[arg-type]
+    want, hidden = _visible_reference(model, parts, 0.1, T, np.radians(10.0))
+    assert want.sum() > 100 and (want & ~parts.floor[None]).any() and hidden > 0
+    np.testing.assert_array_equal(got, want)
+
+
+def test_view_cone_holds_every_direction_of_the_mask() -> None:
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(200_000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    e, a = direction_bins(u)
+    for el_deg, az_deg in (((-25, 25), (-30, 30)), ((-60, 10), (150, 180)), ((-40, 80), (-10, 10))):
+        mask = _mask(el_deg, az_deg)
+        axis, cos_half = view_cone(mask)
+        assert -1.0 < cos_half < 1.0
+        inside = mask[e, a]
+        assert inside.any() and np.all(u[inside] @ axis >= cos_half)
+        assert not np.all(u @ axis >= cos_half)  # the cone excludes something
+    # more than a hemisphere (a LiDAR's ring): no cone
+    assert view_cone(_mask((-15, 15), (-180, 180)))[1] == -1.0
+    assert view_cone(np.zeros((N_ELEVATION_BINS, N_AZIMUTH_BINS), bool))[1] == -1.0
