@@ -22,6 +22,7 @@ visible samples with that count and noise.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -504,8 +505,7 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
     times_table = None
     tau = dict(b.time_offset_s)
     if tau:
-        lo = min(tau.values()) - 0.3
-        hi = max(tau.values()) + 0.3
+        lo, hi = _time_shift_span(tau.values())
         times_table = sp.TimeShiftTable.from_poses(
             stamps, T_kf, base_at, (int(t_ns[0]), int(t_ns[-1])), lo, hi
         )
@@ -560,6 +560,23 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
     )
     integrators = {"next": integrator}
     return problem, start, integrators, frozenset(seen), len(planes)
+
+
+TIME_SHIFT_REACH_S = 0.3
+"""The clock-offset table's lattice starts this far below the least offset (as it always has)."""
+
+
+def _time_shift_span(offsets_s: Iterable[float]) -> tuple[float, float]:
+    """``(lo_s, hi_s)`` of the clock-offset table a chunk needs: the prediction reads it only at
+    the current offsets (the information is taken at the estimate), so a few cells of the lattice
+    ``min - TIME_SHIFT_REACH_S + k * TIME_SHIFT_STEP_S`` around them, not the whole reach: the same
+    nodes, so the same values and slopes, at a hundredth of the cost."""
+    tau = [float(v) for v in offsets_s]
+    step = sp.TIME_SHIFT_STEP_S
+    base = min(tau) - TIME_SHIFT_REACH_S
+    k_lo = int(np.floor((min(tau) - base) / step)) - 2
+    k_hi = int(np.floor((max(tau) - base) / step)) + 3
+    return base + k_lo * step, base + k_hi * step
 
 
 def _sensor_pose(

@@ -202,10 +202,9 @@ class TimeShiftTable:
         Tq = pose_at(np.clip(t, span_ns[0], span_ns[1]).reshape(-1))
         Ti = np.repeat(np.asarray(T_odom_base, float), len(grid), axis=0)
         R_t = np.transpose(Ti[:, :3, :3], (0, 2, 1))  # inv(T_i) @ T_q, planar part
+        R = R_t @ Tq[:, :3, :3]
         d = np.einsum("kab,kb->ka", R_t, Tq[:, :3, 3] - Ti[:, :3, 3])
-        x_q = Tq[:, :3, 0]  # of R_t @ R_q only the first column's x and y (its heading)
-        th = np.arctan2(np.sum(R_t[:, 1] * x_q, axis=1), np.sum(R_t[:, 0] * x_q, axis=1))
-        motion = np.stack([d[:, 0], d[:, 1], th], axis=1)
+        motion = np.stack([d[:, 0], d[:, 1], np.arctan2(R[:, 1, 0], R[:, 0, 0])], axis=1)
         return TimeShiftTable(grid, motion.reshape(len(stamps_ns), len(grid), 3))
 
     def at_many(self, rows: NDArray[np.intp], tau_s: NDArray[np.float64]) -> NDArray[np.float64]:

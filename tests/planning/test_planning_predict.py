@@ -126,3 +126,33 @@ def test_view_cone_holds_every_direction_of_the_mask() -> None:
     # more than a hemisphere (a LiDAR's ring): no cone
     assert view_cone(_mask((-15, 15), (-180, 180)))[1] == -1.0
     assert view_cone(np.zeros((N_ELEVATION_BINS, N_AZIMUTH_BINS), bool))[1] == -1.0
+
+
+def test_the_narrow_clock_offset_table_reads_as_the_full_reach_one() -> None:
+    """The prediction's table holds a few cells around the offsets; at the offsets it gives the values
+    and slopes of the table over the whole reach (min - 0.3 s to max + 0.3 s), node for node."""
+    from calibtool.planning.predict import TIME_SHIFT_REACH_S, DrivePath, _time_shift_span
+    from calibtool.solver.problem import TIME_SHIFT_STEP_S, TimeShiftTable
+
+    t = np.linspace(0.0, 6.0, 121)
+    path = DrivePath(t, np.column_stack([0.3 * t**2 / 6, np.sin(t)]), 0.4 * t**2)  # speeding up, turning
+
+    def pose_at(q_ns):
+        return path.poses(np.asarray(q_ns, np.int64) * 1e-9)
+
+    stamps = np.array([0, 700_000_000, 2_500_000_000, 4_100_000_000, 6_000_000_000], np.int64)
+    T_kf = pose_at(stamps)
+    span = (0, 6_000_000_000)
+    offsets = {"a": -0.0371, "b": 0.0029, "c": 0.0}
+    full = TimeShiftTable.from_poses(
+        stamps, T_kf, pose_at, span, min(offsets.values()) - TIME_SHIFT_REACH_S, max(offsets.values()) + 0.3
+    )
+    lo, hi = _time_shift_span(offsets.values())
+    narrow = TimeShiftTable.from_poses(stamps, T_kf, pose_at, span, lo, hi)
+    assert len(narrow.grid_s) < 30 < 300 < len(full.grid_s)
+    assert lo <= min(offsets.values()) - TIME_SHIFT_STEP_S and hi >= max(offsets.values()) + TIME_SHIFT_STEP_S
+    for i in range(len(stamps)):
+        for tau in offsets.values():
+            (v_full, d_full), (v_narrow, d_narrow) = full.at(i, tau), narrow.at(i, tau)
+            np.testing.assert_allclose(v_narrow, v_full, rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(d_narrow, d_full, rtol=1e-6, atol=1e-9)
