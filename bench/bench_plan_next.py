@@ -3,8 +3,10 @@
 Solves the straight sample log once (its lever arms and angular scale left open, so every
 primitive has something to gain), then runs `python -m calibtool plan-next RUN --out PLAN.yaml`
 in alternating rounds at each horizon, with one process (`--jobs 1`) and with the default (the
-cores). Prints per configuration the median wall time of the whole process, the candidates
-evaluated and the time of the search alone as `plan-next --json` reports it.
+cores), both with `--no-plot`, and with the default and plan.png drawn (as a user runs it).
+Prints per configuration the median wall time of the whole process, the candidates evaluated and
+plan-next's own time (`time_s` of `plan-next --json`: from reading the run directory to the plan,
+without the imports and plan.png).
 
 Usage (from the project root):
     .venv/bin/python bench/bench_plan_next.py                 # horizons 1 and 2, 3 rounds
@@ -54,40 +56,31 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench_plan_next_") as tmp:
         run = Path(tmp) / "run"
         wall_solve, _ = _run(["solve", str(args.log), "--out", str(run), "--no-html", "-q"])
-        configs = [(h, j) for h in horizons for j in (1, os.cpu_count() or 1)]
-        walls: dict[tuple[int, int], list[float]] = {c: [] for c in configs}
-        search: dict[tuple[int, int], list[float]] = {c: [] for c in configs}
-        cands: dict[tuple[int, int], int] = {}
+        cores = os.cpu_count() or 1
+        configs = [(h, j, plot) for h in horizons for j, plot in ((1, False), (cores, False), (cores, True))]
+        walls: dict[tuple[int, int, bool], list[float]] = {c: [] for c in configs}
+        search: dict[tuple[int, int, bool], list[float]] = {c: [] for c in configs}
+        cands: dict[tuple[int, int, bool], int] = {}
         for _ in range(args.rounds):
-            for h, j in configs:  # alternating: every configuration once per round
-                out = Path(tmp) / f"plan_{h}_{j}.yaml"
-                wall, info = _run(
-                    [
-                        "plan-next",
-                        str(run),
-                        "--out",
-                        str(out),
-                        "--horizon",
-                        str(h),
-                        "-j",
-                        str(j),
-                        "--json",
-                        "--no-plot",
-                    ]
-                )
-                walls[(h, j)].append(wall)
-                search[(h, j)].append(float(info["time_s"]))
-                cands[(h, j)] = int(info["candidates"])
+            for h, j, plot in configs:  # alternating: every configuration once per round
+                out = Path(tmp) / f"plan_{h}_{j}_{int(plot)}" / "PLAN.yaml"
+                out.parent.mkdir(exist_ok=True)
+                argv = ["plan-next", str(run), "--out", str(out), "--horizon", str(h), "-j", str(j), "--json"]
+                wall, info = _run(argv if plot else [*argv, "--no-plot"])
+                walls[(h, j, plot)].append(wall)
+                search[(h, j, plot)].append(float(info["time_s"]))
+                cands[(h, j, plot)] = int(info["candidates"])
     load1 = os.getloadavg()
     rows = []
     figures = []
-    for h, j in configs:
-        w, s = float(np.median(walls[(h, j)])), float(np.median(search[(h, j)]))
-        n = cands[(h, j)]
+    for h, j, plot in configs:
+        w, s = float(np.median(walls[(h, j, plot)])), float(np.median(search[(h, j, plot)]))
+        n = cands[(h, j, plot)]
         rows.append(
             [
                 h,
                 j,
+                "yes" if plot else "no",
                 n,
                 f"{w:.2f}",
                 f"{s:.2f}",
@@ -95,12 +88,15 @@ def main() -> int:
                 "yes" if n >= 50 and w < 2 else "no",
             ]
         )
-        figures.append({"horizon": h, "jobs": j, "candidates": n, "wall_s": w, "planning_s": s})
+        figures.append(
+            {"horizon": h, "jobs": j, "plan_png": plot, "candidates": n, "wall_s": w, "planning_s": s}
+        )
     print(
         table(
             [
                 "horizon",
                 "jobs",
+                "plan.png",
                 "candidates",
                 "wall s (median)",
                 "plan-next's own s",
