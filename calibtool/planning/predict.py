@@ -222,7 +222,7 @@ def visible_samples(
     r = np.sqrt(np.sum(Q * Q, axis=2))
     ok = (r >= model.range_m[0]) & (r <= model.range_m[1])
     axis, cos_half = model.cone  # no direction outside it is in the direction mask
-    if cos_half > -1.0:
+    if cos_half > -1.0 and model.type != "laser2d":  # (a 2D laser's test below ignores elevation)
         ok &= Q @ axis >= cos_half * r
     # the other tests on the (pose, sample) pairs in range and in the cone only
     kk, pp = np.nonzero(ok)

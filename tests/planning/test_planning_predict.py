@@ -14,7 +14,13 @@ from calibtool.planning.belief import (
     direction_bins,
     view_cone,
 )
-from calibtool.planning.predict import OCCLUSION_MARGIN_M, POLAR_BINS, SeenParts, visible_samples
+from calibtool.planning.predict import (
+    OCCLUSION_MARGIN_M,
+    POLAR_BINS,
+    SCAN_BAND_M,
+    SeenParts,
+    visible_samples,
+)
 
 
 class _Sensors:
@@ -64,7 +70,11 @@ def _visible_reference(model: SensorModel, parts: SeenParts, resolution_m: float
         Q = rays @ Tk[:3, :3]
         r = np.sqrt(np.sum(Q * Q, axis=1))
         e, a = direction_bins(Q)
-        ok = (r >= model.range_m[0]) & (r <= model.range_m[1]) & model.direction_mask[e, a]
+        ok = (r >= model.range_m[0]) & (r <= model.range_m[1])
+        if model.type == "laser2d":  # its scan plane: any elevation of the azimuths it saw, near the plane
+            ok &= model.direction_mask.any(axis=0)[a] & (np.abs(Q[:, 2]) <= SCAN_BAND_M)
+        else:
+            ok &= model.direction_mask[e, a]
         sin_inc = np.abs(np.sum(rays * parts.normal, axis=1)) / np.maximum(r, 1e-9)
         ok &= sin_inc >= np.sin(inc)
         d_occ = parts.occupied_xy - Tk[:2, 3]
@@ -84,17 +94,18 @@ def _visible_reference(model: SensorModel, parts: SeenParts, resolution_m: float
 
 
 @pytest.mark.parametrize(
-    ("el_deg", "az_deg", "rng_m"),
+    ("kind", "el_deg", "az_deg", "rng_m"),
     [
-        ((-25, 25), (-30, 30), (0.5, 4.0)),
-        ((-15, 15), (-180, 180), (0.3, 8.0)),
-        ((-60, 10), (20, 110), (0.5, 5.0)),
+        ("rgbd", (-25, 25), (-30, 30), (0.5, 4.0)),
+        ("lidar", (-15, 15), (-180, 180), (0.3, 8.0)),
+        ("rgbd", (-60, 10), (20, 110), (0.5, 5.0)),
+        ("laser2d", (-3, 3), (-60, 60), (0.1, 6.0)),  # a narrow ring: samples off it still count
     ],
 )
-def test_visibility_of_many_poses_matches_the_one_pose_definition(el_deg, az_deg, rng_m) -> None:
+def test_visibility_of_many_poses_matches_the_one_pose_definition(kind, el_deg, az_deg, rng_m) -> None:
     rng = np.random.default_rng(7)
     parts = _room(rng)
-    model = SensorModel("s", "rgbd", 5.0, _mask(el_deg, az_deg), rng_m, 1.0)
+    model = SensorModel("s", kind, 5.0, _mask(el_deg, az_deg), rng_m, 1.0)
     yaw = rng.uniform(-np.pi, np.pi, 25)
     tilt = rng.uniform(-0.4, 0.4, 25)
     T = np.tile(np.eye(4), (25, 1, 1))
@@ -156,3 +167,30 @@ def test_the_narrow_clock_offset_table_reads_as_the_full_reach_one() -> None:
             (v_full, d_full), (v_narrow, d_narrow) = full.at(i, tau), narrow.at(i, tau)
             np.testing.assert_allclose(v_narrow, v_full, rtol=1e-9, atol=1e-12)
             np.testing.assert_allclose(d_narrow, d_full, rtol=1e-6, atol=1e-9)
+
+
+def test_a_2d_laser_sees_samples_near_its_scan_plane_at_any_elevation() -> None:
+    """Close to a wall, samples within the scan band lie at steep elevations: outside the ring of
+    directions the laser returned, and still seen (its test is azimuth and band only)."""
+    x, z = np.meshgrid(np.arange(-0.3, 0.301, 0.02), np.arange(0.35, 0.651, 0.02))
+    xyz = np.column_stack([x.ravel(), np.full(x.size, -2.0), z.ravel()])
+    n = len(xyz)
+    parts = SeenParts(
+        xyz,
+        np.zeros(n, np.int64),
+        np.zeros(n, np.intp),
+        np.tile([0.0, 1.0, 0.0], (n, 1)),
+        np.zeros(n, bool),
+        np.zeros((0, 2)),
+    )
+    model = SensorModel("l", "laser2d", 10.0, _mask((-3, 3), (-20, 20)), (0.05, 6.0), 1.0)
+    T = np.tile(np.eye(4), (3, 1, 1))
+    T[:, :3, :3] = [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # x forward along -y: at the wall
+    T[:, :3, 3] = [[0.0, -1.8, 0.5], [0.05, -1.85, 0.48], [-0.1, -1.75, 0.52]]
+    got = visible_samples(_Sensors(model), parts, 0.1, "l", T, np.radians(10.0))  # type: ignore[arg-type]
+    want, _ = _visible_reference(model, parts, 0.1, T, np.radians(10.0))
+    np.testing.assert_array_equal(got, want)
+    k, p = np.nonzero(want)
+    rays = xyz[p] - T[k, :3, 3]
+    elevation = np.degrees(np.arctan2(np.abs(rays[:, 2]), np.hypot(rays[:, 0], rays[:, 1])))
+    assert elevation.max() > 30.0  # well outside the ring and its view cone
