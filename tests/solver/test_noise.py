@@ -113,3 +113,12 @@ def test_widened_noise_divides_each_whitened_component() -> None:
     C = np.array([[4.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 9.0]]) * 1e-4
     full = gtsam.noiseModel.Gaussian.Covariance(C)
     np.testing.assert_allclose(widened(full, k).whiten(e), full.whiten(e) / k)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3, 6])
+@pytest.mark.parametrize("quantile", [0.9, 0.95, 0.99])
+def test_robust_width_is_the_chi_quantile_of_scipy_stats(dim: int, quantile: float) -> None:
+    from scipy.stats import chi2
+
+    k = RobustKernel(kind="cauchy", width_quantile=quantile)
+    assert kernel_width(k, dim) == float(np.sqrt(chi2.ppf(quantile, dim)))
