@@ -76,6 +76,7 @@ def build_belief(
         odometry_weight=_mean_weight(out, "odometry"),
         sensors=tuple(_sensor_model(logs, name, out) for name in names),
         logs=log_beliefs,
+        noise_scale=dict(out.noise_scale),
     )
 
 

@@ -166,6 +166,9 @@ class Belief:
     sensors: tuple[SensorModel, ...]
     logs: tuple[LogBelief, ...]
     extra: dict[str, Any] = field(default_factory=dict)
+    noise_scale: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    """How many times the solve widened each measurement group's noise models to its residuals
+    (``SolveOutput.noise_scale``); a predicted measurement is widened the same."""
 
     @property
     def n_calib(self) -> int:
@@ -249,6 +252,7 @@ def belief_bytes(b: Belief) -> bytes:
             for lg in b.logs
         ],
         "extra": b.extra,
+        "noise_scale": {g: list(k) for g, k in b.noise_scale.items()},
     }
     arrays["meta"] = np.array(json.dumps(meta))
     buf = io.BytesIO()
@@ -327,4 +331,5 @@ def _from_arrays(a: dict[str, NDArray[Any]], meta: dict[str, Any]) -> Belief:
         sensors=sensors,
         logs=tuple(logs),
         extra=dict(meta.get("extra", {})),
+        noise_scale={g: tuple(float(v) for v in k) for g, k in meta.get("noise_scale", {}).items()},
     )

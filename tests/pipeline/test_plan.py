@@ -227,3 +227,22 @@ def test_occupancy_grid_type_roundtrip(straight_run: Path) -> None:
     g = load_belief(straight_run).logs[-1].grid
     grid = OccupancyGrid(np.asarray(g.origin_xy_m, float), float(g.resolution_m), g.cells)
     assert OccupancyGrid.from_arrays(grid.to_arrays()).cells.shape == g.cells.shape
+
+
+def test_a_widened_noise_model_widens_the_prediction_the_same(straight_run: Path) -> None:
+    """A group the solve widened to its residuals (solver.noise_fit) is predicted widened too."""
+    model = _model(straight_run)
+    b = model.belief
+    assert b.noise_scale == {}  # the simulated log's residuals are within their models
+    wide_b = dataclasses.replace(b, noise_scale={f"plane:{s.name}": (4.0, 4.0, 4.0) for s in b.sensors})
+    wide = MeasurementModel.of(wide_b, model.cfg)
+    spin = [{"spin": {"angle_rad": np.pi}}]
+    s_model = np.sqrt(
+        np.diag(calibration_covariance_user(model, extend(model, initial_state(model), _path(model, spin))))
+    )
+    s_wide = np.sqrt(
+        np.diag(calibration_covariance_user(wide, extend(wide, initial_state(wide), _path(wide, spin))))
+    )
+    x = b.param_labels.index("re05.x")
+    assert s_wide[x] > 1.5 * s_model[x]  # the lever arm the spin determines, from planes 4x noisier
+    assert np.all(s_wide >= s_model * (1 - 1e-9))
