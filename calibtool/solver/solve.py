@@ -261,8 +261,10 @@ def solve_em(
     ``param_change_tol`` tolerances in the M-step that followed; the trace has one
     'em' entry per round. An E-step that returns the association of a round two or more rounds
     back closes a cycle, which EM would repeat forever: it stops there and keeps the state of the
-    cycle with the lowest cost (see :func:`_settle_cycle`). Not converging within
-    ``max_iterations`` rounds gives status 'failed'.
+    cycle with the lowest cost (see :func:`_settle`). Not settling within ``max_iterations`` rounds
+    is judged the same way over the last half of the rounds: the lowest-cost state, with the
+    parameters those rounds disagree on by more than a tolerance at most 'weak' (so 'degenerate'),
+    and the message says so.
     """
     validate_problem(problem)
     em = settings if settings is not None else problem.settings.em
@@ -297,8 +299,13 @@ def solve_em(
         history.append(_EMState(it, fingerprint, out))
         if changes <= em.max_association_changes and change <= em.param_change_tol:
             return replace(out, convergence=tuple(trace))
-    msg = f"EM did not converge in {em.max_iterations} rounds"
-    return replace(out, status="failed", message=msg, convergence=tuple(trace))
+    tail = history[max(1, len(history) - max(2, (len(history) + 1) // 2)) :]
+    per_round = ", ".join(str(c.association_changes) for c in trace[-len(tail) :])
+    lead = (
+        f"EM did not settle in {em.max_iterations} rounds (association changes per round "
+        f"{per_round}): judged over its last {len(tail)} rounds {tail[0].round}-{tail[-1].round}"
+    )
+    return _settle(tail, params, trace, lead, {"em_unsettled_rounds": float(len(tail))})
 
 
 # A cycle whose states differ by more than this many tolerances in a parameter leaves that parameter
@@ -322,34 +329,53 @@ def _settle_cycle(
     it: int,
     changes: int,
 ) -> SolveOutput:
-    """Stop EM on a cycle of associations: keep its lowest-cost state (the latest on a tie).
-
-    Parameters that differ between the cycle's states by more than their tolerance become at least
-    'weak', and the message names them with the spread; an 'ok' kept state then becomes 'degenerate'
-    (a weak parameter is never under 'ok'). Otherwise the status stays the kept M-step's.
-    """
-    costs = [s.out.final_cost for s in cycle]
-    best = max((k for k, c in enumerate(costs) if c == min(costs)), default=len(cycle) - 1)
-    kept = cycle[best].out
-    spread = _spread_in_tolerances([_user_vector(s.out) for s in cycle], params)
-    wide = [(p, d) for p, d in zip(params, spread, strict=True) if d > _CYCLE_SPREAD_WEAK_TOLERANCES]
+    """Stop EM on a cycle of associations (see :func:`_settle`)."""
     rounds = ", ".join(str(s.round) for s in cycle)
-    note = (
+    lead = (
         f"EM settled a cycle of length {len(cycle)} between the associations of rounds {rounds}: "
-        f"round {it} came back to round {cycle[0].round}'s; kept round {cycle[best].round} "
-        f"(lowest cost {costs[best]:.6g})"
+        f"round {it} came back to round {cycle[0].round}'s"
     )
+    return _settle(cycle, params, trace, lead, {"em_cycle_length": float(len(cycle))}, (it, changes))
+
+
+def _settle(
+    states: list[_EMState],
+    params: list[CalibParam],
+    trace: list[ConvergenceStep],
+    lead: str,
+    diagnostics: dict[str, float],
+    step: tuple[int, int] | None = None,
+) -> SolveOutput:
+    """Stop EM among ``states`` (a cycle, or the last rounds of an EM that did not settle): keep the
+    lowest-cost state (the latest on a tie).
+
+    Parameters that differ between the states by more than their tolerance become at least 'weak',
+    and the message names them with the spread; an 'ok' kept state then becomes 'degenerate' (a
+    weak parameter is never under 'ok'). Otherwise the status stays the kept M-step's: the
+    associations that still change do not move the calibration by a tolerance. ``step`` (round,
+    association changes): the trace entry of the round that stopped EM, when it ran no M-step.
+    """
+    costs = [s.out.final_cost for s in states]
+    best = max((k for k, c in enumerate(costs) if c == min(costs)), default=len(states) - 1)
+    kept = states[best].out
+    spread = _spread_in_tolerances([_user_vector(s.out) for s in states], params)
+    wide = [(p, d) for p, d in zip(params, spread, strict=True) if d > _CYCLE_SPREAD_WEAK_TOLERANCES]
+    note = f"{lead}; kept round {states[best].round} (lowest cost {costs[best]:.6g})"
     if wide:
         note += (
-            "; the cycle's states differ by more than the tolerance in "
+            "; those states differ by more than the tolerance in "
             + ", ".join(f"{p.label} ({d:.3g} tolerances)" for p, d in wide)
             + ", judged at most weak"
         )
         kept = _at_most_weak(kept, [p for p, _ in wide])
-    trace.append(ConvergenceStep(it, kept.final_cost, float(max(spread, default=0.0)), "em", changes))
+    if step is not None:
+        trace.append(
+            ConvergenceStep(step[0], kept.final_cost, float(max(spread, default=0.0)), "em", step[1])
+        )
     message = "; ".join(m for m in (kept.message, note) if m)
-    diagnostics = {**kept.diagnostics, "em_cycle_length": float(len(cycle))}
-    return replace(kept, message=message, convergence=tuple(trace), diagnostics=diagnostics)
+    return replace(
+        kept, message=message, convergence=tuple(trace), diagnostics={**kept.diagnostics, **diagnostics}
+    )
 
 
 def _spread_in_tolerances(vectors: list[np.ndarray], params: list[CalibParam]) -> np.ndarray:

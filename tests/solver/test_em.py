@@ -103,8 +103,9 @@ def _corrupt_every(problem: CalibProblem, phase: int) -> CalibProblem:
     return replace(problem, planes=tuple(planes))
 
 
-def test_em_stops_when_reassociation_keeps_changing() -> None:
-    """A callback that returns a new association every round never converges: 'failed', no raise."""
+def test_em_that_does_not_settle_is_judged_over_its_last_rounds() -> None:
+    """A callback that returns a new association every round never converges: EM stops at its round
+    limit and keeps the lowest-cost of its last rounds, with no raise and not 'failed'."""
     problem, _ = scenes.make_problem({"spin": [(0.0, 0.8, 4.0)]}, seed=7, sensor_names=("lidar",))
     phases = iter(range(1, 4))
 
@@ -112,9 +113,31 @@ def test_em_stops_when_reassociation_keeps_changing() -> None:
         return Association(_corrupt_every(problem, next(phases)).planes, problem.landmarks)
 
     out = solve_em(problem, drift, EMSettings(max_iterations=3))
-    assert out.status == "failed" and "EM did not converge in 3 rounds" in out.message
+    assert out.status != "failed"
+    assert "EM did not settle in 3 rounds" in out.message and "last 2 rounds 2-3" in out.message
     assert [c.association_changes > 0 for c in out.convergence if c.kind == "em"] == [False, True, True, True]
-    assert "em_cycle_length" not in out.diagnostics
+    assert out.diagnostics["em_unsettled_rounds"] == 2.0 and "em_cycle_length" not in out.diagnostics
+
+
+def test_em_rounds_that_disagree_by_more_than_a_tolerance_make_those_parameters_weak() -> None:
+    """Without a robust kernel each round's different wrong labels move the lidar by centimetres:
+    the parameters the last rounds disagree on are judged at most weak, so the status is not ok."""
+    cfg = SolverConfig(robust=RobustKernel(kind="none"))
+    problem, _ = scenes.make_problem({"fig8": scenes.figure_eight_and_spins()}, seed=6, settings=cfg)
+    assert solve(problem).status == "ok"
+    phases = iter(range(4))
+
+    def drift(out: SolveOutput) -> Association:
+        return Association(_corrupt_every(problem, next(phases)).planes, problem.landmarks)
+
+    out = solve_em(problem, drift, EMSettings(max_iterations=3))
+    assert out.status == "degenerate", out.message
+    named = [p for p in out.calib_param_names if f" {p} (" in out.message]
+    assert named and "judged at most weak" in out.message
+    for label in named:
+        owner, name = label.split(".")
+        verdicts = out.odometry.observability if owner == "odometry" else out.sensors[owner].observability
+        assert verdicts[name] in ("weak", "unobservable"), label
 
 
 def _alternating(problem: CalibProblem, other: CalibProblem):  # type: ignore[no-untyped-def]
