@@ -16,7 +16,7 @@ import gtsam
 import numpy as np
 
 from calibtool.errors import one_line
-from calibtool.geometry import vec6_from_T
+from calibtool.geometry import PARAM_NAMES_6DOF, vec6_from_T
 from calibtool.solver import assemble
 from calibtool.solver.belief import JointBelief, joint_belief
 from calibtool.solver.calibration import (
@@ -368,6 +368,14 @@ def _settle(
             + ", judged at most weak"
         )
         kept = _at_most_weak(kept, [p for p, _ in wide])
+        half = np.array(
+            [
+                0.5 * d * p.tolerance if d > _CYCLE_SPREAD_WEAK_TOLERANCES else 0.0
+                for p, d in zip(params, spread, strict=True)
+            ]
+        )
+        kept = _with_spread(kept, half)
+        note += " (their sigmas include half that spread)"
     if step is not None:
         trace.append(
             ConvergenceStep(step[0], kept.final_cost, float(max(spread, default=0.0)), "em", step[1])
@@ -386,6 +394,35 @@ def _spread_in_tolerances(vectors: list[np.ndarray], params: list[CalibParam]) -
     d[:, is_angle] = (d[:, is_angle] + np.pi) % (2 * np.pi) - np.pi
     tol = np.array([p.tolerance for p in params])
     return np.asarray((d.max(axis=0) - d.min(axis=0)) / tol)
+
+
+def _with_spread(out: SolveOutput, half_spread: np.ndarray) -> SolveOutput:
+    """``out`` with each parameter's sigma grown to ``sqrt(sigma^2 + half_spread^2)`` (user units,
+    ``calib_param_names`` order), its covariance rows and columns scaled alike (correlations kept)."""
+    C = out.calib_covariance
+    sigma = np.sqrt(np.clip(np.diag(C), 0.0, None))
+    f = np.where(sigma > 0, np.sqrt(sigma**2 + half_spread**2) / np.where(sigma > 0, sigma, 1.0), 1.0)
+    at = {label: k for k, label in enumerate(out.calib_param_names)}
+
+    def scaled(
+        owner: str, names: list[str], cov: np.ndarray, sig: dict[str, float]
+    ) -> tuple[np.ndarray, dict[str, float]]:
+        fs = np.array([f[at[f"{owner}.{n}"]] for n in names])
+        return cov * fs[:, None] * fs[None, :], {k: v * f[at[f"{owner}.{k}"]] for k, v in sig.items()}
+
+    sensors = {}
+    for name, sol in out.sensors.items():
+        names = list(PARAM_NAMES_6DOF) + (["time_offset_s"] if sol.covariance.shape[0] == 7 else [])
+        cov, sig = scaled(name, names, sol.covariance, sol.sigma)
+        sensors[name] = replace(sol, covariance=cov, sigma=sig)
+    o = out.odometry
+    cov, sig = scaled("odometry", list(o.params), o.covariance, o.sigma)
+    return replace(
+        out,
+        calib_covariance=C * f[:, None] * f[None, :],
+        sensors=sensors,
+        odometry=replace(o, covariance=cov, sigma=sig),
+    )
 
 
 def _at_most_weak(out: SolveOutput, weak: list[CalibParam]) -> SolveOutput:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -133,11 +134,16 @@ def test_em_rounds_that_disagree_by_more_than_a_tolerance_make_those_parameters_
     out = solve_em(problem, drift, EMSettings(max_iterations=3))
     assert out.status == "degenerate", out.message
     named = [p for p in out.calib_param_names if f" {p} (" in out.message]
-    assert named and "judged at most weak" in out.message
+    assert named and "judged at most weak" in out.message and "include half that spread" in out.message
+    tol = {p.label: p.tolerance for p in calib_params(problem)}
     for label in named:
         owner, name = label.split(".")
-        verdicts = out.odometry.observability if owner == "odometry" else out.sensors[owner].observability
-        assert verdicts[name] in ("weak", "unobservable"), label
+        sol = out.odometry if owner == "odometry" else out.sensors[owner]
+        assert sol.observability[name] in ("weak", "unobservable"), label
+        spread = float(re.search(re.escape(label) + r" \(([0-9.e+-]+) tolerances\)", out.message).group(1))
+        assert sol.sigma[name] >= 0.5 * spread * tol[label] * 0.999, label  # the spread is in the sigma
+        k = out.calib_param_names.index(label)
+        assert np.sqrt(out.calib_covariance[k, k]) == pytest.approx(sol.sigma[name], rel=1e-9)
 
 
 def _alternating(problem: CalibProblem, other: CalibProblem):  # type: ignore[no-untyped-def]
