@@ -7,7 +7,7 @@ import :mod:`calibtool.frontend.settings` cheaply):
 - ``motion``: pose interpolation, relative motions, motion pairs and their gating.
 - ``kiss``: the KISS-ICP adapter (the only module importing ``kiss_icp``).
 - ``keyframes``: keyframe selection by base motion.
-- ``planes``: plane extraction (open3d) with coefficient covariances, LiDAR sweep deskewing.
+- ``planes``: plane extraction with coefficient covariances, LiDAR sweep deskewing.
 - ``floor``: finding the floor among plane observations.
 - ``association``: clustering plane observations into world-frame landmarks.
 - ``handeye``: planar-aware extrinsic initialization, and an OpenCV baseline.

@@ -128,11 +128,25 @@ def transform_plane_covariance(cov: ArrayLike, T_a_b: ArrayLike) -> NDArray[np.f
 
 
 def _voxel_down(points_xyz: NDArray, voxel_size_m: float) -> NDArray[np.float64]:
-    """Voxel-grid average of (N, 3) points (open3d), float64."""
-    import open3d as o3d
+    """Voxel-grid average of (N, 3) points, float64, one point per occupied voxel, in the order of
+    the voxels' (x, y, z) indices.
 
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_xyz))
-    return np.asarray(pcd.voxel_down_sample(voxel_size_m).points)
+    The grid of open3d's ``voxel_down_sample`` (voxel index ``floor((p - min + v / 2) / v)``),
+    in numpy: importing open3d costs a solve about 1.5 s, and its output order is that of a hash
+    map rather than a defined one.
+    """
+    P = np.asarray(points_xyz, float).reshape(-1, 3)
+    if not len(P):
+        return np.zeros((0, 3))
+    ijk = np.floor((P - (P.min(axis=0) - 0.5 * voxel_size_m)) / voxel_size_m).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]  # row-major: (x, y, z) order
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+    counts = np.diff(np.r_[starts, len(k)])
+    sums = np.add.reduceat(P[order], starts, axis=0)
+    return sums / counts[:, None]
 
 
 _RANSAC_SCORE_POINTS = 1000  # hypotheses are scored on at most this many points (the refit uses all)
@@ -296,7 +310,7 @@ def extract_planes(
     """Planes in one cloud, largest first.
 
     points_xyz: (N, 3) metres, sensor frame (deskewed for LiDAR sweeps, see :func:`deskew_points`).
-    Steps: voxel-grid averaging; open3d RANSAC for the largest plane among the remaining points;
+    Steps: voxel-grid averaging; RANSAC for the largest plane among the remaining points;
     least-squares refit with inlier re-selection; the plane is kept when it has ``min_inliers``
     (voxelized) points, its narrower 2-sigma half width reaches ``min_extent_m`` (rejecting thin
     strips such as one LiDAR ring on a wall, which do not determine a plane) and its inliers are not
