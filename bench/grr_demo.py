@@ -10,15 +10,18 @@ Xtion re-installed a few cm and degrees apart). Operators are calibration method
   a tape measure cannot see the wheel bias. Written to manual/ in the ``calibration.yaml`` layout.
 
 Trial k of a part has its own seed (sensor noise and hand-measurement error); the calibtool methods
-of that trial start from its hand measurement (the log's /tf_static), as on a real robot. Solves run
-on ``--jobs`` worker processes, one KISS-ICP thread each, so results do not depend on ``--jobs``.
+of that trial start from its hand measurement (the log's /tf_static), as on a real robot. The logs
+are simulated on ``--jobs`` worker processes; the solves then run as one ``calibtool batch``
+(``calibtool.batch``, the fleet code path: a job per trial, robot = part, group = method) on a
+process pool of ``--jobs`` workers, one KISS-ICP thread each, so results do not depend on ``--jobs``.
 
 Usage: ``.venv/bin/python bench/grr_demo.py --jobs 2 --out runs/grr_demo`` (``make grr-demo``);
 ``--no-em`` solves without EM plane re-association (on by default, as in ``calibtool solve``),
 ``--methods`` picks the operators, ``--quick`` is the
 small study of tests/test_grr_demo.py (2 parts, figure8 and manual, 2 trials, ~15 s logs, tiny sensors).
 Writes under ``--out``: logs/ (simulated logs and their truth), runs/ (one calibtool run directory
-per trial), manual/, study.yaml and report/ (``calibtool grr report``), and prints a summary.
+per trial), the batch's batch.json, fleet.csv and fleet.json, solve_config.yaml (the solves'
+config), manual/, study.yaml and report/ (``calibtool grr report``), and prints a summary.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
+from datetime import datetime
 from functools import lru_cache
 from multiprocessing import get_context
 from pathlib import Path
@@ -40,14 +44,15 @@ from typing import Any
 import numpy as np
 import yaml
 
-from calibtool.config import CalibConfig, config_from_dict, load_config
+from calibtool.batch.backends import ProcessPool
+from calibtool.batch.manifest import Job as BatchJob
+from calibtool.batch.run import BATCH_FILE, run_batch
+from calibtool.config import CalibConfig, config_from_dict, dump_config, load_config
 from calibtool.errors import CalibtoolError
 from calibtool.grr.result import GrrStudyResult, SummaryRow, analyze_study
 from calibtool.grr.study import StudyInput, assemble, parse_study_yaml
 from calibtool.pipeline.grr import grr_report
 from calibtool.pipeline.simulate import simulate
-from calibtool.pipeline.solve import solve_logs
-from calibtool.report import write_run_dir
 from calibtool.result import ResultStatus
 from calibtool.sim.loading import load_robot
 
@@ -56,7 +61,9 @@ FILES = Path(__file__).resolve().parent / "grr_demo"
 CONFIG = ROOT / "configs" / "jeeves.yaml"
 ROBOT = "jeeves"
 WORLD = "room"
-LAYOUT = {"logs", "runs", "manual", "study.yaml", "report"}
+SOLVE_CONFIG = "solve_config.yaml"
+BATCH_OUTPUTS = ("batch.json", "fleet.csv", "fleet.json", SOLVE_CONFIG)  # the solves ran as a batch
+LAYOUT = {"logs", "runs", "manual", "study.yaml", "report", *BATCH_OUTPUTS}
 CALIBTOOL_METHODS = ("figure8", "square")
 METHODS = ("figure8", "manual", "square")
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -203,35 +210,57 @@ def solve_config() -> CalibConfig:
     return config_from_dict(data, f"{CONFIG} (one thread)")
 
 
-def run_job(job: Job) -> tuple[str, float]:
-    """Simulate and solve one trial; returns (result status, wall time s)."""
+def simulate_job(job: Job) -> float:
+    """Simulate one trial's log; returns the wall time s."""
     t0 = time.perf_counter()
     simulate(WORLD, ROBOT, job.motion, job.log, seed=job.seed, robot_overrides=job.robot_overrides)
-    command = ["bench/grr_demo.py", job.part, job.method, str(job.trial), *([] if job.em else ["--no-em"])]
-    result = solve_logs([job.log], solve_config(), em=job.em, command=command)
-    write_run_dir(result, job.run, html=False)
-    return ResultStatus(result.status).value, time.perf_counter() - t0
+    return time.perf_counter() - t0
 
 
-def run_jobs(jobs: list[Job], n_workers: int, t_start: float) -> str | None:
-    """Run ``jobs`` on ``n_workers`` spawned processes; the first failure (the rest cancelled), or None."""
+def run_jobs(plan: Plan, jobs: list[Job], n_workers: int, t_start: float) -> str | None:
+    """Simulate every trial on ``n_workers`` processes, then solve them all as one ``calibtool
+    batch`` (``calibtool.batch``: its process pool, run directories, batch.json and fleet table)
+    into ``plan.out``; the first failure, or None."""
     for var in THREAD_VARS:
         os.environ[var] = "1"
-    say(f"{len(jobs)} calibrations on {n_workers} worker(s)", t_start)
+    say(f"{len(jobs)} logs to simulate on {n_workers} worker(s)", t_start)
     pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=get_context("spawn"))
     try:
-        futures = {pool.submit(run_job, job): job for job in jobs}
+        futures = {pool.submit(simulate_job, job): job for job in jobs}
         for done, future in enumerate(as_completed(futures), start=1):
             job = futures[future]
             try:
-                status, wall_s = future.result()
+                wall_s = future.result()
             except CalibtoolError as err:
                 return f"{job.label} failed: {err}"
-            if status == ResultStatus.FAILED.value:
-                return f"{job.label} failed: solve status 'failed'; see {job.run / 'result.json'}"
-            say(f"{done}/{len(jobs)} solved {job.label} ({status}, {wall_s:.1f} s)", t_start)
+            say(f"{done}/{len(jobs)} simulated {job.label} ({wall_s:.1f} s)", t_start)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+    config = plan.out / SOLVE_CONFIG
+    config.write_text(dump_config(solve_config()), encoding="utf-8")
+    recorded = datetime(2026, 1, 1)
+    batch_jobs = [
+        BatchJob(j.run.name, j.part, recorded, (j.log,), None, j.method, f"trial {j.label}") for j in jobs
+    ]
+    say(f"{len(jobs)} calibrations as one batch on {n_workers} worker(s)", t_start)
+    with ProcessPool(n_workers) as backend:
+        summary = run_batch(
+            batch_jobs,
+            plan.out,
+            backend,
+            config=config,
+            em=plan.em,
+            html=False,
+            command=("bench/grr_demo.py",),
+            progress=lambda c: say(
+                f"{c.done}/{c.total} solved ({c.failed} failed, {c.running} running)", t_start
+            ),
+        )
+    for entry in summary.entries:
+        if entry["status"] not in (ResultStatus.OK.value, ResultStatus.DEGENERATE.value):
+            why = entry.get("reason") or entry["status"]
+            return f"{entry['name']} failed: {why}; see {plan.out / BATCH_FILE}"
+    say(f"{len(jobs)} solved in {summary.time_s:.1f} s", t_start)
     return None
 
 
@@ -439,7 +468,7 @@ def prepare_out(out: Path, force: bool) -> str | None:
 
 def run(plan: Plan, jobs: int, charts: bool, t_start: float) -> int:
     """Simulate and solve, write manual results, study and report, print the summary; exit code."""
-    failed = run_jobs(make_jobs(plan), jobs, t_start)
+    failed = run_jobs(plan, make_jobs(plan), jobs, t_start)
     if failed:
         print(f"grr-demo: {failed}", file=sys.stderr)
         return 1

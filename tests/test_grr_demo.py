@@ -43,7 +43,12 @@ def quick_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path
 
 def test_quick_demo_writes_the_layout_and_a_report_of_every_sensor_parameter(quick_runs):
     out = quick_runs["2"][0]
-    assert {p.name for p in out.iterdir()} == {"logs", "runs", "manual", "study.yaml", "report"}
+    assert {p.name for p in out.iterdir()} == {
+        *("logs", "runs", "manual", "study.yaml", "report"),
+        *("batch.json", "fleet.csv", "fleet.json", "solve_config.yaml"),  # the solves ran as a batch
+    }
+    batch = json.loads((out / "batch.json").read_text(encoding="utf-8"))
+    assert {j["group"] for j in batch["jobs"]} == {"figure8"} and len(batch["jobs"]) == 4
     assert len(list((out / "runs").iterdir())) == 4  # 2 parts x figure8 x 2 trials
     assert len(list((out / "manual").glob("*.yaml"))) == 4
     grr = json.loads((out / "report" / "grr.json").read_text(encoding="utf-8"))
@@ -74,7 +79,7 @@ def test_summary_lists_every_parameter_progress_and_run_time(quick_runs):
     for name in (f"{s}.{leaf}" for s in SENSORS for leaf in LEAVES):
         assert name in stdout
     assert "total run time" in stdout
-    assert "4/4 solved mount_" in stderr
+    assert "4/4 solved (0 failed, 0 running)" in stderr  # the batch's progress
 
 
 def test_existing_out_is_refused_without_force(tmp_path):
