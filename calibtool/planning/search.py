@@ -17,7 +17,11 @@ estimated parameters, so they do not depend on units:
   parameter;
 - ``trace``: the mean normalized variance.
 
-The driving-time term ``time_weight_per_s * t`` counts as cost in every score.
+The driving-time term ``time_weight_per_s * t`` counts as cost in every score. The outcome is
+``no_gain`` only when the best drive removes less than ``NO_GAIN_FRACTION`` of the cost above
+convergence AND no drive removes that fraction of any parameter's normalized sigma beyond its
+tolerance: a worst parameter nothing reachable can move does not stop the others from being
+planned for.
 """
 
 from __future__ import annotations
@@ -186,9 +190,25 @@ def search(
         return SearchResult("plan", root, best, evaluated, all_nodes)
     best = max(all_nodes, key=lambda n: _score(root, n, time_weight_per_s, overhead_s))
     floor = cost_value(cost, np.diag(tol**2), tol, est)  # every parameter exactly at its tolerance
-    if root.cost - best.cost <= NO_GAIN_FRACTION * max(root.cost - floor, 1e-12):
+    little = root.cost - best.cost <= NO_GAIN_FRACTION * max(root.cost - floor, 1e-12)
+    if little and not _moves_the_rest(root, all_nodes, tol, est):
         return SearchResult("no_gain", root, best, evaluated, all_nodes)
     return SearchResult("plan", root, best, evaluated, all_nodes)
+
+
+def _moves_the_rest(root: Node, nodes: list[Node], tol: NDArray[np.float64], est: NDArray[np.bool_]) -> bool:
+    """Some drive removes at least ``NO_GAIN_FRACTION`` of some parameter's normalized sigma beyond
+    its tolerance, though not of the cost: the parameter a cost like ``worst`` looks at cannot be
+    moved from here (say, a camera with no plane in its range), while others can."""
+    r0 = root.sigma_user[est] / tol[est]
+    above = r0 > 1.0
+    if not above.any():
+        return False
+    for n in nodes:
+        r = n.sigma_user[est] / tol[est]
+        if np.any((r0[above] - r[above]) >= NO_GAIN_FRACTION * (r0[above] - 1.0)):
+            return True
+    return False
 
 
 def _score(root: Node, n: Node, time_weight_per_s: float, overhead_s: float) -> float:

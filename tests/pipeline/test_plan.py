@@ -246,3 +246,24 @@ def test_a_widened_noise_model_widens_the_prediction_the_same(straight_run: Path
     x = b.param_labels.index("re05.x")
     assert s_wide[x] > 1.5 * s_model[x]  # the lever arm the spin determines, from planes 4x noisier
     assert np.all(s_wide >= s_model * (1 - 1e-9))
+
+
+def test_a_worst_parameter_nothing_can_move_does_not_hide_the_gain_on_the_others(straight_run: Path) -> None:
+    """The linear scale wanted to 1e-9: a spin in place cannot move it, so the `worst` cost hardly
+    falls, but the spin still determines the lever arms the straight log left open."""
+    model = _model(straight_run)
+    b = model.belief
+    z = b.param_labels.index("odometry.linear_scale")
+    tol = b.tolerances.copy()
+    tol[z] = 1e-9
+    tight = dataclasses.replace(model, belief=dataclasses.replace(b, tolerances=tol))
+    spin = Candidate(
+        "spin +180°", ({"spin": {"angle_rad": np.pi}},), _path(model, [{"spin": {"angle_rad": np.pi}}]), 0.0
+    )
+    res = search(
+        tight, lambda T, t: [spin], cost="worst", horizon=1, beam_width=1, budget_s=60, time_weight_per_s=0
+    )
+    ratio = res.best.sigma_user / res.root.sigma_user
+    assert ratio[z] > 0.99  # the worst parameter: no drive here moves it
+    assert ratio[b.param_labels.index("re05.x")] < 0.1
+    assert res.status == "plan" and res.best.labels == ("spin +180°",)
