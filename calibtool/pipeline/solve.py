@@ -605,23 +605,13 @@ def _result(
     )
 
 
-_COMPONENTS = {
-    "odometry": ("roll", "pitch", "yaw", "x", "y", "z"),
-    "motion": ("roll", "pitch", "yaw", "x", "y", "z"),
-    "plane": ("normal", "normal", "distance"),
-}
-
-
 def noise_fit_note(scales: Mapping[str, Sequence[float]]) -> str:
     """The result's note on noise models widened from the residuals (``solver.noise_fit``)."""
+    from calibtool.solver.noise import widened_components  # imports gtsam
+
     parts = []
     for group, k in sorted(scales.items()):
-        names = _COMPONENTS.get(group.split(":")[0], ())
-        widened: dict[str, float] = {}
-        for c, v in enumerate(k):
-            if v > 1.0:
-                name = names[c] if c < len(names) else str(c)
-                widened[name] = max(widened.get(name, 0.0), float(v))
+        widened = widened_components(group, k)
         if widened:
             parts.append(f"{group} " + ", ".join(f"{n} x{v:.2g}" for n, v in widened.items()))
     return (

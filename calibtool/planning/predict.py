@@ -550,7 +550,7 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
         {("next", j): v for j, v in lm_used.items()},
         float(b.floor_height_m),
         cfg.solver,
-        {g: np.asarray(k, float) for g, k in b.noise_scale.items()},
+        dict(b.noise_scale),
     )
     start = StartValues(
         {k: np.asarray(v, float) for k, v in b.T_base_sensor.items()},

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import cast
 
@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from scipy.special import gammaincinv
 
 from calibtool.solver.settings import NoiseFit, PlaneNoise, RobustKernel
-from calibtool.solver.tangent import tangent_sigmas
+from calibtool.solver.tangent import POSE_TANGENT_NAMES, tangent_sigmas
 
 
 def pose_noise(
@@ -81,7 +81,9 @@ def plane_noise(
     return gtsam.noiseModel.Gaussian.Covariance(plane_tangent_covariance(coeffs, cov_coeffs, floor))
 
 
-def widened(base: gtsam.noiseModel.Base, scale: NDArray[np.float64]) -> gtsam.noiseModel.Base:
+def widened(
+    base: gtsam.noiseModel.Base, scale: Sequence[float] | NDArray[np.float64]
+) -> gtsam.noiseModel.Base:
     """``base`` with its whitened component i widened ``scale[i]`` times (``NoiseFit``).
 
     A diagonal model's sigmas are multiplied; a full one's square-root information ``R`` becomes
@@ -92,6 +94,25 @@ def widened(base: gtsam.noiseModel.Base, scale: NDArray[np.float64]) -> gtsam.no
         return gtsam.noiseModel.Diagonal.Sigmas(np.asarray(base.sigmas(), float) * k)
     R = np.asarray(cast(gtsam.noiseModel.Gaussian, base).R(), float)
     return gtsam.noiseModel.Gaussian.SqrtInformation(R / k[:, None])
+
+
+_WHITENED_COMPONENTS = {
+    "odometry": POSE_TANGENT_NAMES,
+    "motion": POSE_TANGENT_NAMES,
+    "plane": ("normal", "normal", "distance"),  # OrientedPlane3: normal tangent (2), distance
+}
+
+
+def widened_components(group: str, scale: Sequence[float]) -> dict[str, float]:
+    """The components of measurement group ``group`` (``odometry``, ``motion:<sensor>``,
+    ``plane:<sensor>``) that ``scale`` widens, by name, with the largest factor of each name."""
+    names = _WHITENED_COMPONENTS.get(group.split(":")[0], ())
+    out: dict[str, float] = {}
+    for c, v in enumerate(scale):
+        if v > 1.0:
+            name = names[c] if c < len(names) else str(c)
+            out[name] = max(out.get(name, 0.0), float(v))
+    return out
 
 
 # median |z| of a standard normal: the robust sigma estimate of NoiseFit divides by it

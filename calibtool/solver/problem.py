@@ -301,9 +301,9 @@ class CalibProblem:
     landmarks: Mapping[LandmarkKey, LandmarkInit]
     floor_height_m: float = 0.0
     settings: SolverConfig = field(default_factory=SolverConfig)
-    noise_scale: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
-    """Measurement group -> (d,) widening of each whitened component of its noise models (fitted from
-    the residuals, ``NoiseFit``; absent: as built)."""
+    noise_scale: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
+    """Measurement group -> widening of each whitened component of its noise models (fitted from
+    the residuals, ``NoiseFit``; absent: as built); ``SolveOutput.noise_scale`` has the same form."""
 
     def sensor(self, name: str) -> SensorSpec:
         """The sensor called ``name``."""

@@ -31,7 +31,7 @@ from calibtool.solver.noise import residual_scales
 from calibtool.solver.observability import CalibParam, ObservabilityResult, analyse_observability
 from calibtool.solver.odometry import OdometryIntegrator, excitation
 from calibtool.solver.problem import Association, CalibProblem, PlaneMeasurement
-from calibtool.solver.results import ConvergenceStep, SolveOutput, Status, Verdict
+from calibtool.solver.results import ConvergenceStep, ResidualBlock, SolveOutput, Status, Verdict
 from calibtool.solver.settings import EMSettings
 from calibtool.solver.validate import validate_problem
 
@@ -90,8 +90,10 @@ def _solve_from(problem: CalibProblem, start: StartValues) -> SolveOutput:
         for t in problem.trajectories
     }
     fit = problem.settings.noise_fit
+    refits = fit.max_rounds if fit.use else 0
     trace: list[ConvergenceStep] = []
-    for round_ in range(fit.max_rounds + 1 if fit.use else 1):
+    blocks: dict[str, ResidualBlock] | None = None
+    for round_ in range(refits + 1):
         graph, values, index = build_graph(problem, start, integrators)
         t1 = time.perf_counter()
         try:
@@ -100,36 +102,34 @@ def _solve_from(problem: CalibProblem, start: StartValues) -> SolveOutput:
             msg = one_line(f"optimization failed: {err}")
             return _output(problem, graph, values, index, trace, "failed", msg)
         trace += steps if not trace else steps[1:]
-        if not outcome.converged or not fit.use or round_ == fit.max_rounds:
+        blocks = None
+        if not outcome.converged or round_ == refits:
             break
-        widen = _widening(problem, graph, outcome.values, index)
+        blocks = assemble.residual_blocks(graph, outcome.values, index)
+        widen = _widening(problem, blocks)
         if not widen:
             break
         merged = {**problem.noise_scale, **widen}
-        problem = replace(problem, noise_scale={g: k for g, k in merged.items() if np.any(k > 1.0)})
+        problem = replace(problem, noise_scale={g: k for g, k in merged.items() if max(k) > 1.0})
         start = _start_from_values(outcome.values, index, start)
     t2 = time.perf_counter()
     status: Status = "ok" if outcome.converged else "failed"
     message = "" if outcome.converged else outcome.message
-    out = _output(problem, graph, outcome.values, index, trace, status, message)
+    out = _output(problem, graph, outcome.values, index, trace, status, message, blocks)
     timing = {"time_build_s": t1 - t0, "time_optimize_s": t2 - t1, "time_analyse_s": time.perf_counter() - t2}
-    scales = {g: tuple(float(v) for v in k) for g, k in problem.noise_scale.items()}
-    return replace(out, diagnostics={**out.diagnostics, **timing}, noise_scale=scales)
+    return replace(out, diagnostics={**out.diagnostics, **timing}, noise_scale=dict(problem.noise_scale))
 
 
 _FITTED_GROUPS = ("odometry", "motion:", "plane:")
 
 
-def _widening(
-    problem: CalibProblem, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, index: GraphIndex
-) -> dict[str, np.ndarray]:
+def _widening(problem: CalibProblem, blocks: dict[str, ResidualBlock]) -> dict[str, tuple[float, ...]]:
     """New total scales (per whitened component, within [1, max_scale]) of the measurement groups
     whose residuals call for a change by more than ``refit_above`` either way; {} when none does.
 
     A scale carried from an earlier solve (an EM round that still had wrong associations) shrinks
     back as the residuals narrow, never below 1."""
     fit = problem.settings.noise_fit
-    blocks = assemble.residual_blocks(graph, values, index)
     whitened = {g: b.whitened for g, b in blocks.items() if g.startswith(_FITTED_GROUPS)}
     out = {}
     for group, scale in residual_scales(whitened, fit).items():
@@ -137,7 +137,7 @@ def _widening(
         new = np.clip(old * scale, 1.0, fit.max_scale)
         ratio = new / old
         if np.any((ratio > fit.refit_above) | (ratio < 1.0 / fit.refit_above)):
-            out[group] = new
+            out[group] = tuple(float(v) for v in new)
     return out
 
 
@@ -172,8 +172,10 @@ def _output(
     trace: list[ConvergenceStep],
     status: Status,
     message: str,
+    residuals: dict[str, ResidualBlock] | None = None,
 ) -> SolveOutput:
-    """Assemble a :class:`SolveOutput`; a numerical failure of the marginals marks it 'failed'."""
+    """Assemble a :class:`SolveOutput`; a numerical failure of the marginals marks it 'failed'.
+    ``residuals``: the residual blocks at ``values`` when already computed."""
     params = calib_params(problem)
     n = len(params)
     try:
@@ -191,7 +193,7 @@ def _output(
         sensors=assemble.sensor_estimates(problem, values, index, cov, obs.verdicts),
         odometry=assemble.odometry_estimate(problem, values, index, cov, obs.verdicts),
         trajectories=assemble.trajectory_estimates(problem, values, index),
-        residuals=assemble.residual_blocks(graph, values, index),
+        residuals=residuals if residuals is not None else assemble.residual_blocks(graph, values, index),
         convergence=tuple(trace),
         final_cost=float(graph.error(values)),
         unobservable_directions=obs.descriptions,
@@ -281,7 +283,7 @@ def solve_em(
             current,
             planes=tuple(assoc.planes),
             landmarks=dict(assoc.landmarks),
-            noise_scale={g: np.asarray(k, float) for g, k in out.noise_scale.items()},
+            noise_scale=out.noise_scale,
         )
         validate_problem(nxt)
         changes = count_association_changes(current.planes, nxt.planes)

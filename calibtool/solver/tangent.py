@@ -15,6 +15,9 @@ from scipy.spatial.transform import Rotation
 _MIN_COS_PITCH = 1e-9
 ROT = slice(0, 3)
 TRANS = slice(3, 6)
+POSE_TANGENT_NAMES = ("roll", "pitch", "yaw", "x", "y", "z")
+"""The Pose3 tangent's components by name: rotation about, then translation along the body x, y, z
+(for small angles the roll, pitch and yaw)."""
 
 
 def rpy_from_body_rate_matrix(rpy_rad: NDArray[np.float64]) -> NDArray[np.float64]:
