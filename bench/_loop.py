@@ -1,4 +1,5 @@
-"""Pieces of ``bench_planning.py`` that need no solve: poses, tolerances, judging, motion chunks.
+"""Pieces of ``bench_planning.py`` that need no solve: poses, tolerances, judging, motion chunks,
+and the lock-step rounds its cells run in.
 
 Not a benchmark itself. Everything here is deterministic given its inputs (random chunks take a
 seeded ``numpy`` generator) and is tested in ``tests/test_bench_planning.py``.
@@ -7,10 +8,11 @@ seeded ``numpy`` generator) and is tested in ``tests/test_bench_planning.py``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -310,3 +312,49 @@ def random_chunk(
         else:
             break
     return (motion_doc("random", prims, limits) if prims else None), rejected
+
+
+# ------------------------------------------------------------------------------------------ rounds
+C = TypeVar("C")
+
+
+@dataclass(frozen=True)
+class SolveJob:
+    """One solve of a round: its batch job name (its run directory) and every log so far."""
+
+    name: str
+    logs: tuple[str, ...]
+
+
+def lockstep(
+    cells: Sequence[C],
+    prepare: Callable[[C, int], SolveJob | None],
+    solve: Callable[[int, list[SolveJob]], Mapping[str, Any]],
+    absorb: Callable[[C, int, Any], None],
+    jobs: int = 1,
+) -> int:
+    """Run ``cells`` in lock-step rounds k = 1, 2, ...; the number of rounds that solved something.
+
+    In round k, ``prepare(cell, k)`` of every still-active cell (``jobs`` threads at once) judges
+    where the cell stands, chooses and simulates its next drive and returns its k-th solve, or None
+    when the cell stops (it then takes no part in later rounds). ``solve(k, solves)`` solves all of
+    them together (one batch; a mapping job name -> what absorb takes), then ``absorb(cell, k,
+    entry)`` of each of them (``jobs`` threads) records the outcome, before round k + 1 starts.
+    An exception in any call propagates; the cells keep their order in every call.
+    """
+    active = list(cells)
+    k = 1
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        while active:
+            asks = list(pool.map(prepare, active, [k] * len(active)))
+            pending = [(c, a) for c, a in zip(active, asks, strict=True) if a is not None]
+            if not pending:
+                break
+            names = [a.name for _, a in pending]
+            if len(set(names)) != len(names):
+                raise ValueError(f"round {k}: job names must be unique, found {sorted(names)}")
+            entries = solve(k, [a for _, a in pending])
+            active = [c for c, _ in pending]
+            list(pool.map(absorb, active, [k] * len(active), [entries[n] for n in names]))
+            k += 1
+    return k - 1

@@ -36,6 +36,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -59,13 +60,19 @@ RECIPES: dict[str, tuple[str, bool]] = {  # method -> (motion file, may be mirro
 PLANNERS = {"plan-next": "worst", "plan-next-det": "det", "plan-next-trace": "trace"}  # method -> --cost
 METHODS = (*RECIPES, "random", *PLANNERS)
 FIRST_DRIVE = "straight_1m"
-SOLVE_EXIT_RESULT = (0, 6, 7)  # ok, degenerate, failed: a result.json was written
+SOLVE_RESULT = ("ok", "degenerate", "failed")  # batch statuses with a result.json
+RECORDED = datetime(2026, 1, 1)  # the batch's "recorded" of round 0; round k is k minutes later
 PREDICTION_BAND = (0.7, 1.4)
+
+
+#: the environment the bench started with: the process pool limits BLAS to one thread in os.environ
+#: for its workers; plan-next subprocesses run as before, with the machine's own settings
+BASE_ENV = dict(os.environ)
 
 
 def calibtool(*args: str) -> subprocess.CompletedProcess[str]:
     """``python -m calibtool ARGS`` in a fresh process (this checkout first on the path)."""
-    env = dict(os.environ)
+    env = dict(BASE_ENV)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     return subprocess.run([sys.executable, "-m", "calibtool", *args], env=env, capture_output=True, text=True)
 
@@ -80,6 +87,8 @@ class Settings:
     full: bool = False
     plan_config: Path | None = None
     """``--config`` for plan-next: the planning section with the simulated robot's footprint."""
+    backend: Any = None
+    """The entered calibtool.batch backend the rounds' batches run on."""
 
 
 @dataclass
@@ -107,7 +116,13 @@ def log_seed(seed: int, k: int) -> int:
 
 
 def simulate_chunk(
-    world: str, motion: dict[str, Any] | Path, out: Path, seed: int, start: Any, full: bool
+    world: str,
+    motion: dict[str, Any] | Path,
+    out: Path,
+    seed: int,
+    start: Any,
+    full: bool,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Simulate one log from a true world pose; its length, distance and true end pose in the world."""
     from calibtool.pipeline.simulate import simulate
@@ -123,6 +138,7 @@ def simulate_chunk(
         robot_overrides=sensors_overrides(full),
         truth_rate_hz=50.0,
         check_collisions=True,
+        force=force,
     )
     tum = summary.trajectory_path
     return {
@@ -136,16 +152,79 @@ def simulate_chunk(
     }
 
 
-def solve_and_judge(logs: list[str], truth: str, run: Path) -> dict[str, Any]:
-    """`calibtool solve` on every log so far, then the result judged against the truth."""
+def simulate_cached(
+    world: str, motion: dict[str, Any] | Path, out: Path, seed: int, start: Any, full: bool
+) -> dict[str, Any]:
+    """:func:`simulate_chunk`, or the record of the same simulation done earlier into ``out``.
+
+    The record (``<out>.sim.json``) holds what was simulated (world, the motion as the simulator
+    reads it, seed, start pose, sensor rates): a rerun with the same ``--work`` reuses the log
+    untouched, so its batch job keeps its input key and is skipped as finished.
+    """
+    from calibtool.pipeline.simulate import load_motion_or_plan
+    from calibtool.sim.specs import StartPose
+
+    key = {
+        "world": world,
+        "motion": load_motion_or_plan(motion).model_dump(mode="json"),
+        "seed": seed,
+        "start_world": [start.xy_m[0], start.xy_m[1], start.yaw_rad],
+        "full": full,
+    }
+    record = out.with_name(f"{out.name}.sim.json")
+    try:
+        done = json.loads(record.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        done = None
+    if isinstance(done, dict) and done.get("key") == key and Path(done["sim"]["log"]).exists():
+        sim = done["sim"]
+        return dict(sim, end=StartPose(xy_m=tuple(sim["end"][:2]), yaw_rad=sim["end"][2]))
+    sim = simulate_chunk(world, motion, out, seed, start, full, force=True)
+    end = sim["end"]
+    tmp = record.with_name(f".{record.name}.partial")
+    tmp.write_text(json.dumps({"key": key, "sim": dict(sim, end=[end.xy_m[0], end.xy_m[1], end.yaw_rad])}))
+    os.replace(tmp, record)
+    return sim
+
+
+def solve_round(k: int, solves: list[_loop.SolveJob], s: Settings) -> dict[str, dict[str, Any]]:
+    """Round k's solves as one calibtool batch (zero-config, EM on, as `calibtool solve LOG1 ...`)
+    into ``<work>/batch/round_<k>/``: its batch.json entries by job name."""
+    from calibtool.batch.manifest import Job
+    from calibtool.batch.run import run_batch
+
+    jobs = [
+        Job(
+            j.name,
+            j.name,
+            RECORDED + timedelta(minutes=k),
+            tuple(Path(p) for p in j.logs),
+            None,
+            None,
+            f"round {k}",
+        )
+        for j in solves
+    ]
+    out = s.work / "batch" / f"round_{k:02d}"
+    summary = run_batch(jobs, out, s.backend, html=False, command=("bench/bench_planning.py",))
+    c = summary.counts
+    print(
+        f"round {k}: {c.total} solve(s) on the {s.backend.kind} ({s.backend.workers} workers) in "
+        f"{summary.time_s:.0f} s, {c.skipped} done earlier, {c.failed} without a result or failed -> {out}",
+        flush=True,
+    )
+    return {e["name"]: e for e in summary.entries}
+
+
+def judge_entry(entry: dict[str, Any], truth: str) -> dict[str, Any]:
+    """A batch entry's solve (its runs/<job>/result.json) judged against the truth."""
     from calibtool.pipeline.compare import compare
 
-    t0 = time.perf_counter()
-    proc = calibtool("solve", *logs, "--out", str(run), "--quiet", "--no-html", "--force")
-    wall = time.perf_counter() - t0
-    if proc.returncode not in SOLVE_EXIT_RESULT:
-        tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
-        return {"status": "error", "exit_code": proc.returncode, "solve_wall_s": wall, "error": tail}
+    wall = entry["time_s"]
+    if entry["status"] not in SOLVE_RESULT or entry["result"] is None:
+        why = entry.get("reason") or entry["status"]
+        return {"status": "error", "exit_code": entry["exit_code"], "solve_wall_s": wall, "error": why}
+    run = Path(entry["result"]).parent
     result = json.loads((run / "result.json").read_text(encoding="utf-8"))
     cmp = compare(run, Path(truth)).to_dict()
     errors = {p["parameter"]: float(p["error"]) for p in cmp["parameters"] if p["error"] is not None}
@@ -154,7 +233,7 @@ def solve_and_judge(logs: list[str], truth: str, run: Path) -> dict[str, Any]:
     worst_e, worst_e_v = verdict.worst("error")
     return {
         "status": result["status"],
-        "exit_code": proc.returncode,
+        "exit_code": entry["exit_code"],
         "solve_wall_s": wall,
         "sigma": {k: v for k, v in _loop.estimated_sigmas(result).items()},
         "error": {k: errors.get(k) for k in verdict.sigma_over_tol},
@@ -201,7 +280,7 @@ def random_next(world_obj: Any, s: Settings, seed: int, world: str) -> NextFn:
 
 def plan_next_next(s: Settings, cost: str) -> NextFn:
     def nxt(cell: Cell, start: Any, run: Path, k: int) -> tuple[Path | None, dict[str, Any]]:
-        plan_path = run.parent / f"plan_{k}.yaml"
+        plan_path = cell_dir(s, cell) / f"plan_{k}.yaml"
         t0 = time.perf_counter()
         extra = ["--config", str(s.plan_config)] if s.plan_config is not None else []
         proc = calibtool("plan-next", str(run), "--out", str(plan_path), "--cost", cost, *extra)
@@ -224,30 +303,75 @@ def plan_next_next(s: Settings, cost: str) -> NextFn:
 
 
 # --------------------------------------------------------------------------------------- the loop
-def first_drive(world: str, seed: int, s: Settings, full: bool) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The first drive of a (world, seed) and its solve, shared by every method (computed once)."""
+def seed_dir(s: Settings, world: str, seed: int, full: bool) -> Path:
+    return s.work / world / f"s{seed}{'_full' if full else ''}"
+
+
+def cell_dir(s: Settings, cell: Cell) -> Path:
+    """Where a cell's logs and plans go (its solves go to the rounds' batch directories)."""
+    return seed_dir(s, cell.world, cell.seed, cell.full) / cell.method
+
+
+def job_name(world: str, seed: int, full: bool, what: str) -> str:
+    """Batch job (run directory) name: ``<world>_s<seed>[_full]_<method>_<k>`` or ``..._first``."""
+    return f"{world}_s{seed}{'_full' if full else ''}_{what}"
+
+
+def run_dir(s: Settings, k: int, name: str) -> Path:
+    from calibtool.batch.run import RUNS
+
+    return s.work / "batch" / f"round_{k:02d}" / RUNS / name
+
+
+FirstKey = tuple[str, int, bool]  # (world, seed, full resolution)
+
+
+def first_drives(keys: list[FirstKey], s: Settings, jobs: int) -> dict[FirstKey, dict[str, Any]]:
+    """The first drive of every (world, seed, full) and its solve, shared by every method of it:
+    the simulations (``jobs`` at once), then round 0, one batch of their solves."""
     from calibtool.sim.loading import load_world
 
-    base = s.work / world / f"s{seed}{'_full' if full else ''}" / "first"
-    if (base / "first.json").exists():
-        rec = json.loads((base / "first.json").read_text())
-        from calibtool.sim.specs import StartPose
+    def simulate_first(key: FirstKey) -> dict[str, Any]:
+        world, seed, full = key
+        print(f"first drive of {world}, seed {seed}{' (full resolution)' if full else ''} ...", flush=True)
+        base = seed_dir(s, *key) / "first"
+        base.mkdir(parents=True, exist_ok=True)
+        start = load_world(world).start_pose
+        return simulate_cached(
+            world, MOTIONS / f"{FIRST_DRIVE}.yaml", base / "log_0", log_seed(seed, 0), start, full
+        )
 
-        rec["sim"]["end"] = StartPose(xy_m=tuple(rec["sim"]["end"][:2]), yaw_rad=rec["sim"]["end"][2])
-        return rec["sim"], rec["judged"]
-    base.mkdir(parents=True, exist_ok=True)
-    start = load_world(world).start_pose
-    sim = simulate_chunk(
-        world, MOTIONS / f"{FIRST_DRIVE}.yaml", base / "log_0", log_seed(seed, 0), start, full
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        sims = list(pool.map(simulate_first, keys))
+    names = [job_name(*key, "first") for key in keys]
+    entries = solve_round(
+        0, [_loop.SolveJob(n, (sim["log"],)) for n, sim in zip(names, sims, strict=True)], s
     )
-    judged = solve_and_judge([sim["log"]], sim["truth"], base / "run_0")
-    end = sim["end"]
-    plain = dict(sim, end=[end.xy_m[0], end.xy_m[1], end.yaw_rad])
-    (base / "first.json").write_text(json.dumps({"sim": plain, "judged": judged}))
-    return sim, judged
+    return {
+        key: {"sim": sim, "judged": judge_entry(entries[n], sim["truth"]), "run": run_dir(s, 0, n)}
+        for key, sim, n in zip(keys, sims, names, strict=True)
+    }
 
 
-def run_cell(cell: Cell, s: Settings) -> Cell:
+@dataclass
+class Track:
+    """A cell on its way through the rounds: what its next round starts from."""
+
+    cell: Cell
+    nxt: NextFn
+    logs: list[str]
+    truth: str
+    start: Any
+    judged: dict[str, Any]
+    run: Path
+    t_drive: float
+    dist: float
+    pending: tuple[str, dict[str, Any], dict[str, Any]] | None = None
+    """The drive simulated for the round being solved: (motion name, its info, the simulation)."""
+
+
+def start_track(cell: Cell, s: Settings, first: dict[str, Any]) -> Track:
+    """A cell after its (shared) first drive: the method's chooser and the first step."""
     from calibtool.sim.loading import load_world
     from calibtool.sim.world import World
 
@@ -259,61 +383,81 @@ def run_cell(cell: Cell, s: Settings) -> Cell:
         nxt = random_next(world_obj, s, cell.seed, cell.world)
     else:
         nxt = plan_next_next(s, PLANNERS[cell.method])
-    first_sim, first_judged = first_drive(cell.world, cell.seed, s, cell.full)
-    cell_dir = s.work / cell.world / f"s{cell.seed}{'_full' if cell.full else ''}" / cell.method
-    shutil.rmtree(cell_dir, ignore_errors=True)
-    cell_dir.mkdir(parents=True)
-    run = s.work / cell.world / f"s{cell.seed}{'_full' if cell.full else ''}" / "first" / "run_0"
-    logs, truth = [first_sim["log"]], first_sim["truth"]
-    t_drive, dist = first_sim["duration_s"], first_sim["distance_m"]
-    cell.steps.append(_step(0, FIRST_DRIVE, {}, first_sim, first_judged, t_drive, dist))
-    start, judged, k = first_sim["end"], first_judged, 0
-    while True:
-        if judged["status"] == "error":
-            cell.stop = "solve_error"
-            break
-        if judged["converged"] and cell.method not in PLANNERS:
-            cell.stop = "converged"
-            break
-        k += 1
-        motion, info = nxt(cell, start, run, k)
-        if cell.method in PLANNERS:
-            cell.steps[-1]["plan"] = info
-        if motion is None:
-            cell.stop = info.get("stop", "no_motion")
-            if cell.stop == "plan_converged" and judged["converged"]:
-                cell.stop = "converged"
-            break
-        if judged["converged"]:  # plan-next says there is more to gain, but the truth says done
-            cell.stop = "converged"
-            break
-        length = _loop.chunk_duration_s(motion)
-        if t_drive + length > s.budget_s:
-            cell.stop = "budget"
-            break
-        try:
-            sim = simulate_chunk(
-                cell.world, motion, cell_dir / f"log_{k}", log_seed(cell.seed, k), start, cell.full
+    cell_dir(s, cell).mkdir(parents=True, exist_ok=True)
+    sim, judged = first["sim"], first["judged"]
+    t_drive, dist = sim["duration_s"], sim["distance_m"]
+    cell.steps.append(_step(0, FIRST_DRIVE, {}, sim, judged, t_drive, dist))
+    cell.wall_s += time.perf_counter() - t0
+    return Track(cell, nxt, [sim["log"]], sim["truth"], sim["end"], judged, first["run"], t_drive, dist)
+
+
+def prepare(tr: Track, k: int, s: Settings) -> _loop.SolveJob | None:
+    """Round k of a cell up to its solve: stop, or choose and simulate the next drive."""
+    t0 = time.perf_counter()
+    try:
+        return _prepare(tr, k, s)
+    finally:
+        cell = tr.cell
+        cell.wall_s += time.perf_counter() - t0
+        if cell.stop:
+            print(
+                f"  {cell.tag}: {cell.stop} after {len(cell.steps)} logs, {tr.t_drive:.0f} s, "
+                f"{tr.dist:.1f} m ({cell.wall_s:.0f} s wall)",
+                flush=True,
             )
-        except Exception as err:  # a colliding plan is a result of the cell, not a crash of the bench
-            cell.stop = "simulate_error"
-            cell.steps[-1]["simulate_error"] = str(err).splitlines()[0]
-            break
-        logs.append(sim["log"])
-        run = cell_dir / f"run_{k}"
-        judged = solve_and_judge(logs, truth, run)
-        t_drive += sim["duration_s"]
-        dist += sim["distance_m"]
-        name = motion.name if isinstance(motion, Path) else motion["name"]
-        cell.steps.append(_step(k, name, info, sim, judged, t_drive, dist))
-        start = sim["end"]
-    cell.wall_s = time.perf_counter() - t0
-    print(
-        f"  {cell.tag}: {cell.stop} after {len(cell.steps)} logs, {t_drive:.0f} s, {dist:.1f} m "
-        f"({cell.wall_s:.0f} s wall)",
-        flush=True,
-    )
-    return cell
+
+
+def _prepare(tr: Track, k: int, s: Settings) -> _loop.SolveJob | None:
+    cell, judged = tr.cell, tr.judged
+    if judged["status"] == "error":
+        cell.stop = "solve_error"
+        return None
+    if judged["converged"] and cell.method not in PLANNERS:
+        cell.stop = "converged"
+        return None
+    motion, info = tr.nxt(cell, tr.start, tr.run, k)
+    if cell.method in PLANNERS:
+        cell.steps[-1]["plan"] = info
+    if motion is None:
+        cell.stop = info.get("stop", "no_motion")
+        if cell.stop == "plan_converged" and judged["converged"]:
+            cell.stop = "converged"
+        return None
+    if judged["converged"]:  # plan-next says there is more to gain, but the truth says done
+        cell.stop = "converged"
+        return None
+    length = _loop.chunk_duration_s(motion)
+    if tr.t_drive + length > s.budget_s:
+        cell.stop = "budget"
+        return None
+    try:
+        sim = simulate_cached(
+            cell.world, motion, cell_dir(s, cell) / f"log_{k}", log_seed(cell.seed, k), tr.start, cell.full
+        )
+    except Exception as err:  # a colliding plan is a result of the cell, not a crash of the bench
+        cell.stop = "simulate_error"
+        cell.steps[-1]["simulate_error"] = str(err).splitlines()[0]
+        return None
+    tr.logs.append(sim["log"])
+    name = motion.name if isinstance(motion, Path) else motion["name"]
+    tr.pending = (name, info, sim)
+    return _loop.SolveJob(job_name(cell.world, cell.seed, cell.full, f"{cell.method}_{k}"), tuple(tr.logs))
+
+
+def absorb(tr: Track, k: int, entry: dict[str, Any], s: Settings) -> None:
+    """Round k of a cell after its solve: the solve judged, the step recorded."""
+    t0 = time.perf_counter()
+    if tr.pending is None:
+        raise ValueError(f"{tr.cell.tag}: round {k} solved without a drive simulated for it")
+    name, info, sim = tr.pending
+    tr.pending = None
+    tr.judged = judge_entry(entry, tr.truth)
+    tr.t_drive += sim["duration_s"]
+    tr.dist += sim["distance_m"]
+    tr.cell.steps.append(_step(k, name, info, sim, tr.judged, tr.t_drive, tr.dist))
+    tr.start = sim["end"]
+    tr.run = run_dir(s, k, entry["name"])
+    tr.cell.wall_s += time.perf_counter() - t0 + (entry["time_s"] or 0.0)
 
 
 def _step(
@@ -460,8 +604,23 @@ def main() -> int:
         action="store_true",
         help="add one cell (first world, first method, seed 0) at the robot's full sensor rates",
     )
-    ap.add_argument("--jobs", type=int, default=1, help="cells run at once (2 cores: 1 is usually fastest)")
-    ap.add_argument("--work", type=Path, default=None, help="keep logs and runs here (default: a temp dir)")
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="batch workers solving a round's solves at once, and cells simulated / planned at once "
+        "between rounds (default: the cores)",
+    )
+    ap.add_argument(
+        "--dask", action="store_true", help="solve the rounds on a Dask LocalCluster of --jobs workers"
+    )
+    ap.add_argument(
+        "--work",
+        type=Path,
+        default=None,
+        help="keep logs, plans and the rounds' batch directories here (default: a temp dir); "
+        "rerun with the same DIR to resume: finished simulations and solves are skipped",
+    )
     ap.add_argument("--out", type=Path, default=Path("bench/results/planning.json"), help="result file")
     args = ap.parse_args()
     worlds = [w for w in args.worlds.split(",") if w]
@@ -511,7 +670,8 @@ def main() -> int:
     )
     print(
         f"{len(cells)} cells; a cell that never converges solves up to ~{args.budget_s / args.chunk_s:.0f} "
-        "times, each on every log so far; the time left is estimated after each cell",
+        "times, each on every log so far; the cells run in lock-step rounds, round k one batch of "
+        "every active cell's k-th solve",
         flush=True,
     )
     out: dict[str, Any] = {
@@ -524,23 +684,29 @@ def main() -> int:
             "limits": s.limits,
         },
     }
-    done: list[Cell] = []
+    from calibtool.batch.backends import DaskBackend, ProcessPool
+    from calibtool.errors import CalibtoolError
+
     try:
-        for w, seed, full in sorted({(c.world, c.seed, c.full) for c in cells}):
-            print(f"first drive of {w}, seed {seed}{' (full resolution)' if full else ''} ...", flush=True)
-            first_drive(w, seed, s, full)
-        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            for cell in pool.map(lambda c: run_cell(c, s), cells):
-                done.append(cell)
-                el = time.perf_counter() - t_start
-                left = el / len(done) * (len(cells) - len(done))
-                print(
-                    f"  [{len(done)}/{len(cells)}] elapsed {el / 60:.1f} min, about {left / 60:.0f} min left",
-                    flush=True,
-                )
+        with DaskBackend(args.jobs) if args.dask else ProcessPool(args.jobs) as backend:
+            s.backend = backend
+            keys = sorted({(c.world, c.seed, c.full) for c in cells})
+            firsts = first_drives(keys, s, args.jobs)
+            tracks = [start_track(c, s, firsts[(c.world, c.seed, c.full)]) for c in cells]
+            rounds = _loop.lockstep(
+                tracks,
+                lambda tr, k: prepare(tr, k, s),
+                lambda k, solves: solve_round(k, solves, s),
+                lambda tr, k, entry: absorb(tr, k, entry, s),
+                args.jobs,
+            )
+        print(f"{rounds + 1} rounds, {(time.perf_counter() - t_start) / 60:.1f} min", flush=True)
+    except CalibtoolError as err:  # no Dask, an unwritable --work: one line
+        raise SystemExit(str(err)) from err
     finally:
         if tmp:
             shutil.rmtree(tmp, ignore_errors=True)
+    done = cells
     rows = []
     for c in done:
         cs = cell_summary(c)
