@@ -175,3 +175,39 @@ def test_random_chunks_are_collision_free_long_enough_and_seeded(corridor: World
     boxed = StartPose(xy_m=(14.6, 0.0), yaw_rad=0.0)  # 0.4 m from the end wall: nothing fits
     none, _ = _loop.random_chunk(np.random.default_rng(3), corridor, boxed, LIMITS, RADIUS, 12.0, attempts=5)
     assert none is None
+
+
+def test_lockstep_solves_each_round_of_the_active_cells_as_one_batch() -> None:
+    stops = {"a": 1, "b": 3, "c": 2}  # the cell stops when preparing this round
+    calls: list[tuple[str, ...]] = []
+    solved: dict[str, list[int]] = {c: [] for c in stops}
+
+    def prepare(cell: str, k: int) -> _loop.SolveJob | None:
+        calls.append(("prepare", cell, str(k)))
+        if k == stops[cell]:
+            return None
+        assert solved[cell] == list(range(1, k))  # round k - 1 was absorbed before round k
+        return _loop.SolveJob(f"{cell}_{k}", tuple(f"{cell}{i}.mcap" for i in range(k + 1)))
+
+    def solve(k: int, solves: list[_loop.SolveJob]) -> dict[str, int]:
+        calls.append(("solve", str(k), *(j.name for j in solves)))
+        return {j.name: len(j.logs) for j in solves}
+
+    def absorb(cell: str, k: int, entry: int) -> None:
+        assert entry == k + 1  # the entry of this cell's own job
+        solved[cell].append(k)
+
+    rounds = _loop.lockstep(list(stops), prepare, solve, absorb, jobs=2)
+    assert rounds == 2
+    assert [c for c in calls if c[0] == "solve"] == [("solve", "1", "b_1", "c_1"), ("solve", "2", "b_2")]
+    assert solved == {"a": [], "b": [1, 2], "c": [1]}
+    # a stopped cell is not asked again; the last round asks only the cells still active
+    assert [c[1] for c in calls if c[0] == "prepare"] == ["a", "b", "c", "b", "c", "b"]
+
+
+def test_lockstep_refuses_two_solves_of_one_name() -> None:
+    def prepare(cell: str, k: int) -> _loop.SolveJob:
+        return _loop.SolveJob("same", ())
+
+    with pytest.raises(ValueError, match="round 1: job names must be unique"):
+        _loop.lockstep(["a", "b"], prepare, lambda k, s: {}, lambda c, k, e: None)
