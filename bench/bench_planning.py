@@ -1,13 +1,21 @@
 """Closed-loop planning benchmark: how much driving until every calibration parameter is known.
 
 Per cell (world, method, seed): simulate a 1 m straight first drive (reduced sensor rates, as
-bench_real_conditions.py), solve it zero-config (`python -m calibtool solve LOG1 ... --out RUN`,
-whole process, every log so far together), then repeat: choose the next drive by the method,
-simulate it FROM THE TRUE POSE WHERE THE ROBOT STOPPED (the previous log's true trajectory,
-composed with that log's start pose) in the same world with the same robot and a new seed, solve
-all logs again, until converged or out of driving budget. Converged: every estimated parameter's
-posterior sigma AND its true error (`calibtool compare` against the truth) within its tolerance
-(the run's `solver.observability.tolerances`).
+bench_real_conditions.py), solve it zero-config (every log so far together, as `calibtool solve
+LOG1 ...`), then repeat: choose the next drive by the method, simulate it FROM THE TRUE POSE WHERE
+THE ROBOT STOPPED (the previous log's true trajectory, composed with that log's start pose) in the
+same world with the same robot and a new seed, solve all logs again, until converged or out of
+driving budget. Converged: every estimated parameter's posterior sigma AND its true error
+(`calibtool compare` against the truth) within its tolerance (the run's
+`solver.observability.tolerances`).
+
+The cells run in lock-step rounds. Round 0 solves the first drives (one per world and seed, shared
+by every method); in round k, every still-active cell's k-th solve is one job of one calibtool batch
+(`calibtool.batch.run_batch`, the code path of `calibtool batch`) on a process pool of `--jobs`
+workers (`--dask`: a Dask LocalCluster), into WORK/batch/round_<k>/runs/<job>/; then each cell
+judges its solve, chooses and simulates its next drive (`--jobs` cells at once), and round k + 1
+starts. Rerun with the same `--work DIR` to resume: simulations already done (same motion, seed and
+start) and the batch's finished jobs are skipped.
 
 Methods: the fixed recipes `back-and-forth`, `spin`, `figure-eight`, `straight-spin`, `square`
 (one chunk of configs/sim/motions/ per iteration; a chunk that would come closer to an obstacle
@@ -20,6 +28,7 @@ Usage (from the project root):
     .venv/bin/python bench/bench_planning.py --worlds room,corridor --methods figure-eight,spin,random \
         --seeds 1 --budget-s 120
     .venv/bin/python bench/bench_planning.py                        # every world and method, 10 seeds
+    .venv/bin/python bench/bench_planning.py --seeds 2 --work /tmp/bp  # again after Ctrl-C: resumes
 """
 
 from __future__ import annotations
