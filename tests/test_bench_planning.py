@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -211,3 +212,20 @@ def test_lockstep_refuses_two_solves_of_one_name() -> None:
 
     with pytest.raises(ValueError, match="round 1: job names must be unique"):
         _loop.lockstep(["a", "b"], prepare, lambda k, s: {}, lambda c, k, e: None)
+
+
+def test_a_simulation_recorded_earlier_is_reused_and_another_one_redone(tmp_path: Path) -> None:
+    import bench_planning
+
+    motion = bench_planning.MOTIONS / f"{bench_planning.FIRST_DRIVE}.yaml"
+    start = load_world("corridor").start_pose
+    out = tmp_path / "log_0"
+    first = bench_planning.simulate_cached("corridor", motion, out, 5, start, False)
+    stamps = {p: p.stat().st_mtime_ns for p in Path(first["log"]).rglob("*")}
+    again = bench_planning.simulate_cached("corridor", motion, out, 5, start, False)
+    # the same log untouched (a batch would skip its solve), the same record, the end pose rebuilt
+    assert {p: p.stat().st_mtime_ns for p in Path(first["log"]).rglob("*")} == stamps
+    assert again == first and isinstance(again["end"], StartPose)
+    other = bench_planning.simulate_cached("corridor", motion, out, 6, start, False)  # another seed
+    assert {p: p.stat().st_mtime_ns for p in Path(other["log"]).rglob("*")} != stamps
+    assert json.loads((tmp_path / "log_0.sim.json").read_text())["key"]["seed"] == 6
