@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -129,6 +130,18 @@ def kind(label: str) -> str:
     return {"x": "translation", "y": "translation", "z": "translation", "time_offset_s": "time offset"}.get(
         name, "rotation"
     )
+
+
+def by_parameter(logs: Iterable[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Per parameter label, over the logs: count, mean and RMS of error / sigma."""
+    ratios: dict[str, list[float]] = {}
+    for j in logs:
+        for label, r in j["error_over_sigma"].items():
+            ratios.setdefault(label, []).append(r)
+    return {
+        k: {"n": len(v), "mean": float(np.mean(v)), "rms": float(np.sqrt(np.mean(np.square(v))))}
+        for k, v in sorted(ratios.items())
+    }
 
 
 def meets(j: dict[str, Any]) -> bool:
@@ -268,6 +281,17 @@ def main() -> int:
                 for k, v in ratios.items()
             ],
             "are the sigmas honest? (1 = as claimed; < 1 conservative; > 1 optimistic)",
+        )
+    )
+    out["error_over_sigma_by_parameter"] = by_parameter(out["logs"].values())
+    print(
+        table(
+            ["parameter", "estimates", "mean error/sigma", "RMS error/sigma"],
+            [
+                [k, v["n"], f"{v['mean']:+.2f}", f"{v['rms']:.2f}"]
+                for k, v in out["error_over_sigma_by_parameter"].items()
+            ],
+            "per parameter over the logs: a mean near the RMS is a bias shared by the seeds, not noise",
         )
     )
     met = sum(j["meets_targets"] for j in out["logs"].values())
