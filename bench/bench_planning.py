@@ -25,7 +25,7 @@ and arcs, about `--chunk-s` per iteration) and `plan-next` (`calibtool plan-next
 PLAN.yaml`, the plan simulated as the motion; stops when the plan says `converged` or `no_gain`).
 
 Usage (from the project root):
-    .venv/bin/python bench/bench_planning.py --worlds room,corridor --methods figure-eight,spin,random \
+    .venv/bin/python bench/bench_planning.py --worlds room,corridor --methods figure-eight,spin,random \\
         --seeds 1 --budget-s 120
     .venv/bin/python bench/bench_planning.py                        # every world and method, 10 seeds
     .venv/bin/python bench/bench_planning.py --seeds 2 --work /tmp/bp  # again after Ctrl-C: resumes
