@@ -7,7 +7,8 @@ seen parts from each keyframe (field of view, range, incidence, occlusion by the
 end's plane limits), sensor-motion factors between keyframes and odometry between poses. Each goes
 through the solver's own graph builder (``solver.graph.build_graph``: the same factors, noise
 models, gates and clock-offset tables as ``solve``), linearized at the predicted values, where every
-residual is zero. A drive is a sequence of chunks (primitives); after each chunk its poses are
+residual is zero (``planning.information``: the factors' own Jacobians, batched in numpy, without
+building the graph). A drive is a sequence of chunks (primitives); after each chunk its poses are
 marginalized except the last, so sequences sharing a prefix share its work (:class:`DriveState`).
 The calibration information of the drive (Schur complement onto the calibration) adds to the
 saved posterior information: exact under linearization, since the old logs touch the new one
@@ -36,9 +37,9 @@ from calibtool.frontend.lines import LineFit, line_plane_covariance
 from calibtool.frontend.planes import plane_covariances
 from calibtool.geometry import inv_T
 from calibtool.planning.belief import Belief, LogBelief, direction_bins
+from calibtool.planning.information import predicted_information
 from calibtool.solver import problem as sp
 from calibtool.solver.graph import StartValues
-from calibtool.solver.information import information_matrix
 from calibtool.solver.odometry import OdometryIntegrator, excitation, interval_sigmas
 
 OCCLUSION_MARGIN_M = 0.15
@@ -387,7 +388,7 @@ def extend(model: MeasurementModel, state: DriveState, path: DrivePath) -> Drive
     if chunk is None:
         return state
     problem, start, integrators, seen, n_planes = chunk
-    H, lm_ids = information_matrix(problem, start, integrators, continuation=not first)
+    H, lm_ids = predicted_information(problem, start, integrators, continuation=not first)
     n_poses = problem.trajectories[0].n_poses
     # merge with the prefix: calibration, landmarks (union), the prefix's end = this chunk's pose 0
     all_lm = tuple(sorted(set(state.layout.landmarks) | set(lm_ids)))

@@ -305,3 +305,171 @@ def plane_prior_factor(
     """Prior on a plane landmark (e.g. the floor) at coeffs (4,) in odom."""
     prior = gtsam.OrientedPlane3(np.asarray(coeffs, float))
     return gtsam.CustomFactor(noise, [kl], partial(plane_prior_error, prior))
+
+
+# ------------------------------------------------------------------ the same Jacobians, batched
+# numpy twins of the error functions' Jacobians above, many factors at once, for the planner's
+# predicted information (``planning.information``); tests/solver/test_factors_batched.py holds
+# them to the gtsam chain rules above on random inputs. Tangents as above: right perturbations,
+# ``[rot, trans]`` for poses, ``[normal (2), distance]`` for planes.
+
+
+def unit3_basis(n: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, 3, 2) ``gtsam.Unit3(n).basis()`` of each normal of ``n`` (K, 3) (any length)."""
+    n = np.asarray(n, float)
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    a = np.abs(n)
+    axis = np.zeros_like(n)
+    use_x = (a[:, 0] <= a[:, 1]) & (a[:, 0] <= a[:, 2])
+    use_y = ~use_x & (a[:, 1] <= a[:, 0]) & (a[:, 1] <= a[:, 2])
+    axis[use_x, 0] = 1.0
+    axis[use_y, 1] = 1.0
+    axis[~use_x & ~use_y, 2] = 1.0
+    b1 = _cross(n, axis)
+    b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
+    return np.stack([b1, _cross(n, b1)], axis=2)
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, 3) row-wise cross products (``np.cross`` costs more in its axis handling on small K)."""
+    return np.column_stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ]
+    )
+
+
+def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, 3, 3) cross-product matrices of ``v`` (K, 3)."""
+    S = np.zeros((len(v), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return S
+
+
+def pose_adjoint(T: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, 6, 6) ``Pose3.AdjointMap()`` of each pose of ``T`` (K, 4, 4): ``[[R, 0], [t^ R, R]]``."""
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    A = np.zeros((len(T), 6, 6))
+    A[:, :3, :3] = A[:, 3:, 3:] = R
+    A[:, 3:, :3] = _skew(t) @ R
+    return A
+
+
+def inverse_poses(T: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, 4, 4) inverses of rigid transforms ``T`` (K, 4, 4)."""
+    out = np.zeros_like(T)
+    Rt = np.transpose(T[:, :3, :3], (0, 2, 1))
+    out[:, :3, :3] = Rt
+    out[:, :3, 3] = -np.einsum("kab,kb->ka", Rt, T[:, :3, 3])
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def plane_error_jacobians(
+    measured: NDArray[np.float64], landmark: NDArray[np.float64], T_odom_sensor: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(dE/dT (K, 3, 6), dE/dl (K, 3, 3))`` of ``measured.errorVector(l.transform(T))`` for
+    measured planes (K, 4), landmarks in odom (K, 4) and sensor poses (K, 4, 4), as
+    :func:`_plane_error_seen_from` has them from ``transform`` and ``errorVector``."""
+    lm = np.asarray(landmark, float)
+    n_l = lm[:, :3] / np.linalg.norm(lm[:, :3], axis=1, keepdims=True)
+    R, t = T_odom_sensor[:, :3, :3], T_odom_sensor[:, :3, 3]
+    q = np.einsum("kba,kb->ka", R, n_l)  # the normal in the sensor frame
+    B_m, B_q, B_l = unit3_basis(measured[:, :3]), unit3_basis(q), unit3_basis(n_l)
+    Bq_t = np.transpose(B_q, (0, 2, 1))
+    Ht_T = np.zeros((len(lm), 3, 6))  # transform's Jacobians
+    Ht_T[:, :2, :3] = Bq_t @ _skew(q)
+    Ht_T[:, 2, 3:] = q
+    Ht_l = np.zeros((len(lm), 3, 3))
+    Ht_l[:, :2, :2] = Bq_t @ np.transpose(R, (0, 2, 1)) @ B_l
+    Ht_l[:, 2, :2] = np.einsum("ka,kab->kb", t, B_l)
+    Ht_l[:, 2, 2] = 1.0
+    He_p = np.zeros((len(lm), 3, 3))  # errorVector's Jacobian in the predicted plane
+    He_p[:, :2, :2] = np.transpose(B_m, (0, 2, 1)) @ B_q
+    He_p[:, 2, 2] = -1.0
+    return He_p @ Ht_T, He_p @ Ht_l
+
+
+def shift_poses(
+    table: TimeShiftTable, rows: NDArray[np.intp], tau_s: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``Delta_i(tau)`` (K, 4, 4) of keyframes ``rows`` and their right-tangent derivative (K, 6)
+    per second, as :func:`_shift` has them (``TimeShiftTable.at``'s interpolation, all rows at once)."""
+    g = np.asarray(table.grid_s, float)
+    step = (g[-1] - g[0]) / (len(g) - 1)
+    u = (tau_s - float(g[0])) / step
+    k = min(max(int(u), 0), len(g) - 2) if u == u else 0
+    w = min(max(u - k, 0.0), 1.0)
+    a, b = table.motion[rows, k], table.motion[rows, k + 1]
+    d = b - a
+    (dx, dy, th), (vx, vy, om) = (a + w * d).T, (d / step).T
+    c, s = np.cos(th), np.sin(th)
+    D = np.zeros((len(rows), 4, 4))
+    D[:, 0, 0], D[:, 0, 1], D[:, 1, 0], D[:, 1, 1] = c, -s, s, c
+    D[:, 0, 3], D[:, 1, 3], D[:, 2, 2], D[:, 3, 3] = dx, dy, 1.0, 1.0
+    xi = np.zeros((len(rows), 6))
+    xi[:, 2], xi[:, 3], xi[:, 4] = om, c * vx + s * vy, -s * vx + c * vy
+    return D, xi
+
+
+def sensor_pose_jacobians(
+    T_base_sensor: NDArray[np.float64], delta: NDArray[np.float64], xi: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(dS/dx (K, 6, 6), dS/dtau (K, 6))`` of ``S = x * Delta * phi`` (dS/dphi is the identity),
+    as :func:`_sensor_pose`: ``Ad((Delta phi)^-1)`` and ``Ad(phi^-1) xi``."""
+    phi = np.asarray(T_base_sensor, float)[None]
+    J_x = pose_adjoint(inverse_poses(delta @ phi))
+    J_tau = np.einsum("ab,kb->ka", pose_adjoint(inverse_poses(phi))[0], xi)
+    return J_x, J_tau
+
+
+def between_jacobian_at_prediction(S_i: NDArray[np.float64], S_j: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, 6, 6) ``d Logmap(measured^-1 S_i^-1 S_j) / dS_i`` where the measurement equals its
+    prediction ``S_i^-1 S_j`` (zero error: ``localCoordinates``' derivative is the identity there,
+    and so is the one in ``S_j``): ``-Ad((S_i^-1 S_j)^-1)``, as the motion factors' ``between``
+    has it."""
+    return -pose_adjoint(inverse_poses(inverse_poses(S_i) @ S_j))
+
+
+def flat_floor_jacobians(T_odom_base: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, 3, 6) Jacobians of :func:`flat_floor_error` at poses (K, 4, 4)."""
+    g = T_odom_base[:, 2, :3]
+    J = np.zeros((len(g), 3, 6))
+    J[:, 0, 3:6] = g
+    J[:, 1, 0], J[:, 1, 2] = g[:, 2], -g[:, 0]
+    J[:, 2, 1], J[:, 2, 2] = g[:, 2], -g[:, 1]
+    return J
+
+
+class _Keys:
+    """The part of a ``CustomFactor`` an error function reads: its keys."""
+
+    def __init__(self, *keys: int) -> None:
+        self._keys = list(keys)
+
+    def keys(self) -> list[int]:
+        return self._keys
+
+
+def odometry_errors_and_jacobians(
+    integrator: OdometryIntegrator, T_odom_base: NDArray[np.float64], omega: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`odometry_error` of every interval between consecutive poses ``T_odom_base`` (I + 1,
+    4, 4) at bias ``omega``: errors (I, 6) and Jacobians in x_a (I, 6, 6), x_b (I, 6, 6) and omega
+    (I, 6, n) (the error function itself, called once per interval)."""
+    values = gtsam.Values()
+    for i, T in enumerate(T_odom_base):
+        values.insert(i, gtsam.Pose3(np.asarray(T, float)))
+    ko = len(T_odom_base)
+    values.insert(ko, np.asarray(omega, float))
+    n_int = len(T_odom_base) - 1
+    err = np.zeros((n_int, 6))
+    Ha, Hb, Ho = np.zeros((n_int, 6, 6)), np.zeros((n_int, 6, 6)), np.zeros((n_int, 6, len(omega)))
+    for i in range(n_int):
+        H: list[NDArray[np.float64]] = [_EYE6, _EYE6, _EYE6]
+        err[i] = odometry_error(integrator, i, _Keys(i, i + 1, ko), values, H)  # type: ignore[arg-type]
+        Ha[i], Hb[i], Ho[i] = H
+    return err, Ha, Hb, Ho
