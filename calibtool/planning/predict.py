@@ -280,7 +280,9 @@ def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
             if not rows:
                 continue
             T = lg.obs_T_odom_sensor[rows]
-            vis_all = visible_samples(belief, sp_, lg.grid.resolution_m, s.name, T, inc)
+            # once per keyframe pose (a keyframe holds several of the rows)
+            _, first, back = np.unique(T.reshape(len(T), 16), axis=0, return_index=True, return_inverse=True)
+            vis_all = visible_samples(belief, sp_, lg.grid.resolution_m, s.name, T[first], inc)[back.ravel()]
             for row, Tk, vis in zip(rows, T, vis_all, strict=True):
                 vis = vis & (sp_.landmark == lg.obs_landmark[row])
                 if vis.sum() >= MIN_SAMPLES:
@@ -532,7 +534,7 @@ def _chunk_problem(model: MeasurementModel, state: DriveState, path: DrivePath, 
         settings = Extraction.of(cfg, s.type)
         noise = model.noise[s.name]
         rows = [pose_of[int(t)] for t in keys]
-        T_os = np.array([_sensor_pose(T_kf[i], times_table, i, tau.get(s.name, 0.0)) @ X for i in rows])
+        T_os = _sensor_poses(T_kf, times_table, np.array(rows, np.intp), tau.get(s.name, 0.0)) @ X
         for i, obs in zip(
             rows, _observations(model, s.name, T_os.reshape(-1, 4, 4), settings, noise), strict=True
         ):
@@ -581,13 +583,16 @@ def _time_shift_span(offsets_s: Iterable[float]) -> tuple[float, float]:
     return base + k_lo * step, base + k_hi * step
 
 
-def _sensor_pose(
-    T_base: NDArray, table: sp.TimeShiftTable | None, i: int, tau_s: float
+def _sensor_poses(
+    T_kf: NDArray, table: sp.TimeShiftTable | None, rows: NDArray[np.intp], tau_s: float
 ) -> NDArray[np.float64]:
-    if table is None:
-        return np.asarray(T_base, float)
-    (dx, dy, th), _ = table.at(i, tau_s)
-    return np.asarray(T_base @ planar_poses(np.array([dx]), np.array([dy]), np.array([th]))[0], float)
+    """(K, 4, 4) base poses of keyframes ``rows`` (of ``T_kf``) shifted by the clock offset
+    ``tau_s`` (``T_kf[i] * Delta_i(tau)``, the table's own interpolation); unshifted without one."""
+    T = np.asarray(T_kf, float)[rows]
+    if table is None or not len(rows):
+        return T
+    shifts = np.array([table.at(int(i), tau_s)[0] for i in rows])
+    return np.asarray(T @ planar_poses(shifts[:, 0], shifts[:, 1], shifts[:, 2]), float)
 
 
 def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings, noise: SensorNoise):  # type: ignore[no-untyped-def]
@@ -699,17 +704,18 @@ def _motion_obs(  # type: ignore[no-untyped-def]
     i = np.flatnonzero(j < len(keys))
     X = b.T_base_sensor[sensor]
     w = s.motion_weight
+    pi = np.array([pose_of[int(keys[a])] for a in i], np.intp)
+    pj = np.array([pose_of[int(keys[c])] for c in j[i]], np.intp)
+    S_i = _sensor_poses(T_kf, table, pi, tau_s) @ X
+    S_j = _sensor_poses(T_kf, table, pj, tau_s) @ X
     out = []
-    for a, c in zip(i, j[i], strict=True):
-        pi, pj = pose_of[int(keys[a])], pose_of[int(keys[c])]
-        Si = _sensor_pose(T_kf[pi], table, pi, tau_s) @ X
-        Sj = _sensor_pose(T_kf[pj], table, pj, tau_s) @ X
+    for a, c, Si, Sj in zip(pi, pj, S_i, S_j, strict=True):
         out.append(
             sp.SensorMotionObs(
                 "next",
                 sensor,
-                pi,
-                pj,
+                int(a),
+                int(c),
                 inv_T(Si) @ Sj,
                 mcfg.sigma_translation_m / np.sqrt(w),
                 mcfg.sigma_rotation_rad / np.sqrt(w),
