@@ -76,11 +76,13 @@ class _Blocks:
             self.parts.append((np.asarray(cols, np.intp), A))
 
     def hessian(self, size: int) -> NDArray[np.float64]:
-        H = np.zeros(size * size)
+        idx, val = [], []
         for cols, A in self.parts:
-            JtJ = np.einsum("kmi,kmj->kij", A, A)
-            idx = cols[:, :, None] * size + cols[:, None, :]
-            H += np.bincount(idx.ravel(), weights=JtJ.ravel(), minlength=size * size)
+            idx.append((cols[:, :, None] * size + cols[:, None, :]).ravel())
+            val.append(np.einsum("kmi,kmj->kij", A, A).ravel())
+        if not idx:
+            return np.zeros((size, size))
+        H = np.bincount(np.concatenate(idx), weights=np.concatenate(val), minlength=size * size)
         return H.reshape(size, size)
 
 
