@@ -83,7 +83,7 @@ class _Blocks:
         if not idx:
             return np.zeros((size, size))
         H = np.bincount(np.concatenate(idx), weights=np.concatenate(val), minlength=size * size)
-        return H.reshape(size, size)
+        return np.asarray(H.reshape(size, size), float)
 
 
 def predicted_information(
