@@ -376,9 +376,9 @@ FIGURES: tuple[tuple[str, str, Callable[[CalibrationResult], bytes | None]], ...
 )
 
 
-RENDER_ORDER = ("residuals", "sigmas", "map", "convergence", "trajectories")
-"""Costliest first (the sample figure-eight: 1.3, 1.3, 0.5, 0.5, 0.2 s), so that ``jobs``
-processes finish together."""
+RENDER_ORDER = ("map", "residuals", "sigmas", "trajectories", "convergence")
+"""Costliest first (the sample figure-eight, CPU seconds at load 4: 0.66, 0.50, 0.45, 0.13,
+0.13), so that ``jobs`` processes finish together."""
 
 _FORKED: list[CalibrationResult] = []
 
