@@ -253,9 +253,15 @@ def _sigma_panel(ax: Any, params: list[ParameterValue], unit: str, result: Calib
     tols = [None if data is None else data.tolerance(p.owner, p.name) for p in params]
     shown_tols = [display_value(t, p.unit)[0] for t, p in zip(tols, params, strict=True) if t is not None]
     bars = ax.bar(range(len(params)), sigmas, color=[VERDICT_COLOURS[p.verdict] for p in params])
-    for i, (p, bar, tol) in enumerate(zip(params, bars, tols, strict=True)):
-        if tol is not None:
-            ax.hlines(display_value(tol, p.unit)[0], i - 0.45, i + 0.45, colors="red", lw=2)
+    with_tol = [
+        (i, display_value(t, p.unit)[0])
+        for i, (p, t) in enumerate(zip(params, tols, strict=True))
+        if t is not None
+    ]
+    if with_tol:  # one collection for every tolerance line
+        at, level = np.array(with_tol).T
+        ax.hlines(level, at - 0.45, at + 0.45, colors="red", lw=2)
+    for i, (p, bar) in enumerate(zip(params, bars, strict=True)):
         if p.verdict is Observability.UNOBSERVABLE:
             bar.set_hatch("//")
             ax.annotate("unobs.", (i, sigmas[i]), ha="center", va="bottom", fontsize="x-small")

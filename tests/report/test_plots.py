@@ -148,3 +148,23 @@ def test_residual_histograms_count_every_finite_residual(result: CalibrationResu
     counts, _ = np.histogram(values[np.isfinite(values)], bins=20)
     assert np.array_equal(steps.get_data().values, counts)
     assert ax.get_title().startswith("plane:\nN=400, RMS=")
+
+
+def test_sigma_panels_draw_a_tolerance_line_over_each_bar(result: CalibrationResult) -> None:
+    from matplotlib.collections import LineCollection
+
+    from calibtool.result import display_value
+
+    fig = plots.sigmas_figure(result)
+    assert result.report_data is not None
+    for ax in fig.axes:
+        labels = [t.get_text() for t in ax.get_xticklabels()]
+        params = {p.label: p for p in result.parameters() if p.label in labels}
+        (lines,) = [c for c in ax.collections if isinstance(c, LineCollection)]
+        got = {(round(float(s[:, 0].mean())), float(s[0, 1])) for s in lines.get_segments()}
+        want = {
+            (labels.index(label), display_value(tol, p.unit)[0])
+            for label, p in params.items()
+            if (tol := result.report_data.tolerance(p.owner, p.name)) is not None
+        }
+        assert want and got == want
