@@ -30,13 +30,17 @@ DPI = 100
 MAP_CELL_PX = 2
 """Side of a map cell in pixels: about the 0.5 pt² markers (1.5 pt edge) the map was drawn with."""
 UNTIMED_ALPHA = 0.4
-"""Opacity of one map point when the map has no times: a cell of k points is 1 - 0.6^k opaque."""
+"""Opacity of one map point when the map has no times: a cell of k points is 1 - (1 - UNTIMED_ALPHA)^k
+opaque, as k overlapping markers of this opacity."""
 VERDICT_COLOURS: dict[Observability | None, str] = {
     Observability.OBSERVABLE: "tab:green",
     Observability.WEAK: "tab:orange",
     Observability.UNOBSERVABLE: "tab:gray",
     None: "tab:blue",
 }
+SMALL_PANEL_TICKS = 5
+"""At most this many intervals between the ticks of a histogram panel (matplotlib's automatic
+choice puts 7-9 on them; each tick is five artists, a quarter of the residual figure's time)."""
 # margins in inches: tick labels and an axis label on the left and at the bottom, a title on top
 _LEFT_IN, _RIGHT_IN, _BOTTOM_IN, _TOP_IN = 0.85, 0.25, 0.6, 0.4
 _WGAP_IN, _HGAP_IN = 0.85, 0.95
@@ -169,7 +173,7 @@ def _map_panel(
 def map_figure(result: CalibrationResult) -> Any | None:
     """Top-down map in ``odom``, a row per sensor, built with the initial extrinsics on the wheel
     odometry (left) and the calibrated ones on the optimized trajectory (right). Points are coloured
-    by their keyframe's time since the log start (one colour bar; a pixel shows its latest point):
+    by their keyframe's time since the log start (one colour bar; a map cell shows its latest point):
     later passes on earlier ones show a consistent map. Without times, each sensor has one colour."""
     data = result.report_data
     if data is None or not (data.map_before or data.map_after):
@@ -236,6 +240,7 @@ def residuals_figure(result: CalibrationResult) -> Any | None:
             rms = float(np.sqrt(np.mean(finite**2)))
             title = f"{name}:\nN={len(finite)}, RMS={rms:.3g}"
         _titles(ax, title, f"residual [{unit}]", "count", fontsize="medium")
+        ax.locator_params(nbins=SMALL_PANEL_TICKS)
     return fig
 
 

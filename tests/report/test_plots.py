@@ -168,3 +168,12 @@ def test_sigma_panels_draw_a_tolerance_line_over_each_bar(result: CalibrationRes
             if (tol := result.report_data.tolerance(p.owner, p.name)) is not None
         }
         assert want and got == want
+
+
+def test_histogram_panels_keep_few_ticks(result: CalibrationResult) -> None:
+    fig = plots.residuals_figure(result)
+    fig.canvas.draw()
+    for ax in fig.axes:
+        for axis, (lo, hi) in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+            shown = [v for v in axis.get_majorticklocs() if lo <= v <= hi]
+            assert 2 <= len(shown) <= plots.SMALL_PANEL_TICKS + 1
