@@ -368,29 +368,75 @@ def inverse_poses(T: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def plane_errors(
+    measured: NDArray[np.float64], landmark: NDArray[np.float64], T_odom_sensor: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(K, 3) ``measured.errorVector(l.transform(T))`` for measured planes (K, 4), landmarks in
+    odom (K, 4) and sensor poses (K, 4, 4), as :func:`plane_error` has it one at a time.
+
+    GTSAM's definitions: ``transform`` predicts the normal ``q = R^T n_l`` (a Unit3, normalized)
+    and the distance ``n_l . t + d_l``; ``errorVector`` is the measured normal's
+    ``Unit3::errorVector`` ``B_measured^T q`` (2, rad) and ``d_measured - d_predicted`` (m).
+    Normals of any length (normalized, as OrientedPlane3's constructor does; d taken as given).
+    """
+    return _PlanePrediction(measured, landmark, T_odom_sensor).errors()
+
+
+def plane_errors_and_jacobians(
+    measured: NDArray[np.float64], landmark: NDArray[np.float64], T_odom_sensor: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`plane_errors` (K, 3) with :func:`plane_error_jacobians` (K, 3, 6), (K, 3, 3)."""
+    pred = _PlanePrediction(measured, landmark, T_odom_sensor)
+    J_T, J_l = pred.jacobians()
+    return pred.errors(), J_T, J_l
+
+
 def plane_error_jacobians(
     measured: NDArray[np.float64], landmark: NDArray[np.float64], T_odom_sensor: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(dE/dT (K, 3, 6), dE/dl (K, 3, 3))`` of ``measured.errorVector(l.transform(T))`` for
     measured planes (K, 4), landmarks in odom (K, 4) and sensor poses (K, 4, 4), as
     :func:`_plane_error_seen_from` has them from ``transform`` and ``errorVector``."""
-    lm = np.asarray(landmark, float)
-    n_l = lm[:, :3] / np.linalg.norm(lm[:, :3], axis=1, keepdims=True)
-    R, t = T_odom_sensor[:, :3, :3], T_odom_sensor[:, :3, 3]
-    q = np.einsum("kba,kb->ka", R, n_l)  # the normal in the sensor frame
-    B_m, B_q, B_l = unit3_basis(measured[:, :3]), unit3_basis(q), unit3_basis(n_l)
-    Bq_t = np.transpose(B_q, (0, 2, 1))
-    Ht_T = np.zeros((len(lm), 3, 6))  # transform's Jacobians
-    Ht_T[:, :2, :3] = Bq_t @ _skew(q)
-    Ht_T[:, 2, 3:] = q
-    Ht_l = np.zeros((len(lm), 3, 3))
-    Ht_l[:, :2, :2] = Bq_t @ np.transpose(R, (0, 2, 1)) @ B_l
-    Ht_l[:, 2, :2] = np.einsum("ka,kab->kb", t, B_l)
-    Ht_l[:, 2, 2] = 1.0
-    He_p = np.zeros((len(lm), 3, 3))  # errorVector's Jacobian in the predicted plane
-    He_p[:, :2, :2] = np.transpose(B_m, (0, 2, 1)) @ B_q
-    He_p[:, 2, 2] = -1.0
-    return He_p @ Ht_T, He_p @ Ht_l
+    return _PlanePrediction(measured, landmark, T_odom_sensor).jacobians()
+
+
+class _PlanePrediction:
+    """The plane measurement model of K factors: the landmarks seen from the sensor poses."""
+
+    def __init__(
+        self, measured: NDArray[np.float64], landmark: NDArray[np.float64], T_odom_sensor: NDArray[np.float64]
+    ) -> None:
+        self.measured, lm = np.asarray(measured, float), np.asarray(landmark, float)
+        self.lm = lm
+        self.n_l = lm[:, :3] / np.linalg.norm(lm[:, :3], axis=1, keepdims=True)
+        self.R, self.t = T_odom_sensor[:, :3, :3], T_odom_sensor[:, :3, 3]
+        self.q = np.einsum("kba,kb->ka", self.R, self.n_l)  # the normal in the sensor frame
+        self.B_m = unit3_basis(self.measured[:, :3])
+
+    def errors(self) -> NDArray[np.float64]:
+        """(K, 3) ``errorVector``: normal tangent (2) and distance difference."""
+        err = np.empty((len(self.lm), 3))
+        q_unit = self.q / np.linalg.norm(self.q, axis=1, keepdims=True)
+        err[:, :2] = np.einsum("kab,ka->kb", self.B_m, q_unit)
+        err[:, 2] = self.measured[:, 3] - (np.einsum("ka,ka->k", self.n_l, self.t) + self.lm[:, 3])
+        return err
+
+    def jacobians(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """dE/dT (K, 3, 6) and dE/dl (K, 3, 3), from ``transform``'s and ``errorVector``'s."""
+        q, R, t, K = self.q, self.R, self.t, len(self.lm)
+        B_q, B_l = unit3_basis(q), unit3_basis(self.n_l)
+        Bq_t = np.transpose(B_q, (0, 2, 1))
+        Ht_T = np.zeros((K, 3, 6))  # transform's Jacobians
+        Ht_T[:, :2, :3] = Bq_t @ _skew(q)
+        Ht_T[:, 2, 3:] = q
+        Ht_l = np.zeros((K, 3, 3))
+        Ht_l[:, :2, :2] = Bq_t @ np.transpose(R, (0, 2, 1)) @ B_l
+        Ht_l[:, 2, :2] = np.einsum("ka,kab->kb", t, B_l)
+        Ht_l[:, 2, 2] = 1.0
+        He_p = np.zeros((K, 3, 3))  # errorVector's Jacobian in the predicted plane
+        He_p[:, :2, :2] = np.transpose(self.B_m, (0, 2, 1)) @ B_q
+        He_p[:, 2, 2] = -1.0
+        return He_p @ Ht_T, He_p @ Ht_l
 
 
 def shift_poses(

@@ -18,8 +18,16 @@ from numpy.typing import NDArray
 
 from calibtool.geometry import PARAM_NAMES_6DOF, inv_T, rotation_angle_rad
 from calibtool.solver import factors
-from calibtool.solver.noise import isotropic_pose_noise, plane_noise, pose_noise, robust, widened
+from calibtool.solver.noise import (
+    isotropic_pose_noise,
+    kernel_width,
+    plane_noise,
+    pose_noise,
+    robust,
+    widened,
+)
 from calibtool.solver.odometry import OdometryIntegrator, interval_sigmas
+from calibtool.solver.plane_block import PlaneBlock, PlaneBlockBuilder
 from calibtool.solver.problem import CalibProblem, LandmarkKey, SensorMotionObs, SensorSpec, TrajectoryData
 from calibtool.solver.tangent import xyzrpy_from_tangent_jacobian
 
@@ -68,6 +76,7 @@ class GraphIndex:
     groups: group name ('odometry', 'flat_floor', 'floor_prior', 'motion:<sensor>',
     'plane:<sensor>') -> factor indices in the graph. plane_rows: plane group -> indices into
     ``problem.planes`` (same order). calib_priors: factor indices of the priors on E and B.
+    planes: the plane factors again, as one batched :class:`PlaneBlock` (for the LM loop).
     """
 
     pose_keys: dict[str, NDArray[np.int64]]
@@ -79,6 +88,7 @@ class GraphIndex:
     calib_priors: list[int] = field(default_factory=list)
     rejected_planes: list[int] = field(default_factory=list)
     gated_motions: int = 0
+    planes: PlaneBlock = field(default_factory=lambda: PlaneBlock([], []))
 
     def key_dims(self, n_bias: int) -> list[tuple[int, int]]:
         """(key, tangent dimension) of every variable: poses and extrinsics 6, planes 3, bias n."""
@@ -112,8 +122,20 @@ def build_graph(
     _add_floor_priors(problem, graph, index)
     for m in problem.motions:
         _add_motion(problem, m, start, graph, index)
-    _add_planes(problem, accepted, graph, index)
+    _add_planes(problem, accepted, graph, index, values)
     return graph, values, index
+
+
+def without_factors(
+    graph: gtsam.NonlinearFactorGraph, factor_ids: NDArray[np.int64]
+) -> gtsam.NonlinearFactorGraph:
+    """A graph of ``graph``'s factors but those at ``factor_ids`` (the same factor objects, in order)."""
+    drop = {int(i) for i in factor_ids}
+    out = gtsam.NonlinearFactorGraph()
+    for i in range(graph.size()):
+        if i not in drop:
+            out.push_back(graph.at(i))
+    return out
 
 
 def _insert_variables(
@@ -311,15 +333,21 @@ def _split_planes(problem: CalibProblem, start: StartValues) -> tuple[list[int],
 
 
 def _add_planes(
-    problem: CalibProblem, rows: list[int], graph: gtsam.NonlinearFactorGraph, index: GraphIndex
+    problem: CalibProblem,
+    rows: list[int],
+    graph: gtsam.NonlinearFactorGraph,
+    index: GraphIndex,
+    values: gtsam.Values,
 ) -> None:
-    """One robust plane factor per accepted measurement row."""
+    """One robust plane factor per accepted measurement row; the same factors as ``index.planes``."""
     cfg = problem.settings
+    batch = PlaneBlockBuilder(cfg.robust.kind, kernel_width(cfg.robust, 3))
     for row in rows:
         p = problem.planes[row]
         base: gtsam.noiseModel.Base = plane_noise(p.coeffs, p.covariance, cfg.plane_noise)
         k = problem.noise_scale.get(f"plane:{p.sensor}")
-        noise = robust(base if k is None else widened(base, k), cfg.robust)
+        whitening = base if k is None else widened(base, k)
+        noise = robust(whitening, cfg.robust)
         keys = index.pose_keys[p.log]
         kx, ke, kl = (
             int(keys[p.pose_index]),
@@ -327,14 +355,16 @@ def _add_planes(
             index.landmark_keys[(p.log, p.landmark)],
         )
         table = problem.trajectory(p.log).time_shifts
-        if p.sensor in index.time_offset_keys and table is not None:
-            kt = index.time_offset_keys[p.sensor]
+        kt = index.time_offset_keys.get(p.sensor) if table is not None else None
+        if kt is not None and table is not None:
             f = factors.shifted_plane_factor(kx, ke, kl, kt, p.coeffs, table, p.pose_index, noise)
         else:
             f = factors.plane_factor(kx, ke, kl, p.coeffs, noise)
         group = f"plane:{p.sensor}"
-        index.add(graph, group, f)
+        fid = index.add(graph, group, f)
         index.plane_rows.setdefault(group, []).append(row)
+        batch.add(fid, kx, ke, kl, p.coeffs, whitening, kt, table if kt is not None else None, p.pose_index)
+    index.planes = batch.build(list(gtsam.utilities.allPose3s(values).keys()))
 
 
 def orient_landmarks(problem: CalibProblem, start: StartValues) -> dict[LandmarkKey, NDArray[np.float64]]:

@@ -8,12 +8,18 @@ graph is linearized by ``graph.linearize(values)`` from Python (measured: 4 000 
 Cholesky per trial) to GTSAM. The damping is GTSAM's default: ``lambda * I`` on every variable,
 added as unit Jacobian factors; lambda shrinks by ``LAMBDA_FACTOR`` after an accepted step and
 grows by it after a rejected one.
+
+Factors that are cheaper to evaluate many at once than one by one through Python callbacks (the
+plane factors, ``plane_block.PlaneBlock``) are handed over as ``batched``: they are left out of
+``graph``, their cost is added to GTSAM's and their whitened JacobianFactors to its linear
+system. The ordering (COLAMD, once) is that of the whole linear system.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import gtsam
 import numpy as np
@@ -34,6 +40,14 @@ class LMOutcome:
     message: str
 
 
+class BatchedFactors(Protocol):
+    """Factors evaluated outside ``graph``: their summed cost and whitened linear factors."""
+
+    def error(self, values: gtsam.Values) -> float: ...
+
+    def linearize(self, values: gtsam.Values) -> list[gtsam.GaussianFactor]: ...
+
+
 StepHook = Callable[[int, float, gtsam.Values], bool]
 """Sees every accepted step (iteration, cost, values); returning True stops LM as converged."""
 
@@ -51,14 +65,34 @@ def _damped(
     return out
 
 
+def total_error(
+    graph: gtsam.NonlinearFactorGraph, batched: Sequence[BatchedFactors], values: gtsam.Values
+) -> float:
+    """The cost of ``graph`` and ``batched`` at ``values``."""
+    return float(graph.error(values)) + sum(b.error(values) for b in batched)
+
+
+def linearize(
+    graph: gtsam.NonlinearFactorGraph, batched: Sequence[BatchedFactors], values: gtsam.Values
+) -> gtsam.GaussianFactorGraph:
+    """The linear system of ``graph`` and ``batched`` at ``values`` (``batched``'s factors last)."""
+    linear = graph.linearize(values)
+    for b in batched:
+        for f in b.linearize(values):
+            linear.push_back(f)
+    return linear
+
+
 def levenberg_marquardt(
     graph: gtsam.NonlinearFactorGraph,
     values: gtsam.Values,
     key_dims: Sequence[tuple[int, int]],
     opt: OptimizerSettings,
     on_step: StepHook | None = None,
+    batched: Sequence[BatchedFactors] = (),
 ) -> LMOutcome:
-    """Minimize ``graph.error`` from ``values``; ``key_dims`` lists (key, tangent dim) of every variable.
+    """Minimize ``graph.error`` plus ``batched``'s from ``values``; ``key_dims`` lists (key, tangent
+    dim) of every variable.
 
     Converged when an accepted step lowers the cost by less than ``absolute_error_tol`` or
     ``relative_error_tol * cost``, or when no damping up to ``lambda_upper_bound`` lowers it (a
@@ -66,13 +100,15 @@ def levenberg_marquardt(
     every accepted step, returns True.
     Raises ``RuntimeError`` on a non-finite cost.
     """
-    ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
-    cost = graph.error(values)
+    cost = total_error(graph, batched, values)
     if not np.isfinite(cost):
         raise RuntimeError(f"initial cost is {cost}")
+    ordering: gtsam.Ordering | None = None
     lam = opt.lambda_initial
     for it in range(1, opt.max_iterations + 1):
-        linear = graph.linearize(values)
+        linear = linearize(graph, batched, values)
+        if ordering is None:
+            ordering = gtsam.Ordering.ColamdGaussianFactorGraph(linear)
         while True:
             try:
                 delta = _damped(linear, key_dims, lam).optimize(ordering)
@@ -80,7 +116,7 @@ def levenberg_marquardt(
                 new_cost = np.inf  # all down-weighted): more damping, as for a rejected step
             else:
                 candidate = values.retract(delta)
-                new_cost = graph.error(candidate)
+                new_cost = total_error(graph, batched, candidate)
             if np.isfinite(new_cost) and new_cost < cost:
                 break
             lam *= LAMBDA_FACTOR

@@ -25,8 +25,15 @@ from calibtool.solver.calibration import (
     calibration_information,
     normalized_change,
 )
-from calibtool.solver.graph import BIAS_KEY, GraphIndex, StartValues, build_graph, orient_landmarks
-from calibtool.solver.lm import LMOutcome, levenberg_marquardt
+from calibtool.solver.graph import (
+    BIAS_KEY,
+    GraphIndex,
+    StartValues,
+    build_graph,
+    orient_landmarks,
+    without_factors,
+)
+from calibtool.solver.lm import LMOutcome, levenberg_marquardt, total_error
 from calibtool.solver.noise import residual_scales
 from calibtool.solver.observability import CalibParam, ObservabilityResult, analyse_observability
 from calibtool.solver.odometry import OdometryIntegrator, excitation
@@ -50,9 +57,11 @@ def solve(problem: CalibProblem) -> SolveOutput:
 def _optimize(
     graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, problem: CalibProblem, index: GraphIndex
 ) -> tuple[LMOutcome, list[ConvergenceStep]]:
-    """Levenberg-Marquardt, recording cost and calibration change per accepted step."""
+    """Levenberg-Marquardt, recording cost and calibration change per accepted step. The plane
+    factors are evaluated all at once (``index.planes``) instead of through the graph's callbacks."""
     params = calib_params(problem)
-    trace = [ConvergenceStep(0, graph.error(values), 0.0)]
+    rest = without_factors(graph, index.planes.factor_ids)
+    trace = [ConvergenceStep(0, total_error(rest, [index.planes], values), 0.0)]
     last = [calib_vector(values, problem, index)]
 
     tol = problem.settings.optimizer.calibration_change_tol
@@ -66,7 +75,7 @@ def _optimize(
         return it >= 2 and change < tol and decrease <= 1e-4 * cost
 
     key_dims = index.key_dims(len(problem.odometry.param_names))
-    outcome = levenberg_marquardt(graph, values, key_dims, problem.settings.optimizer, record)
+    outcome = levenberg_marquardt(rest, values, key_dims, problem.settings.optimizer, record, [index.planes])
     return outcome, trace
 
 
