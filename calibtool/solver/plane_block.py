@@ -155,7 +155,7 @@ class PlaneBlock:
                 blocks.append(W @ (J_T @ J_tau[:, :, None]))
             Ab = np.concatenate([*blocks, -r[:, :, None]], axis=2) * s[:, None, None]
             out += self._factors(g, Ab)
-        return [out[k] for k in np.argsort(self._order, kind="stable")]
+        return [out[k] for k in self._order]
 
     def _factors(self, g: PlaneGroup, Ab: NDArray[np.float64]) -> list[gtsam.GaussianFactor]:
         """JacobianFactors from the augmented rows ``[A_x A_phi A_l (A_t) | b]`` (n, 3, 16 or 17).
