@@ -183,7 +183,8 @@ class PlaneBlock:
         flat = np.asarray(gtsam.utilities.extractPose3(values), float)
         if len(flat) != self._n_pose3:
             raise ValueError(
-                f"PlaneBlock was built for values with {self._n_pose3} Pose3 entries; these have {len(flat)}"
+                f"PlaneBlock was built for values with {self._n_pose3} Pose3 entries; these have "
+                f"{len(flat)}; evaluate it at values of the graph it was built with (same keys)"
             )
         poses = np.zeros((len(flat), 4, 4))
         poses[:, :3, :3] = flat[:, :9].reshape(-1, 3, 3)
