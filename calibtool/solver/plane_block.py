@@ -121,6 +121,8 @@ class PlaneBlock:
 
     def whitened_errors(self, values: gtsam.Values) -> list[NDArray[np.float64]]:
         """Per group, the whitened errors ``R e`` (n, 3) at ``values``."""
+        if not self.groups:
+            return []
         poses, landmarks = self._read(values)
         out = []
         for gi, g in enumerate(self.groups):
@@ -140,6 +142,8 @@ class PlaneBlock:
         """One whitened ``JacobianFactor`` per plane factor, in the graph's order: ``A`` blocks on
         (x, phi, l[, t]) and ``b = -r``, both reweighted by ``sqrt(w(|r|))``, as
         ``NoiseModelFactor::linearize`` builds them (unit noise)."""
+        if not self.groups:
+            return []
         poses, landmarks = self._read(values)
         out: list[gtsam.GaussianFactor] = []
         for gi, g in enumerate(self.groups):

@@ -149,6 +149,12 @@ def test_block_refuses_values_with_other_poses() -> None:
         block.error(values)
 
 
+def test_a_block_without_planes_costs_nothing() -> None:
+    _, values, _ = _scene(np.random.default_rng(2), "cauchy", 1.0)
+    empty = PlaneBlockBuilder("cauchy", 2.8).build([])  # built for no values at all
+    assert empty.error(values) == 0.0 and empty.linearize(values) == [] and len(empty) == 0
+
+
 def test_plane_group_checks_its_shapes() -> None:
     n = np.zeros(2, np.int64)
     with pytest.raises(ValueError, match=r"measured \(2, 3\) \(expected \(2, 4\)\)"):
