@@ -391,11 +391,33 @@ def clearance_map(grid: OccupancyGrid) -> NDArray[np.float64]:
     """(H, W) metres from each cell centre to the nearest non-free cell (OCCUPIED or UNKNOWN; beyond
     the grid counts as unknown), measured to that cell's near edge: centre distance minus half a
     cell, 0 on non-free cells. A 1-Lipschitz lower bound of the distance to unseen or blocked space."""
-    from scipy.ndimage import distance_transform_edt
-
     free = np.pad(grid.cells == FREE, 1, constant_values=False)
-    dist_cells = np.asarray(distance_transform_edt(free), dtype=np.float64)[1:-1, 1:-1]
+    dist_cells = np.sqrt(squared_distance_cells(free))[1:-1, 1:-1]
     return np.where(dist_cells > 0, (dist_cells - 0.5) * grid.resolution_m, 0.0)
+
+
+def squared_distance_cells(free: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """(H, W) squared distance, in cells, from each cell to the nearest cell where ``free`` (H, W) is
+    False (0 there), exact in integers: ``scipy.ndimage.distance_transform_edt(free) ** 2`` without
+    importing scipy (a tenth of a second of every plan-next). Separable, as that transform: the
+    distance along each column, then per row the least ``g(i, k)^2 + (j - k)^2`` over the columns k.
+    ``free`` must hold at least one False in every column (a padded border does)."""
+    free = np.asarray(free, bool)
+    h, w = free.shape
+    if not w:
+        return np.zeros((h, w), np.int64)
+    rows = np.arange(h)[:, None]
+    above = np.maximum.accumulate(np.where(free, -h - 1, rows), axis=0)  # last blocked row at or above
+    below = np.minimum.accumulate(np.where(free, 2 * h + 1, rows)[::-1], axis=0)[::-1]
+    g = np.minimum(rows - above, below - rows).astype(np.int64)  # along the column
+    g2 = g * g
+    cols = np.arange(w)
+    dj2 = (cols[:, None] - cols[None, :]) ** 2  # (j, k)
+    out = np.empty((h, w), np.int64)
+    step = max(1, 2_000_000 // max(w * w, 1))  # rows at a time: a few MB
+    for a in range(0, h, step):
+        out[a : a + step] = np.min(g2[a : a + step, None, :] + dj2[None], axis=2)
+    return out
 
 
 def clear_samples(

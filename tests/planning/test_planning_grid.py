@@ -19,6 +19,7 @@ from calibtool.planning.grid import (
     clearance_map,
     mark_free_disc,
     path_is_clear,
+    squared_distance_cells,
 )
 
 HALF_ROOM_M = 2.025  # walls at x, y = +-2.025: mid-cell
@@ -145,6 +146,18 @@ def test_clearance_is_distance_to_the_nearest_non_free_cell_edge():
     assert c[0, 10] == pytest.approx(0.05)  # beyond the grid counts as unknown
     cells[5, 5] = UNKNOWN
     assert clearance_map(OccupancyGrid(np.zeros(2), 0.1, cells))[5, 7] == pytest.approx(0.15)
+
+
+def test_squared_distances_equal_scipys_exact_transform():
+    from scipy.ndimage import distance_transform_edt
+
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        h, w = (int(v) for v in rng.integers(1, 30, 2))
+        free = np.pad(rng.random((h, w)) < rng.uniform(0.3, 1.0), 1, constant_values=False)
+        d2 = squared_distance_cells(free)
+        assert d2.dtype == np.int64
+        assert np.array_equal(np.sqrt(d2), distance_transform_edt(free))
 
 
 def test_path_checks_keep_radius_plus_clearance_and_refuse_unknown_and_off_grid():

@@ -15,11 +15,14 @@ import calibtool.cli, calibtool.pipeline.plan
 from calibtool.solver.noise import kernel_width
 from calibtool.solver.settings import RobustKernel
 kernel_width(RobustKernel(kind="huber", width_quantile=0.95), 3)  # as every plane factor asks
-print(",".join(m for m in ("scipy.stats", "matplotlib") if m in sys.modules))
+import numpy as np
+from calibtool.planning.grid import FREE, OccupancyGrid, clearance_map
+clearance_map(OccupancyGrid(np.zeros(2), 0.1, np.full((4, 4), FREE, np.int8)))  # as every plan asks
+print(",".join(m for m in ("scipy.stats", "scipy.ndimage", "matplotlib") if m in sys.modules))
 """
 
 
-def test_planning_needs_neither_scipy_stats_nor_matplotlib() -> None:
+def test_planning_needs_neither_scipy_stats_ndimage_nor_matplotlib() -> None:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     out = subprocess.run(
         [sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, check=True, cwd=ROOT
