@@ -76,7 +76,8 @@ def _map_panel(
         arrowprops={"arrowstyle": "-|>", "color": "tab:orange", "lw": 2.0},
     )
     ax.plot(x, y, "o", color="tab:orange", ms=6, label="start")
-    ax.set(xlabel="x [m] (odom)", ylabel="y [m] (odom)", title="next drive (free light, occupied dark)")
+    ax.set(xlabel="x [m] (odom)", ylabel="y [m] (odom)")
+    ax.set_title("next drive (free light, occupied dark)", y=1.0)  # a fixed y: no layout pass
     ax.set_aspect("equal")
     ax.legend(fontsize="small", loc="upper right")
 
@@ -87,6 +88,8 @@ def _sigma_panel(
     predicted_sigma: Mapping[str, float],
     tolerances: Mapping[str, float],
 ) -> None:
+    from matplotlib.ticker import NullLocator
+
     labels = [k for k in tolerances if k in current_sigma or k in predicted_sigma]
 
     def ratios(sigma: Mapping[str, float]) -> list[float]:
@@ -109,8 +112,10 @@ def _sigma_panel(
                 ax.text(xi + offset, h, "no data", ha="center", va="bottom", fontsize="x-small")
     ax.axhline(1.0, color="tab:red", lw=1.2, label="tolerance")
     ax.set_yscale("log")
+    ax.yaxis.set_minor_locator(NullLocator())  # the decades only: each tick is drawn and measured
     ax.set_xticks(x, labels, rotation=60, ha="right", fontsize="small")
-    ax.set(ylabel="sigma / tolerance", title="uncertainty per parameter (below 1: within tolerance)")
+    ax.set(ylabel="sigma / tolerance")
+    ax.set_title("uncertainty per parameter (below 1: within tolerance)", y=1.0)
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize="small")
 

@@ -59,3 +59,13 @@ def test_sigma_bars_are_sigma_over_tolerance():
     assert heights == pytest.approx([2.0, 0.01 / math.radians(0.5), 1e3, 0.5, 0.004 / math.radians(0.5), 0.4])
     assert [t.get_text() for t in ax.get_xticklabels()] == list(TOLERANCES)
     assert ax.get_yscale() == "log" and ax.lines[0].get_ydata()[0] == 1.0
+
+
+def test_sigma_axis_draws_the_decades_only_and_titles_stay_put():
+    from matplotlib.figure import Figure
+
+    ax = Figure().add_subplot()
+    _sigma_panel(ax, CURRENT, PREDICTED, TOLERANCES)
+    assert len(ax.yaxis.get_minorticklocs()) == 0  # each minor tick costs a draw and a measure
+    assert len(ax.yaxis.get_majorticklocs()) > 0
+    assert not ax._autotitlepos  # no layout pass to place the title
