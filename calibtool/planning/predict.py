@@ -220,7 +220,8 @@ def visible_samples(
     R, t = T[:, :3, :3], T[:, :3, 3]
     rays = P[None, :, :] - t[:, None, :]  # (K, P, 3) in odom
     Q = np.matmul(rays, R)  # in the sensor frame: Q[k, p] = R[k]^T rays[k, p]
-    r = np.sqrt(np.sum(Q * Q, axis=2))
+    Q2 = Q * Q
+    r = np.sqrt(Q2[..., 0] + Q2[..., 1] + Q2[..., 2])  # np.sum's own order over the 3, without its overhead
     ok = (r >= model.range_m[0]) & (r <= model.range_m[1])
     axis, cos_half = model.cone  # no direction outside it is in the direction mask
     if cos_half > -1.0 and model.type != "laser2d":  # (a 2D laser's test below ignores elevation)
@@ -249,17 +250,25 @@ def visible_samples(
     kw, w, d, si = kk[wall], pp[wall], ray[wall, :2], np.clip(sin_inc[wall], 0.0, 1.0)
     if not len(kw):
         return ok
-    poses = np.unique(kw)  # the poses with a visible wall sample
-    d_occ = parts.occupied_xy[None, :, :] - t[poses, None, :2]  # (K', O, 2)
-    b_occ = ((np.arctan2(d_occ[..., 1], d_occ[..., 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
-    b_occ += POLAR_BINS * np.arange(len(poses))[:, None]
-    nearest = np.full(len(poses) * POLAR_BINS, np.inf)
-    np.minimum.at(nearest, b_occ.ravel(), np.hypot(d_occ[..., 0], d_occ[..., 1]).ravel())
+    # kw is sorted (np.nonzero's row-major order, filtered): the poses with a visible wall sample,
+    # and each sample's place among them, without sorting again
+    new_pose = np.r_[True, kw[1:] != kw[:-1]]
+    poses, at_pose = kw[new_pose], np.cumsum(new_pose) - 1
     r2 = np.hypot(d[:, 0], d[:, 1])
+    # an occupied cell hides only nearer than the farthest visible wall sample: the cells beyond it
+    # (with a metre to spare) change no bin's verdict
+    reach2 = (float(r2.max()) + 1.0) ** 2
+    dx = parts.occupied_xy[None, :, 0] - t[poses, None, 0]  # (K', O)
+    dy = parts.occupied_xy[None, :, 1] - t[poses, None, 1]
+    ko, oo = np.nonzero(dx * dx + dy * dy <= reach2)
+    dx, dy = dx[ko, oo], dy[ko, oo]
+    b_occ = ((np.arctan2(dy, dx) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS + POLAR_BINS * ko
+    nearest = np.full(len(poses) * POLAR_BINS, np.inf)
+    np.minimum.at(nearest, b_occ, np.hypot(dx, dy))
     bb = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
     tan_inc = np.maximum(si / np.maximum(np.sqrt(1.0 - si**2), 1e-9), 0.05)
     margin = OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc
-    hidden = nearest[np.searchsorted(poses, kw) * POLAR_BINS + bb] < r2 - margin
+    hidden = nearest[at_pose * POLAR_BINS + bb] < r2 - margin
     ok[kw[hidden], w[hidden]] = False
     return ok
 
