@@ -28,3 +28,23 @@ def test_planning_needs_neither_scipy_stats_ndimage_nor_matplotlib() -> None:
         [sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, check=True, cwd=ROOT
     )
     assert out.stdout.strip() == ""
+
+
+_GEOMETRY_PROBE = """
+import sys
+import numpy as np
+import calibtool.frontend.motion, calibtool.geometry
+T = calibtool.geometry.make_T(np.eye(3), [1.0, 2.0, 3.0])  # a matrix: no scipy asked
+print("scipy.spatial" in sys.modules, T[:3, 3].tolist())
+from scipy.spatial.transform import Rotation
+T = calibtool.geometry.make_T(Rotation.from_euler("z", 0.5), [0.0, 0.0, 0.0])  # a Rotation still works
+print(round(float(T[1, 0]), 6), calibtool.frontend.motion.rotvecs(T[:3, :3])[0].round(6).tolist())
+"""
+
+
+def test_the_geometry_and_motion_helpers_import_scipys_rotations_only_where_used() -> None:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    out = subprocess.run(
+        [sys.executable, "-c", _GEOMETRY_PROBE], env=env, capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert out.stdout.split("\n")[:2] == ["False [1.0, 2.0, 3.0]", "0.479426 [0.0, 0.0, 0.5]"]
