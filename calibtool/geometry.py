@@ -34,6 +34,7 @@ def make_T(rotation: NDArray[np.float64] | Rotation, translation_m: ArrayLike) -
 def T_from_xyz_quat(translation_m: ArrayLike, quat_xyzw: ArrayLike) -> NDArray[np.float64]:
     """4x4 transform from a translation (3,) and a quaternion (4,) in xyzw order (normalized here)."""
     from scipy.spatial.transform import Rotation
+
     q = np.asarray(quat_xyzw, float).reshape(4)
     n = np.linalg.norm(q)
     if not np.isfinite(n) or n < 1e-9:
@@ -44,6 +45,7 @@ def T_from_xyz_quat(translation_m: ArrayLike, quat_xyzw: ArrayLike) -> NDArray[n
 def Ts_from_xyz_quat(translations_m: ArrayLike, quats_xyzw: ArrayLike) -> NDArray[np.float64]:
     """(N, 4, 4) transforms from (N, 3) translations and (N, 4) xyzw quaternions (normalized here)."""
     from scipy.spatial.transform import Rotation
+
     t = np.asarray(translations_m, float).reshape(-1, 3)
     q = np.asarray(quats_xyzw, float).reshape(-1, 4)
     n = np.linalg.norm(q, axis=1)
@@ -61,12 +63,14 @@ def Ts_from_xyz_quat(translations_m: ArrayLike, quats_xyzw: ArrayLike) -> NDArra
 def T_from_xyz_rpy(translation_m: ArrayLike, rpy_rad: ArrayLike) -> NDArray[np.float64]:
     """4x4 transform from a translation (3,) and ROS roll-pitch-yaw (3,) in radians."""
     from scipy.spatial.transform import Rotation
+
     return make_T(Rotation.from_euler("xyz", np.asarray(rpy_rad, float).reshape(3)), translation_m)
 
 
 def xyz_quat_from_T(T: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(translation (3,), quat_xyzw (4,)) of a 4x4 transform; the quaternion has w >= 0."""
     from scipy.spatial.transform import Rotation
+
     T = np.asarray(T, float)
     q = Rotation.from_matrix(T[:3, :3]).as_quat()
     if q[3] < 0:
@@ -77,6 +81,7 @@ def xyz_quat_from_T(T: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float
 def xyz_rpy_from_T(T: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(translation (3,), rpy (3,) radians) of a 4x4 transform."""
     from scipy.spatial.transform import Rotation
+
     T = np.asarray(T, float)
     return T[:3, 3].copy(), Rotation.from_matrix(T[:3, :3]).as_euler("xyz")
 
@@ -143,6 +148,7 @@ def pose_error(T_est: ArrayLike, T_ref: ArrayLike) -> tuple[float, float]:
 def quats_wxyz_from_Ts(Ts: ArrayLike) -> NDArray[np.float64]:
     """(M, 4) unit quaternions, **wxyz** order, of (M, 4, 4) transforms (input of :func:`interpolate_T`)."""
     from scipy.spatial.transform import Rotation
+
     q_xyzw = Rotation.from_matrix(np.asarray(Ts, float).reshape(-1, 4, 4)[:, :3, :3]).as_quat()
     return q_xyzw[:, [3, 0, 1, 2]]
 

@@ -69,6 +69,7 @@ def relative_motions(T_world_x_i: ArrayLike, T_world_x_j: ArrayLike) -> NDArray[
 def rotvecs(R: ArrayLike) -> NDArray[np.float64]:
     """(K, 3) rotation vectors (axis * angle, radians) of (K, 3, 3) rotation matrices."""
     from scipy.spatial.transform import Rotation  # here: plan-next imports this module, not scipy
+
     return Rotation.from_matrix(np.asarray(R, float).reshape(-1, 3, 3)).as_rotvec()
 
 
