@@ -214,6 +214,19 @@ def visible_samples(
     """(K, P) which samples of ``parts`` ``sensor`` would see from each pose ``T_odom_sensor``
     (K, 4, 4): inside its ranges and directions, not grazing, not behind an occupied cell (the
     floor is never occluded)."""
+    return _visibility(belief, parts, resolution_m, sensor, T_odom_sensor, min_incidence_rad)[0]
+
+
+def _visibility(  # type: ignore[no-untyped-def]
+    belief: Belief,
+    parts: SeenParts,
+    resolution_m: float,
+    sensor: str,
+    T_odom_sensor: NDArray[np.float64],
+    min_incidence_rad: float,
+):
+    """:func:`visible_samples`, with the samples in each sensor frame (K, P, 3) and their ranges
+    (K, P), m, that it computes on the way (the plane moments reuse them)."""
     model = belief.sensors[belief.sensor_index(sensor)]
     P = parts.xyz
     T = np.asarray(T_odom_sensor, float)
@@ -243,13 +256,13 @@ def visible_samples(
     ok = np.zeros_like(ok)
     ok[kk, pp] = True
     if not len(parts.occupied_xy):
-        return ok
+        return ok, Q, r
     # occlusion, every pose at once: the nearest occupied cell per polar bin around each sensor
     bin_rad = 2 * np.pi / POLAR_BINS
     wall = ~parts.floor[pp]
     kw, w, d, si = kk[wall], pp[wall], ray[wall, :2], np.clip(sin_inc[wall], 0.0, 1.0)
     if not len(kw):
-        return ok
+        return ok, Q, r
     # kw is sorted (np.nonzero's row-major order, filtered): the poses with a visible wall sample,
     # and each sample's place among them, without sorting again
     new_pose = np.r_[True, kw[1:] != kw[:-1]]
@@ -270,7 +283,7 @@ def visible_samples(
     margin = OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc
     hidden = nearest[at_pose * POLAR_BINS + bb] < r2 - margin
     ok[kw[hidden], w[hidden]] = False
-    return ok
+    return ok, Q, r
 
 
 def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
@@ -614,7 +627,7 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     if noise.inliers_per_sample <= 0 or K == 0:
         return found
     parts = model.parts
-    vis = visible_samples(
+    vis, Q_sensor, range_m = _visibility(
         model.belief, parts, log.grid.resolution_m, sensor, T_os, model.incidence_rad(sensor)
     )
     L = len(log.landmark_ids)
@@ -633,13 +646,13 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     s_vis = slot[bins]
     use = s_vis >= 0
     kk, pp, s_vis = kk[use], pp[use], s_vis[use]
-    P = np.matmul(T_so[kk, :3, :3], parts.xyz[pp, :, None])[:, :, 0] + T_so[kk, :3, 3]
+    P = Q_sensor[kk, pp]  # the visible samples in the sensor frame (visibility computed them)
     sums = np.column_stack([np.bincount(s_vis, weights=P[:, a], minlength=len(g)) for a in range(3)])
     outer = np.empty((len(g), 3, 3))
     for a in range(3):
         for b in range(a, 3):
             outer[:, a, b] = outer[:, b, a] = np.bincount(s_vis, weights=P[:, a] * P[:, b], minlength=len(g))
-    ranges = np.bincount(s_vis, weights=np.linalg.norm(P, axis=1), minlength=len(g))
+    ranges = np.bincount(s_vis, weights=range_m[kk, pp], minlength=len(g))
     n_vis = counts[ck, cl].astype(float)
     c = sums / n_vis[:, None]
     S = outer - n_vis[:, None, None] * c[:, :, None] * c[:, None, :]

@@ -19,6 +19,7 @@ from calibtool.planning.predict import (
     POLAR_BINS,
     SCAN_BAND_M,
     SeenParts,
+    _visibility,
     visible_samples,
 )
 
@@ -120,6 +121,12 @@ def test_visibility_of_many_poses_matches_the_one_pose_definition(kind, el_deg, 
     want, hidden = _visible_reference(model, parts, 0.1, T, np.radians(10.0))
     assert want.sum() > 100 and (want & ~parts.floor[None]).any() and hidden > 0
     np.testing.assert_array_equal(got, want)
+    # the samples in each sensor frame and their ranges, as the plane moments read them
+    ok, Q, r = _visibility(_Sensors(model), parts, 0.1, "s", T, np.radians(10.0))  # type: ignore[arg-type]
+    np.testing.assert_array_equal(ok, want)
+    rays = parts.xyz[None] - T[:, None, :3, 3]
+    np.testing.assert_allclose(Q, np.einsum("kba,kpb->kpa", T[:, :3, :3], rays), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r, np.linalg.norm(rays, axis=2), rtol=0, atol=1e-12)
 
 
 def test_view_cone_holds_every_direction_of_the_mask() -> None:
