@@ -664,7 +664,6 @@ def plan_next_cmd(
                 cost=cost,
                 jobs=jobs if jobs is not None else (os.cpu_count() or 1),
                 progress=bar.fraction,
-                plot=not no_plot,
             )
             write_plan_file(out, outcome.plan)
             if not no_plot:

@@ -97,12 +97,8 @@ def plan_next(
     cost: str | None = None,
     jobs: int = 1,
     progress: Callable[[float, str], None] | None = None,
-    plot: bool = False,
 ) -> PlanOutcome:
-    """Plan the next drive from ``run_dir``; raises :class:`PlanningError` (one line) when it cannot.
-
-    ``plot``: :func:`write_plan_png` will follow; its drawing modules are imported in a background
-    thread while the search runs (started once the ``jobs`` worker processes are forked)."""
+    """Plan the next drive from ``run_dir``; raises :class:`PlanningError` (one line) when it cannot."""
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -181,10 +177,6 @@ def plan_next(
         return out
 
     with _extender(model, jobs) as extend_many:
-        if plot:
-            from calibtool.planning.plot import preload_drawing
-
-            preload_drawing()
         result = search(
             model,
             expand,

@@ -1,15 +1,13 @@
 """The figure of a plan: the map with the path and what it will see, and the uncertainty it removes.
 
 matplotlib is imported inside the function and drawn on an Agg canvas (no pyplot, no global figure
-state), as in :mod:`calibtool.report.plots`. :func:`preload_drawing` imports it in a background
-thread, so that a caller can overlap its import (most of a second) with other work.
+state), as in :mod:`calibtool.report.plots`.
 """
 
 from __future__ import annotations
 
 import io
 import math
-import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,24 +24,6 @@ from calibtool.planning.plan_file import PlanStart
 CELL_GREY = {FREE: 0.96, OCCUPIED: 0.15, UNKNOWN: 0.62}
 #: ratio drawn for a sigma with no finite value (nothing known about the parameter)
 _NO_INFORMATION_RATIO = 1e3
-
-
-def _import_drawing() -> None:
-    import matplotlib.backends.backend_agg
-    import matplotlib.collections
-    import matplotlib.figure
-    import matplotlib.ticker  # noqa: F401
-
-
-def preload_drawing() -> threading.Thread:
-    """Start importing what :func:`plot_plan` draws with, in a daemon thread (returned, started).
-
-    :func:`plot_plan` needs no join: Python's import locks make its own imports wait for a module
-    the thread is still importing. Start it after any ``fork``: a child forked while the thread
-    holds an import lock could wait on that lock for ever."""
-    thread = threading.Thread(target=_import_drawing, name="plan-png-imports", daemon=True)
-    thread.start()
-    return thread
 
 
 def _start_pose(start: PlanStart | Sequence[float]) -> tuple[float, float, float]:

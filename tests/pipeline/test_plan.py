@@ -267,16 +267,3 @@ def test_a_worst_parameter_nothing_can_move_does_not_hide_the_gain_on_the_others
     assert ratio[z] > 0.99  # the worst parameter: no drive here moves it
     assert ratio[b.param_labels.index("re05.x")] < 0.1
     assert res.status == "plan" and res.best.labels == ("spin +180°",)
-
-
-def test_plan_next_preloads_the_figure_modules_only_when_asked(
-    straight_run: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    import calibtool.planning.plot as plot
-
-    calls: list[int] = []
-    monkeypatch.setattr(plot, "preload_drawing", lambda: calls.append(1))
-    plan_next(straight_run, horizon=1)
-    assert calls == []
-    plan_next(straight_run, horizon=1, plot=True)
-    assert calls == [1]

@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import math
-import os
 import struct
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -72,19 +69,3 @@ def test_sigma_axis_draws_the_decades_only_and_titles_stay_put():
     assert len(ax.yaxis.get_minorticklocs()) == 0  # each minor tick costs a draw and a measure
     assert len(ax.yaxis.get_majorticklocs()) > 0
     assert not ax._autotitlepos  # no layout pass to place the title
-
-
-def test_preload_drawing_imports_the_drawing_modules_in_a_background_thread():
-    probe = (
-        "import sys, threading\n"
-        "from calibtool.planning.plot import preload_drawing\n"
-        "assert 'matplotlib.figure' not in sys.modules\n"
-        "t = preload_drawing()\n"
-        "print(t is not threading.current_thread(), t.daemon)\n"
-        "t.join()\n"
-        "print(all(m in sys.modules for m in ('matplotlib.figure', 'matplotlib.backends.backend_agg')))\n"
-    )
-    root = Path(__file__).resolve().parents[2]
-    env = dict(os.environ, PYTHONPATH=str(root))
-    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["True", "True", "True"]
