@@ -139,7 +139,7 @@ class PlaneSettings(Strict):
         "near-horizontal LiDAR ring across all walls, which fits a false plane through the sensor",
     )
     refit_iterations: PositiveInt = Field(default=3, description="inlier re-selection rounds after RANSAC")
-    seed: int = Field(default=0, description="seed of open3d's RANSAC sampler")
+    seed: int = Field(default=0, description="seed of the RANSAC sampler")
 
 
 def _rgbd_planes() -> PlaneSettings:
