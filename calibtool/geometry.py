@@ -108,6 +108,17 @@ def inv_T(T: ArrayLike) -> NDArray[np.float64]:
     return out
 
 
+def inv_Ts(Ts: ArrayLike) -> NDArray[np.float64]:
+    """Inverses of (K, 4, 4) rigid transforms."""
+    Ts = np.asarray(Ts, float)
+    out = np.zeros_like(Ts)
+    Rt = np.transpose(Ts[:, :3, :3], (0, 2, 1))
+    out[:, :3, :3] = Rt
+    out[:, :3, 3] = -np.einsum("kij,kj->ki", Rt, Ts[:, :3, 3])
+    out[:, 3, 3] = 1.0
+    return out
+
+
 def transform_points(T_a_b: ArrayLike, points_b: ArrayLike) -> NDArray[np.float64]:
     """Apply ``T_a_b`` to (N, 3) points in frame b; returns (N, 3) float64 points in frame a."""
     T = np.asarray(T_a_b, float)

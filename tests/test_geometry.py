@@ -97,3 +97,12 @@ def test_wrap_angle_moves_by_whole_turns_into_half_a_turn_of_the_center() -> Non
     np.testing.assert_allclose(np.sin(wrapped), np.sin(angles), atol=1e-12)
     near = g.wrap_angle_rad(np.array([-3.1, 3.0]), center_rad=3.1)
     np.testing.assert_allclose(near, [-3.1 + 2 * np.pi, 3.0])
+
+
+def test_inverses_of_many_transforms_match_one_at_a_time() -> None:
+    rng = np.random.default_rng(7)
+    Ts = np.array([g.T_from_xyz_rpy(rng.normal(size=3), rng.uniform(-3, 3, size=3)) for _ in range(5)])
+    inv = g.inv_Ts(Ts)
+    for T, T_inv in zip(Ts, inv, strict=True):
+        assert np.allclose(T_inv, g.inv_T(T), atol=1e-12)
+        assert np.allclose(T_inv @ T, np.eye(4), atol=1e-12)

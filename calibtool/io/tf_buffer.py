@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calibtool.errors import TransformError
-from calibtool.geometry import T_from_xyz_quat, interpolate_T, pose_error
+from calibtool.geometry import T_from_xyz_quat, interpolate_T, inv_Ts, pose_error
 from calibtool.model import TransformStamped
 
 DEFAULT_TOLERANCE_NS = 100_000_000
@@ -205,7 +205,7 @@ class TfBuffer:
             if (a, b) in self._edges:
                 out = out @ self._edge_at(a, b, query)
             else:
-                out = out @ _inverse_many(self._edge_at(b, a, query))
+                out = out @ inv_Ts(self._edge_at(b, a, query))
         return out
 
     def path_edges(self, target_frame: str, source_frame: str) -> list[TfEdge]:
@@ -298,16 +298,6 @@ class TfBuffer:
                 "give an explicit stamp"
             )
         return end
-
-
-def _inverse_many(Ts: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Inverse of (K, 4, 4) rigid transforms."""
-    out = np.zeros_like(Ts)
-    Rt = np.transpose(Ts[:, :3, :3], (0, 2, 1))
-    out[:, :3, :3] = Rt
-    out[:, :3, 3] = -np.einsum("kij,kj->ki", Rt, Ts[:, :3, 3])
-    out[:, 3, 3] = 1.0
-    return out
 
 
 def _listing(frames: Iterable[str]) -> str:

@@ -17,6 +17,7 @@ import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
+from calibtool.geometry import inv_Ts
 from calibtool.solver.odometry import OdometryIntegrator
 from calibtool.solver.problem import TimeShiftTable
 
@@ -358,16 +359,6 @@ def pose_adjoint(T: NDArray[np.float64]) -> NDArray[np.float64]:
     return A
 
 
-def inverse_poses(T: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(K, 4, 4) inverses of rigid transforms ``T`` (K, 4, 4)."""
-    out = np.zeros_like(T)
-    Rt = np.transpose(T[:, :3, :3], (0, 2, 1))
-    out[:, :3, :3] = Rt
-    out[:, :3, 3] = -np.einsum("kab,kb->ka", Rt, T[:, :3, 3])
-    out[:, 3, 3] = 1.0
-    return out
-
-
 def plane_errors(
     measured: NDArray[np.float64], landmark: NDArray[np.float64], T_odom_sensor: NDArray[np.float64]
 ) -> NDArray[np.float64]:
@@ -467,8 +458,8 @@ def sensor_pose_jacobians(
     """``(dS/dx (K, 6, 6), dS/dtau (K, 6))`` of ``S = x * Delta * phi`` (dS/dphi is the identity),
     as :func:`_sensor_pose`: ``Ad((Delta phi)^-1)`` and ``Ad(phi^-1) xi``."""
     phi = np.asarray(T_base_sensor, float)[None]
-    J_x = pose_adjoint(inverse_poses(delta @ phi))
-    J_tau = np.einsum("ab,kb->ka", pose_adjoint(inverse_poses(phi))[0], xi)
+    J_x = pose_adjoint(inv_Ts(delta @ phi))
+    J_tau = np.einsum("ab,kb->ka", pose_adjoint(inv_Ts(phi))[0], xi)
     return J_x, J_tau
 
 
@@ -477,7 +468,7 @@ def between_jacobian_at_prediction(S_i: NDArray[np.float64], S_j: NDArray[np.flo
     prediction ``S_i^-1 S_j`` (zero error: ``localCoordinates``' derivative is the identity there,
     and so is the one in ``S_j``): ``-Ad((S_i^-1 S_j)^-1)``, as the motion factors' ``between``
     has it."""
-    return -pose_adjoint(inverse_poses(inverse_poses(S_i) @ S_j))
+    return -pose_adjoint(inv_Ts(inv_Ts(S_i) @ S_j))
 
 
 def flat_floor_jacobians(T_odom_base: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -9,6 +9,7 @@ import gtsam
 import numpy as np
 import pytest
 
+from calibtool.geometry import inv_Ts
 from calibtool.solver import factors as fac
 from calibtool.solver.odometry import OdometryIntegrator
 
@@ -33,7 +34,7 @@ def test_unit3_basis_and_adjoint_are_gtsams() -> None:
         _close(B[k], gtsam.Unit3(n[k]).basis())
     poses = [_random_pose(rng) for _ in range(10)]
     A = fac.pose_adjoint(np.array([p.matrix() for p in poses]))
-    inv = fac.inverse_poses(np.array([p.matrix() for p in poses]))
+    inv = inv_Ts(np.array([p.matrix() for p in poses]))
     for k, p in enumerate(poses):
         _close(A[k], p.AdjointMap())
         _close(inv[k], p.inverse().matrix())
