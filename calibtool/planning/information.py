@@ -18,12 +18,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calibtool.solver import factors
-from calibtool.solver.graph import StartValues, _motion_passes_gate, _split_planes, has_time_offsets
+from calibtool.solver.graph import StartValues, has_time_offsets, motion_passes_gate, split_planes
 from calibtool.solver.noise import kernel_width
 from calibtool.solver.odometry import OdometryIntegrator, interval_sigmas
 from calibtool.solver.problem import CalibProblem
 from calibtool.solver.settings import PlaneNoise, RobustKernel
-from calibtool.solver.tangent import tangent_sigmas
+from calibtool.solver.tangent import isotropic_tangent_sigmas
 
 
 def plane_tangent_covariances(
@@ -101,7 +101,7 @@ def predicted_information(
     cfg = problem.settings
     shifted = has_time_offsets(problem) and traj.time_shifts is not None
     table = traj.time_shifts
-    accepted, _ = _split_planes(problem, start)
+    accepted, _ = split_planes(problem, start)
     lm_ids = tuple(sorted({problem.planes[r].landmark for r in accepted}))
     # columns
     e_col, t_col = {}, {}
@@ -131,13 +131,8 @@ def predicted_information(
     # first-pose prior (zero error: the identity Jacobian)
     if not continuation:
         fp = cfg.first_pose
-        sig = tangent_sigmas(
-            x_m=fp.sigma_translation_m,
-            y_m=fp.sigma_translation_m,
-            z_m=fp.sigma_translation_m,
-            roll_rad=fp.sigma_rotation_rad,
-            pitch_rad=fp.sigma_rotation_rad,
-            yaw_rad=fp.sigma_rotation_rad,
+        sig = isotropic_tangent_sigmas(
+            translation_m=fp.sigma_translation_m, rotation_rad=fp.sigma_rotation_rad
         )
         blocks.add(pose_cols(np.array([0])), np.diag(1.0 / sig)[None])
     # odometry between consecutive poses
@@ -202,7 +197,7 @@ def predicted_information(
     by_sensor: dict[str, list[int]] = {}
     for r, m in enumerate(problem.motions):
         mc = getattr(cfg.motion, problem.sensor(m.sensor).type)
-        if mc.use and _motion_passes_gate(problem, m, start):
+        if mc.use and motion_passes_gate(problem, m, start):
             by_sensor.setdefault(m.sensor, []).append(r)
     for name, rows in by_sensor.items():
         mc = getattr(cfg.motion, problem.sensor(name).type)

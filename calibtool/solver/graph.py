@@ -112,7 +112,7 @@ def build_graph(
 ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values, GraphIndex]:
     """The factor graph, its initial values and the index, for a validated problem."""
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    accepted, rejected = _split_planes(problem, start)
+    accepted, rejected = split_planes(problem, start)
     used = {(problem.planes[r].log, problem.planes[r].landmark) for r in accepted}
     index = _insert_variables(problem, start, values, used)
     index.rejected_planes = rejected
@@ -269,7 +269,7 @@ def _add_floor_priors(problem: CalibProblem, graph: gtsam.NonlinearFactorGraph, 
             )
 
 
-def _motion_passes_gate(problem: CalibProblem, m: SensorMotionObs, start: StartValues) -> bool:
+def motion_passes_gate(problem: CalibProblem, m: SensorMotionObs, start: StartValues) -> bool:
     """Compare the sensor motion with wheel odometry through the start extrinsic.
 
     The rotation angle does not depend on the extrinsic; the translation norm depends on the
@@ -298,7 +298,7 @@ def _add_motion(
     cfg = getattr(problem.settings.motion, problem.sensor(m.sensor).type)
     if not cfg.use:
         return
-    if not _motion_passes_gate(problem, m, start):
+    if not motion_passes_gate(problem, m, start):
         index.gated_motions += 1
         return
     s_t = m.sigma_translation_m if m.sigma_translation_m is not None else cfg.sigma_translation_m
@@ -318,7 +318,7 @@ def _add_motion(
     index.add(graph, f"motion:{m.sensor}", f)
 
 
-def _split_planes(problem: CalibProblem, start: StartValues) -> tuple[list[int], list[int]]:
+def split_planes(problem: CalibProblem, start: StartValues) -> tuple[list[int], list[int]]:
     """Rows of ``problem.planes`` kept / rejected: rejected when the measured normal, rotated into
     odom through the start values, opposes its landmark's normal (a wrong side cannot be repaired
     by a small step, and Unit3's error vanishes for opposite normals)."""

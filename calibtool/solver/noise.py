@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from scipy.special import gammaincinv
 
 from calibtool.solver.settings import NoiseFit, PlaneNoise, RobustKernel
-from calibtool.solver.tangent import POSE_TANGENT_NAMES, tangent_sigmas
+from calibtool.solver.tangent import POSE_TANGENT_NAMES, isotropic_tangent_sigmas, tangent_sigmas
 
 
 def pose_noise(
@@ -25,8 +25,9 @@ def pose_noise(
 
 def isotropic_pose_noise(*, translation_m: float, rotation_rad: float) -> gtsam.noiseModel.Diagonal:
     """Pose3 noise with one sigma for the three translations and one for the three rotations."""
-    t, r = translation_m, rotation_rad
-    return pose_noise(x_m=t, y_m=t, z_m=t, roll_rad=r, pitch_rad=r, yaw_rad=r)
+    return gtsam.noiseModel.Diagonal.Sigmas(
+        isotropic_tangent_sigmas(translation_m=translation_m, rotation_rad=rotation_rad)
+    )
 
 
 def kernel_width(kernel: RobustKernel, dim: int) -> float:

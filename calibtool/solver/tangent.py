@@ -55,6 +55,12 @@ def information_xyzrpy(T: NDArray[np.float64], info_tangent: NDArray[np.float64]
     return Jinv.T @ info_tangent @ Jinv
 
 
+def isotropic_tangent_sigmas(*, translation_m: float, rotation_rad: float) -> NDArray[np.float64]:
+    """(6,) :func:`tangent_sigmas` with one sigma for the three translations and one for the rotations."""
+    t, r = translation_m, rotation_rad
+    return tangent_sigmas(x_m=t, y_m=t, z_m=t, roll_rad=r, pitch_rad=r, yaw_rad=r)
+
+
 def tangent_sigmas(
     *, x_m: float, y_m: float, z_m: float, roll_rad: float, pitch_rad: float, yaw_rad: float
 ) -> NDArray[np.float64]:
