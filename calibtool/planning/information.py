@@ -19,10 +19,10 @@ from numpy.typing import NDArray
 
 from calibtool.solver import factors
 from calibtool.solver.graph import StartValues, has_time_offsets, motion_passes_gate, split_planes
-from calibtool.solver.noise import kernel_width
+from calibtool.solver.noise import kernel_weights, kernel_width
 from calibtool.solver.odometry import OdometryIntegrator, interval_sigmas
 from calibtool.solver.problem import CalibProblem
-from calibtool.solver.settings import PlaneNoise, RobustKernel
+from calibtool.solver.settings import PlaneNoise
 from calibtool.solver.tangent import isotropic_tangent_sigmas
 
 
@@ -43,19 +43,6 @@ def plane_tangent_covariances(
         floor.floor_distance_m**2,
     ]
     return C
-
-
-def robust_weights(whitened_norm: NDArray[np.float64], kernel: RobustKernel, dim: int) -> NDArray[np.float64]:
-    """The weight gtsam's M-estimator (``solver.noise.robust``) gives residuals of whitened norm
-    ``whitened_norm`` (K,) in a factor of dimension ``dim``: Huber ``min(1, k / r)``, Cauchy
-    ``k^2 / (k^2 + r^2)``, 1 without a kernel."""
-    r = np.asarray(whitened_norm, float)
-    if kernel.kind == "none":
-        return np.ones_like(r)
-    k = kernel_width(kernel, dim)
-    if kernel.kind == "huber":
-        return np.where(r <= k, 1.0, k / np.maximum(r, 1e-300))
-    return np.asarray(k * k / (k * k + r * r))
 
 
 def _sqrt_information(C: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -159,7 +146,10 @@ def predicted_information(
         err, J_a, J_b, J_o = factors.odometry_errors_and_jacobians(integrator, T, omega)
         A = np.concatenate([J_a, J_b, J_o], axis=2) / sig6[:, :, None]
         if on.robust:  # the whitened error is not quite zero here: the kernel's weight
-            A *= np.sqrt(robust_weights(np.linalg.norm(err / sig6, axis=1), cfg.robust, 6))[:, None, None]
+            w = kernel_weights(
+                cfg.robust.kind, kernel_width(cfg.robust, 6), np.linalg.norm(err / sig6, axis=1)
+            )
+            A *= np.sqrt(w)[:, None, None]
         i = np.arange(n_int)
         cols = np.concatenate(
             [

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calibtool.solver.calibration import _calib_keys
-from calibtool.solver.graph import StartValues, build_graph
+from calibtool.solver.graph import StartValues, build_graph, without_factors
 from calibtool.solver.odometry import OdometryIntegrator
 from calibtool.solver.problem import CalibProblem
 
@@ -35,10 +35,7 @@ def information_matrix(
     drop = set(index.calib_priors)
     if continuation:
         drop |= set(index.groups.get("first_pose", [])) | set(index.groups.get("floor_prior", []))
-    keep = gtsam.NonlinearFactorGraph()
-    for i in range(graph.size()):
-        if i not in drop:
-            keep.add(graph.at(i))
+    keep = without_factors(graph, np.array(sorted(drop), np.int64))
     (log,) = [t.name for t in problem.trajectories]
     lm_ids = tuple(sorted(j for (_, j) in index.landmark_keys))
     columns: dict[int, NDArray[np.intp]] = {}

@@ -15,42 +15,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, cast
+from typing import Any, cast
 
 import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
 from calibtool.solver import factors
+from calibtool.solver.noise import KernelKind, kernel_losses, kernel_weights
 from calibtool.solver.problem import TimeShiftTable
 
-KernelKind = Literal["none", "huber", "cauchy"]
 _UNIT3 = gtsam.noiseModel.Unit.Create(3)
-
-
-def kernel_weights(kind: KernelKind, width: float, r: NDArray[np.float64]) -> NDArray[np.float64]:
-    """M-estimator weights ``w(r)`` of whitened norms ``r`` (K,): GTSAM's ``Huber::Weight``
-    (1 within ``width``, ``width / r`` beyond) and ``Cauchy::Weight`` (``k^2 / (k^2 + r^2)``)."""
-    r = np.abs(np.asarray(r, float))
-    if kind == "huber":
-        return np.where(r <= width, 1.0, width / np.where(r > 0, r, 1.0))
-    if kind == "cauchy":
-        k2 = width * width
-        return k2 / (k2 + r * r)
-    return np.ones_like(r)
-
-
-def kernel_losses(kind: KernelKind, width: float, r: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Costs ``rho(r)`` of whitened norms ``r`` (K,): GTSAM's ``Huber::Loss`` (``r^2 / 2`` within
-    ``width``, ``k (r - k / 2)`` beyond), ``Cauchy::Loss`` (``k^2 / 2 log1p(r^2 / k^2)``); the
-    Gaussian ``r^2 / 2`` without a kernel."""
-    r = np.abs(np.asarray(r, float))
-    if kind == "huber":
-        return np.where(r <= width, 0.5 * r * r, width * (r - 0.5 * width))
-    if kind == "cauchy":
-        k2 = width * width
-        return 0.5 * k2 * np.log1p(r * r / k2)
-    return 0.5 * r * r
 
 
 @dataclass(frozen=True, eq=False)

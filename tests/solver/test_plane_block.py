@@ -15,15 +15,9 @@ from calibtool.solver import factors as fac
 from calibtool.solver import solve as solve_module
 from calibtool.solver.graph import StartValues, build_graph, without_factors
 from calibtool.solver.lm import levenberg_marquardt, linearize, total_error
-from calibtool.solver.noise import kernel_width, robust, widened
+from calibtool.solver.noise import KernelKind, kernel_losses, kernel_weights, kernel_width, robust, widened
 from calibtool.solver.odometry import OdometryIntegrator
-from calibtool.solver.plane_block import (
-    KernelKind,
-    PlaneBlockBuilder,
-    PlaneGroup,
-    kernel_losses,
-    kernel_weights,
-)
+from calibtool.solver.plane_block import PlaneBlockBuilder, PlaneGroup
 from calibtool.solver.settings import OptimizerSettings, RobustKernel, SolverConfig
 
 from . import scenes
