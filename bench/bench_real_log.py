@@ -93,6 +93,79 @@ def estimates(result: dict[str, Any]) -> dict[str, tuple[float, float, str]]:
     return out
 
 
+def _icp_turn_rad(A: Any, B: Any, theta0: float, iterations: int = 30) -> float | None:
+    """The turn (rad) that aligns scan B onto scan A (2D point-to-point ICP from ``theta0``)."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    tree, theta, t = cKDTree(A), theta0, np.zeros(2)
+    for _ in range(iterations):
+        c, s = math.cos(theta), math.sin(theta)
+        Bt = B @ np.array([[c, -s], [s, c]]).T + t
+        d, i = tree.query(Bt)
+        near = d < 0.2
+        if near.sum() < 20:
+            return None
+        P, Q = Bt[near], A[i[near]]
+        pc, qc = P.mean(0), Q.mean(0)
+        H = (P - pc).T @ (Q - qc)
+        dth = math.atan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1])
+        cd, sd = math.cos(dth), math.sin(dth)
+        theta += dth
+        t = np.array([[cd, -sd], [sd, cd]]) @ (t - pc) + qc
+        if abs(dth) < 1e-6:
+            break
+    return theta
+
+
+def turn_lag(log_path: Path) -> dict[str, float] | None:
+    """A model-free check of a 2D laser's clock offset: the offset (s) and turn ratio that best match
+    the turn between consecutive scans (ICP) with the wheel odometry's heading change over the same
+    span, shifted by the offset (grid search over +-0.3 s, at mid-scan). None without a LaserScan
+    and an Odometry topic. No extrinsic enters: a planar turn is the same in every frame."""
+    import numpy as np
+
+    from calibtool.io import open_log
+    from calibtool.io.collect import load_odometry
+
+    log = open_log(log_path)
+    scans_t, odoms_t = (
+        log.topics_of_type("sensor_msgs/msg/LaserScan"),
+        log.topics_of_type("nav_msgs/msg/Odometry"),
+    )
+    if not scans_t or not odoms_t:
+        return None
+    odo = load_odometry(log, odoms_t[0])
+    q = odo.quats_xyzw
+    yaw = np.unwrap(
+        np.arctan2(2 * (q[:, 3] * q[:, 2] + q[:, 0] * q[:, 1]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
+    )
+    t_odo = odo.stamps_ns * 1e-9
+    scans = []
+    for c in log.messages([scans_t[0]]):
+        mid = (
+            c.stamp_ns
+            if c.point_stamps_ns is None
+            else 0.5 * (c.point_stamps_ns.min() + c.point_stamps_ns.max())
+        )
+        scans.append((mid * 1e-9, np.asarray(c.points_xyz[:, :2], float)))
+    t_s, d_scan = [], []
+    for (ta, A), (tb, B) in itertools.pairwise(scans):
+        turn = _icp_turn_rad(A, B, float(np.interp(tb, t_odo, yaw) - np.interp(ta, t_odo, yaw)))
+        if turn is not None:
+            t_s.append((ta, tb))
+            d_scan.append(turn)
+    ts, ds = np.asarray(t_s), np.asarray(d_scan)
+    best = (math.inf, 0.0, 1.0)
+    for lag in np.arange(-0.3, 0.3001, 0.005):
+        do = np.interp(ts[:, 1] + lag, t_odo, yaw) - np.interp(ts[:, 0] + lag, t_odo, yaw)
+        ratio = float(ds @ do / (do @ do))
+        cost = float(np.sum((ds - ratio * do) ** 2))
+        if cost < best[0]:
+            best = (cost, float(lag), ratio)
+    return {"time_offset_s": best[1], "turn_ratio": best[2], "pairs": len(ds)}
+
+
 def shown(label: str, v: float) -> str:
     if label.endswith(("x", "y", "z")) and not label.startswith("odometry"):
         return f"{1e3 * v:.2f} mm"
@@ -108,6 +181,12 @@ def main() -> int:
     ap.add_argument("--log", type=Path, default=REAL_LOG, help="a ROS 1 bag (default: the shared real log)")
     ap.add_argument("--parts", type=int, default=2, help="consecutive slices solved apart (default 2)")
     ap.add_argument("--work", type=Path, default=None, help="keep the parts and run directories here")
+    ap.add_argument(
+        "--no-model-free",
+        dest="model_free",
+        action="store_false",
+        help="skip the model-free clock-offset check (consecutive-scan ICP against the wheel heading)",
+    )
     args = ap.parse_args()
     if not args.log.exists():
         sys.exit(f"error: {args.log} not found; pass --log PATH.bag")
@@ -126,6 +205,7 @@ def main() -> int:
             if run.exists():
                 shutil.rmtree(run)
             runs[name] = solve(log, run)
+        checks = {name: turn_lag(log) for name, log in logs.items()} if args.model_free else {}
     rows = []
     for name, r in runs.items():
         status = r["result"]["status"] if "result" in r else f"error: {' '.join(r['error'])}"
@@ -159,6 +239,28 @@ def main() -> int:
     out["worst_disagreement_sigma"] = worst
     out["parts_agree_within_3_sigma"] = agree
     print(f"parts agree within 3 combined sigma: {'yes' if agree else 'no'} (worst {worst:.2f})")
+    rows = []
+    for name, check in checks.items():
+        if check is None:
+            continue
+        solved = [
+            f"{shown(k, v[0])} +- {shown(k, v[1])}"
+            for k, v in est.get(name, {}).items()
+            if k.endswith("time_offset_s")
+        ]
+        rows.append(
+            [
+                name,
+                f"{1e3 * check['time_offset_s']:.0f} ms",
+                f"{check['turn_ratio']:.3f}",
+                str(check["pairs"]),
+                " ".join(solved),
+            ]
+        )
+        out["runs"][name]["model_free"] = check
+    if rows:
+        title = "model-free check: the scans' turns (consecutive-scan ICP) against the wheels' heading"
+        print(table(["log", "clock offset", "turn ratio", "scan pairs", "solved clock offset"], rows, title))
     return finish("real_log", out, t_start)
 
 

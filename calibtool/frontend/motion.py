@@ -173,3 +173,29 @@ def gate_motion_pairs(
     """
     dt, dr = motion_disagreement(pairs, T_base_sensor)
     return (dt <= max_translation_disagreement_m) & (dr <= max_rotation_disagreement_rad)
+
+
+def turn_rate_excess(
+    starts_ns: ArrayLike,
+    ends_ns: ArrayLike,
+    heading_at: Callable[[NDArray[np.int64]], NDArray[np.float64]],
+    step_s: float,
+) -> NDArray[np.float64]:
+    """(K,) how far the turn rate went up and back down within each span, rad/s.
+
+    The total variation of the turn rate beyond its net change, the rate being the heading's
+    difference quotient on a grid of ``step_s`` from each span's start (``heading_at``: unwrapped
+    heading in rad at given stamps). A rate that rises or falls monotonically scores 0; a short
+    turn command inside the span (a pulse) scores twice its height. Spans shorter than two steps
+    score 0.
+    """
+    a = np.asarray(starts_ns, np.int64).reshape(-1)
+    b = np.asarray(ends_ns, np.int64).reshape(-1)
+    out = np.zeros(len(a))
+    step_ns = max(round(step_s * 1e9), 1)
+    n = (b - a) // step_ns
+    for i in np.flatnonzero(n >= 2):
+        grid = a[i] + step_ns * np.arange(n[i] + 1, dtype=np.int64)
+        rate = np.diff(heading_at(grid)) / step_s
+        out[i] = max(float(np.abs(np.diff(rate)).sum() - abs(rate[-1] - rate[0])), 0.0)
+    return out

@@ -120,6 +120,12 @@ class KeyframeSettings(Strict):
     min_translation_m: PositiveFloat = 0.15
     min_rotation_rad: PositiveFloat = Field(default=0.3, description="about 17 degrees")
     max_interval_s: PositiveFloat = Field(default=2.0, description="keyframe at least this often")
+    max_turn_rate_excess_radps: PositiveFloat = Field(
+        default=0.5,
+        description="no keyframe where the wheel odometry's turn rate rises and falls again by more than "
+        "this within the sensor's clock-offset range of the cloud (a short turn command): the base's "
+        "motion there, which the clock offset is read against, is not what the wheels report",
+    )
 
 
 class PlaneSettings(Strict):

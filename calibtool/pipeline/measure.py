@@ -21,7 +21,7 @@ from calibtool.config import CalibConfig
 from calibtool.errors import FrontendError, LogError
 from calibtool.frontend.floor import find_floor_in_sensor
 from calibtool.frontend.handeye import HandEyeInit, ParamStatus, init_extrinsic
-from calibtool.frontend.keyframes import KeyframeStream, select_keyframes
+from calibtool.frontend.keyframes import KeyframeStream, SteadyMask, select_keyframes, steady_turning
 from calibtool.frontend.kiss import SensorTrajectory, run_sensor_odometry, wheel_motion_predictor
 from calibtool.frontend.lines import SCAN_UNSEEN_PARAMS, extract_lines
 from calibtool.frontend.motion import (
@@ -68,6 +68,15 @@ class WheelOdometry:
 
     def contains(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.bool_]:
         return (stamps_ns >= self.stamps_ns[0]) & (stamps_ns <= self.stamps_ns[-1])
+
+    def heading_at(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.float64]:
+        """The base's unwrapped heading in odom, rad, linearly interpolated at ``stamps_ns``."""
+        return np.interp(np.asarray(stamps_ns, np.float64), self.stamps_ns.astype(np.float64), self._heading)
+
+    @cached_property
+    def _heading(self) -> NDArray[np.float64]:
+        R = self.T_odom_base[:, :2, :2]
+        return np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
 
 
 @dataclass
@@ -299,6 +308,25 @@ def needs_sensor_odometry(setup: SensorSetup, cfg: CalibConfig) -> bool:
     return bool(motion.use) or setup.type.value == "lidar"
 
 
+def _steady_turning(
+    odom: WheelOdometry, setup: SensorSetup, cfg: CalibConfig, time_shift_s: float
+) -> SteadyMask | None:
+    """Where a keyframe of ``setup``'s sensor may be: no short turn command of the wheel odometry
+    within the range its clock offset is searched in (``frontend.keyframes.max_turn_rate_excess_radps``).
+    The offset is read against the base's motion around each keyframe, which the wheels misreport
+    there. None when the offset is not estimated."""
+    to = setup.time_offset
+    if not to.estimate:
+        return None
+    half = to.range_s + abs(to.initial_s - time_shift_s)
+    return steady_turning(
+        odom.heading_at,
+        half,
+        cfg.solver.odometry_noise.turn_rate_step_s,
+        cfg.frontend.keyframes.max_turn_rate_excess_radps,
+    )
+
+
 def measure_sensor(
     log: Log,
     cfg: CalibConfig,
@@ -321,6 +349,7 @@ def measure_sensor(
     sweep_ns = _sweep_period_ns(log, setup) if setup.type.value == "lidar" else 0
     fe = cfg.frontend
     base_at = odom.pose_function()
+    steady = _steady_turning(odom, setup, cfg, time_shift_s)
     X0 = setup.T_base_sensor_init if guess is None else np.asarray(guess, float)
     stats = {"read": 0, "outside": 0}
     stamps: list[int] = []
@@ -350,7 +379,7 @@ def measure_sensor(
 
     one_pass = not needs_sensor_odometry(setup, cfg)
     if one_pass:  # keyframes chosen as the clouds come: the log is read once
-        stream = KeyframeStream(base_at, fe.keyframes)
+        stream = KeyframeStream(base_at, fe.keyframes, steady)
         for cloud in tee():
             if len(stamps) > 1 and cloud.stamp_ns <= stamps[-2]:
                 one_pass = False  # header stamps out of order: choose among the sorted stamps below
@@ -367,7 +396,7 @@ def measure_sensor(
             f"({stats['read']} read, {stats['outside']} outside it or empty); check the topic and the clocks"
         )
     cloud_stamps = np.unique(np.asarray(stamps, np.int64))
-    keys = cloud_stamps[select_keyframes(cloud_stamps, base_at, fe.keyframes)]
+    keys = cloud_stamps[select_keyframes(cloud_stamps, base_at, fe.keyframes, steady)]
     if not one_pass:
         planes.clear()
         map_points.clear()

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from calibtool.config import CalibConfig
 from calibtool.errors import LogError, SolverError
 from calibtool.frontend.association import PlaneAssociation, associate_planes
-from calibtool.frontend.motion import MotionPairs, gate_motion_pairs, relative_motions
+from calibtool.frontend.motion import MotionPairs, gate_motion_pairs, relative_motions, turn_rate_excess
 from calibtool.frontend.settings import AssociationSettings
 from calibtool.geometry import pose_error, transform_points
 from calibtool.io import open_log
@@ -305,7 +305,13 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
         increments = tuple(inc(m.odometry, int(a), int(b)) for a, b in pairwise(stamps))
         T0 = m.odometry.pose_function()(stamps)
         shifts = time_shift_table(m.odometry, stamps, T0, lo, hi)
-        trajectories.append(sp.TrajectoryData(m.name, stamps, T0, increments, time_shifts=shifts))
+        on = cfg.solver.odometry_noise
+        excess = turn_rate_excess(stamps[:-1], stamps[1:], m.odometry.heading_at, on.turn_rate_step_s)
+        trajectories.append(
+            sp.TrajectoryData(
+                m.name, stamps, T0, increments, time_shifts=shifts, turn_rate_excess_radps=excess
+            )
+        )
         gated: dict[str, int] = {}
         motions += _motions(m, stamps, cfg, gated)
         pose_of = {int(t): i for i, t in enumerate(stamps)}

@@ -127,7 +127,9 @@ def predicted_information(
     on = cfg.odometry_noise
     sig_i = traj.odom_sigmas
     if sig_i is None:
-        sig_i = interval_sigmas(integrator.integrate(problem.odometry.initial_vector()), on)
+        sig_i = interval_sigmas(
+            integrator.integrate(problem.odometry.initial_vector()), on, traj.turn_rate_excess_radps
+        )
     if len(T) > 1:
         n_int = len(T) - 1
         sig6 = np.column_stack(

@@ -231,7 +231,11 @@ def _add_trajectory(
     index.add(graph, "first_pose", gtsam.PriorFactorPose3(int(keys[0]), gtsam.Pose3(T0), first))
     sig = traj.odom_sigmas
     if sig is None:
-        sig = interval_sigmas(integrator.integrate(problem.odometry.initial_vector()), cfg.odometry_noise)
+        sig = interval_sigmas(
+            integrator.integrate(problem.odometry.initial_vector()),
+            cfg.odometry_noise,
+            traj.turn_rate_excess_radps,
+        )
     k = problem.noise_scale.get("odometry")
     oop_m, oop_rad = cfg.odometry_noise.out_of_plane_sigma_m, cfg.odometry_noise.out_of_plane_sigma_rad
     for i in range(traj.n_poses - 1):

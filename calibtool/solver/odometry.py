@@ -224,11 +224,15 @@ def planar_motion_matrix(theta_rad: float, t_xy_m: NDArray[np.float64]) -> NDArr
     return T
 
 
-def interval_sigmas(motion: PlanarMotion, noise: OdometryNoise) -> NDArray[np.float64]:
+def interval_sigmas(
+    motion: PlanarMotion, noise: OdometryNoise, turn_rate_excess_radps: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
     """(I, 3) default ``[forward_m, lateral_m, yaw_rad]`` sigmas of each interval's planar motion.
 
-    sigma_forward = floor + fraction * |t|; sigma_yaw = floor + fraction * |theta| + per_metre * |t|;
-    sigma_lateral = lateral_floor + lateral_fraction * |t| + |t| * sigma_yaw / 2.
+    sigma_forward = floor + fraction * |t|; sigma_yaw = floor + fraction * |theta| + per_metre * |t|
+    + turn_transient_s * excess; sigma_lateral = lateral_floor + lateral_fraction * |t| + |t| *
+    sigma_yaw / 2. ``turn_rate_excess_radps`` (I,): how far the reported turn rate went up and back
+    down within each interval (:func:`calibtool.frontend.motion.turn_rate_excess`); None: 0.
     """
     dist = np.linalg.norm(motion.t, axis=1)
     s_t = noise.translation_floor_m + noise.translation_fraction * dist
@@ -237,5 +241,7 @@ def interval_sigmas(motion: PlanarMotion, noise: OdometryNoise) -> NDArray[np.fl
         + noise.rotation_fraction * np.abs(motion.theta)
         + noise.rotation_per_metre_rad * dist
     )
+    if turn_rate_excess_radps is not None:
+        s_r = s_r + noise.turn_transient_s * np.asarray(turn_rate_excess_radps, float)
     s_lat = noise.lateral_floor_m + noise.lateral_fraction * dist + 0.5 * dist * s_r
     return np.column_stack([s_t, s_lat, s_r])

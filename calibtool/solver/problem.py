@@ -142,6 +142,9 @@ class TrajectoryData:
     increments: M-1 arrays, entry ``i-1`` holds the sub-steps of interval ``i-1 -> i`` (see module doc).
     odom_sigmas: (M-1, 3) ``[forward_m, lateral_m, yaw_rad]`` sigma of each interval's planar motion,
         or None to derive them from ``SolverConfig.odometry_noise``.
+    turn_rate_excess_radps: (M-1,) how far the odometry's turn rate went up and back down within each
+        interval (its total variation beyond the net change, rad/s; see
+        ``OdometryNoise.turn_transient_s``), or None: no transients.
     """
 
     name: str
@@ -151,6 +154,7 @@ class TrajectoryData:
     odom_sigmas: NDArray[np.float64] | None = None
     time_shifts: TimeShiftTable | None = None
     """Base motion just before and after each keyframe (sensor clock offsets); None: no offsets."""
+    turn_rate_excess_radps: NDArray[np.float64] | None = None
 
     @property
     def n_poses(self) -> int:

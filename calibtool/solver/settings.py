@@ -15,6 +15,7 @@ from pydantic import Field, model_validator
 from calibtool.strict import Strict
 
 PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegativeFloat = Annotated[float, Field(ge=0)]
 PositiveInt = Annotated[int, Field(gt=0)]
 
 
@@ -119,6 +120,16 @@ class OdometryNoise(Strict):
     rotation_fraction: PositiveFloat = Field(default=0.01, description="sigma per radian turned")
     rotation_per_metre_rad: PositiveFloat = Field(default=0.002, description="heading sigma per metre")
     rotation_floor_rad: PositiveFloat = Field(default=math.radians(0.02), description="per interval")
+    turn_transient_s: NonNegativeFloat = Field(
+        default=0.015,
+        description="heading sigma per rad/s that the reported turn rate rose and fell again within an "
+        "interval: a drive does not follow short turn commands the way its encoders or its command-fed "
+        "odometry report them (a 0.05 s pulse of 1.6 rad/s turned a real robot 0.02-0.05 rad less than "
+        "its odometry said); 0 turns the term off",
+    )
+    turn_rate_step_s: PositiveFloat = Field(
+        default=0.1, description="the time step of the turn rate that turn_transient_s looks at"
+    )
     out_of_plane_sigma_m: PositiveFloat = Field(default=0.005, description="z of each relative motion")
     out_of_plane_sigma_rad: PositiveFloat = Field(
         default=math.radians(0.3), description="roll / pitch of each relative motion"

@@ -59,3 +59,47 @@ def test_the_stream_accepts_exactly_the_selected_keyframes():
     selected = select_keyframes(stamps, at, settings)
     assert 10 < len(selected) < len(stamps) // 2
     assert np.array_equal(accepted, selected)
+
+
+def _pulsed_drive():
+    """Straight at 0.2 m/s with odometry at 10 Hz, and a 0.1 s turn pulse of 1.5 rad/s at 3.2 s."""
+    stamps = np.arange(0, 80, dtype=np.int64) * FRAME_NS
+    t = stamps / 1e9
+    yaw = np.where(t >= 3.3, 0.15, 0.0)
+    T = np.tile(np.eye(4), (len(stamps), 1, 1))
+    T[:, 0, 0] = T[:, 1, 1] = np.cos(yaw)
+    T[:, 1, 0], T[:, 0, 1] = np.sin(yaw), -np.sin(yaw)
+    T[:, 0, 3] = 0.2 * t
+    return stamps, yaw, pose_interpolator(stamps, T)
+
+
+def test_no_keyframe_within_the_window_of_a_turn_pulse() -> None:
+    from calibtool.frontend.keyframes import KeyframeStream, steady_turning
+
+    stamps, yaw, at = _pulsed_drive()
+
+    def heading(s: np.ndarray) -> np.ndarray:
+        return np.interp(s.astype(float), stamps.astype(float), yaw)
+
+    steady = steady_turning(heading, 0.25, 0.1, 0.5)
+    mask = steady(stamps)
+    # the pulse (3.2 -> 3.3 s) is within the window of the clouds from 3.1 to 3.4 s, and of no other
+    assert np.flatnonzero(~mask).tolist() == [31, 32, 33, 34]
+    settings = KeyframeSettings(min_translation_m=0.15, min_rotation_rad=0.3, max_interval_s=2.0)
+    plain = select_keyframes(stamps, at, settings).tolist()
+    keys = select_keyframes(stamps, at, settings, steady).tolist()
+    assert plain[:6] == [0, 8, 16, 24, 32, 40]  # without the mask a keyframe falls on the pulse
+    assert keys[:6] == [0, 8, 16, 24, 35, 43]  # the first steady cloud after it takes its place
+    stream = KeyframeStream(at, settings, steady)
+    assert np.flatnonzero([stream.accept(int(s)) for s in stamps]).tolist() == keys
+
+
+def test_a_transient_past_the_longest_gap_defers_the_keyframe_to_the_next_steady_cloud() -> None:
+    stamps = np.arange(0, 40, dtype=np.int64) * FRAME_NS
+    at = pose_interpolator(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))  # standing still
+    settings = KeyframeSettings(min_translation_m=0.15, min_rotation_rad=0.3, max_interval_s=2.0)
+    assert select_keyframes(stamps, at, settings).tolist() == [0, 20]
+    blocked = np.zeros(len(stamps), bool)
+    blocked[18:25] = True
+    keys = select_keyframes(stamps, at, settings, lambda s: ~blocked[(s // FRAME_NS).astype(int)])
+    assert keys.tolist() == [0, 25]

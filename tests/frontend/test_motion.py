@@ -66,3 +66,22 @@ def test_gate_flags_failed_sensor_motions() -> None:
     with pytest.raises(FrontendError, match="equally many"):
         make_motion_pairs(stamps[:-1], path, Ts, 1.0, 0.5)
     assert len(pairs.subset(ok)) == ok.sum()
+
+
+def test_turn_rate_excess_scores_pulses_not_monotone_ramps() -> None:
+    from calibtool.frontend.motion import turn_rate_excess
+
+    step_ns = 100_000_000
+    t = np.arange(0, 31, dtype=np.int64) * step_ns
+    ts = t / 1e9
+    ramp = 0.5 * 0.2 * ts**2  # turn rate rising steadily at 0.2 rad/s^2
+    pulse = np.where(ts >= 1.1, 0.15, 0.0)  # 1.5 rad/s for 0.1 s at 1.0 s
+    spin = np.clip(ts - 1.0, 0, None) * 2.0  # starts turning at 2 rad/s, and keeps on
+
+    def at(h):
+        return lambda s: np.interp(s.astype(float), t.astype(float), h)
+
+    starts, ends = np.array([0, 0, 0]), np.array([30, 30, 1]) * step_ns
+    np.testing.assert_allclose(turn_rate_excess(starts[:1], ends[:1], at(ramp), 0.1), [0.0], atol=1e-9)
+    np.testing.assert_allclose(turn_rate_excess(starts[:1], ends[:1], at(spin), 0.1), [0.0], atol=1e-9)
+    np.testing.assert_allclose(turn_rate_excess(starts, ends, at(pulse), 0.1), [3.0, 3.0, 0.0], atol=1e-9)

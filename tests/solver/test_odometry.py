@@ -120,3 +120,25 @@ def test_turn_drift_jacobian_matches_central_differences() -> None:
     p, m = integ.integrate(omega + d), integ.integrate(omega - d)
     assert np.allclose(pm.dt[:, :, 2], (p.t - m.t) / (2 * h), atol=1e-7)
     assert np.abs(pm.dt[:, 0, 2]).max() > 0.0
+
+
+def test_turn_transients_widen_only_the_heading_sigma_of_their_intervals() -> None:
+    from calibtool.solver.odometry import PlanarMotion, interval_sigmas
+    from calibtool.solver.settings import OdometryNoise
+
+    motion = PlanarMotion(
+        theta=np.array([0.1, 0.1]),
+        t=np.array([[0.2, 0.0], [0.2, 0.0]]),
+        dtheta=np.zeros((2, 3)),
+        dt=np.zeros((2, 2, 3)),
+    )
+    noise = OdometryNoise()
+    plain = interval_sigmas(motion, noise)
+    np.testing.assert_array_equal(interval_sigmas(motion, noise, np.zeros(2)), plain)
+    pulsed = interval_sigmas(motion, noise, np.array([0.0, 3.0]))
+    np.testing.assert_array_equal(pulsed[0], plain[0])
+    assert pulsed[1, 2] == pytest.approx(plain[1, 2] + noise.turn_transient_s * 3.0)
+    assert pulsed[1, 0] == plain[1, 0]
+    assert pulsed[1, 1] == pytest.approx(plain[1, 1] + 0.5 * 0.2 * noise.turn_transient_s * 3.0)
+    off = interval_sigmas(motion, noise.model_copy(update={"turn_transient_s": 0.0}), np.array([0.0, 3.0]))
+    np.testing.assert_array_equal(off, plain)
