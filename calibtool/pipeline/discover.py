@@ -54,8 +54,10 @@ class SensorSetup:
     mount_joint: (parent, child) of the joint a URDF writer edits to move the sensor: the first
     link below the base on the way to frame_id (parent the base frame, or the last frame above
     the base the chain passes through); T_mountchild_sensor (4, 4): the fixed rest of the chain,
-    from that joint's child to frame_id (identity when the child is frame_id), so the joint is
-    ``T_base_sensor @ inv(T_mountchild_sensor)`` expressed in its parent. notes: one line each.
+    from that joint's child to frame_id (identity when the child is frame_id); T_mountparent_base
+    (4, 4): the fixed transform from the joint's parent to the base (identity when the parent is
+    the base); so the joint is ``T_mountparent_base @ T_base_sensor @ inv(T_mountchild_sensor)``.
+    notes: one line each.
     """
 
     name: str
@@ -72,6 +74,7 @@ class SensorSetup:
     mount_joint: tuple[str, str] = ("", "")
     T_mountchild_sensor: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
     notes: tuple[str, ...] = ()
+    T_mountparent_base: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
 
 
 @dataclass(frozen=True)
@@ -315,6 +318,7 @@ class _Mount:
     mount_joint: tuple[str, str]
     T_mountchild_sensor: NDArray[np.float64]
     notes: tuple[str, ...] = ()
+    T_mountparent_base: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
 
 
 def _own_frame(name: str, tf: TfBuffer) -> str:
@@ -326,9 +330,12 @@ def _own_frame(name: str, tf: TfBuffer) -> str:
     return frame
 
 
-def _mount_joint(tf: TfBuffer, base_frame: str, frame_id: str) -> tuple[tuple[str, str], NDArray[np.float64]]:
+def _mount_joint(
+    tf: TfBuffer, base_frame: str, frame_id: str
+) -> tuple[tuple[str, str], NDArray[np.float64], NDArray[np.float64]]:
     """The editable joint on the chain base -> frame_id (the first edge after which the chain only
-    goes down to its children) and the fixed transform from its child to frame_id."""
+    goes down to its children), the fixed transform from its child to frame_id, and the fixed
+    transform from its parent to the base (identity when the parent is the base)."""
     edges = tf.path_edges(base_frame, frame_id)
     path = tf.chain(base_frame, frame_id)
     downward = [e.parent == a and e.child == b for e, a, b in zip(edges, path[:-1], path[1:], strict=True)]
@@ -337,7 +344,18 @@ def _mount_joint(tf: TfBuffer, base_frame: str, frame_id: str) -> tuple[tuple[st
         k -= 1
     joint = (edges[k].parent, edges[k].child)
     T_rest = np.eye(4) if joint[1] == frame_id else tf.lookup_rigid(joint[1], frame_id).T_target_source
-    return joint, T_rest
+    T_above = np.eye(4) if joint[0] == base_frame else tf.lookup_rigid(joint[0], base_frame).T_target_source
+    return joint, T_rest, T_above
+
+
+def _chain_note(sc: SensorConfig, joint: tuple[str, str], base_frame: str, frame_id: str) -> tuple[str, ...]:
+    """The note that the outputs write another joint than base -> frame_id (none when they do not)."""
+    if joint == (base_frame, frame_id):
+        return ()
+    return (
+        f"sensor {sc.name}: {frame_id} hangs below {base_frame} through the joint {joint[0]} -> {joint[1]}; "
+        "the URDF and launch outputs write that joint, the one to edit, and keep the rest of the chain",
+    )
 
 
 def _mount(sc: SensorConfig, frame_id: str, base_frame: str, tf: TfBuffer, where: str) -> _Mount:
@@ -359,17 +377,19 @@ def _mount(sc: SensorConfig, frame_id: str, base_frame: str, tf: TfBuffer, where
             )
         T = T_from_xyz_rpy(ig.translation_m, ig.rotation_rpy_rad)
         try:
-            joint, T_rest = _mount_joint(tf, base_frame, frame_id)
+            joint, T_rest, T_above = _mount_joint(tf, base_frame, frame_id)
         except TransformError:
-            joint, T_rest = (base_frame, frame_id), np.eye(4)
-        return _Mount(T, "config", frame_id, joint, T_rest)
+            joint, T_rest, T_above = (base_frame, frame_id), np.eye(4), np.eye(4)
+        return _Mount(
+            T, "config", frame_id, joint, T_rest, _chain_note(sc, joint, base_frame, frame_id), T_above
+        )
     fix = (
         "give sensors[].initial_guess {source: given, translation_m, rotation_rpy_rad} in a config, "
         "or record /tf_static"
     )
     try:
         rigid = tf.lookup_rigid(base_frame, frame_id)
-        joint, T_rest = _mount_joint(tf, base_frame, frame_id)
+        joint, T_rest, T_above = _mount_joint(tf, base_frame, frame_id)
     except TransformError as err:
         raise LogError(
             f"no fixed tf_static (or constant tf) from {base_frame} to {frame_id} (frame of {sc.topic}) "
@@ -383,7 +403,15 @@ def _mount(sc: SensorConfig, frame_id: str, base_frame: str, tf: TfBuffer, where
             f"{1e3 * rigid.spread_m:.2f} mm / {np.degrees(rigid.spread_rad):.3f} deg",
         )
     source = "tf_static" if rigid.static else "tf"
-    return _Mount(rigid.T_target_source, source, frame_id, joint, T_rest, notes)
+    return _Mount(
+        rigid.T_target_source,
+        source,
+        frame_id,
+        joint,
+        T_rest,
+        notes + _chain_note(sc, joint, base_frame, frame_id),
+        T_above,
+    )
 
 
 def _prior(sc: SensorConfig, driver_frame_is_base: bool) -> tuple[float, float]:
@@ -520,6 +548,7 @@ def discover(
                 driver_frame_is_base=in_base,
                 mount_joint=mount.mount_joint,
                 T_mountchild_sensor=mount.T_mountchild_sensor,
+                T_mountparent_base=mount.T_mountparent_base,
                 notes=mount.notes,
             )
         )

@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from calibtool import __version__
-from calibtool.geometry import PARAM_NAMES_6DOF, T_from_xyz_rpy
+from calibtool.geometry import PARAM_NAMES_6DOF, T_from_xyz_rpy, xyz_rpy_from_T
 from calibtool.result import (
     CalibrationResult,
     Observability,
@@ -166,6 +166,16 @@ def calibration_yaml_text(dep: Deployment) -> str:
         for key, groups in (("held_at_initial_guess", dep.held), ("weak", dep.weak)):
             if groups.get(owner):
                 entry[key] = list(groups[owner])
+    for name, s in dep.result.sensors.items():
+        if s.mount_joint[0]:  # the joint the URDF and launch files write, when not the sensor's own
+            t, rpy = xyz_rpy_from_T(s.T_joint)
+            entries[name]["joint"] = {
+                "parent": s.joint[0],
+                "child": s.joint[1],
+                "translation_m": t.tolist(),
+                "rotation_rpy_rad": rpy.tolist(),
+                "note": s.joint_note,
+            }
     header = [
         f"# calibtool {__version__} calibration (status: {dep.status.value}); layout: docs/formats.md",
     ]

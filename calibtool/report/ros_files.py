@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from xml.sax.saxutils import quoteattr
 
 from calibtool import __version__
+from calibtool.geometry import xyz_quat_from_T, xyz_rpy_from_T
 from calibtool.result import CalibrationResult, SensorEstimate, format_quantity, param_unit
 
 
@@ -47,6 +48,12 @@ def _clock_note(s: SensorEstimate) -> list[str]:
 Marks = Mapping[str, Sequence[str]]
 
 
+def _joint_note(s: SensorEstimate) -> list[str]:
+    """Why the written joint is not ``parent_frame -> frame_id`` (empty when it is)."""
+    note = s.joint_note
+    return [] if note is None else [note]
+
+
 def _marks(name: str, held: Marks, weak: Marks) -> list[str]:
     """Comment texts for the held and weak parameters of sensor ``name`` (none when it has neither)."""
     out = []
@@ -75,15 +82,18 @@ def urdf_xacro_text(result: CalibrationResult, held: Marks | None = None, weak: 
         '<robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="calibtool_sensors">',
     ]
     for s in result.sensors.values():
-        xyz = " ".join(number_text(v) for v in s.translation_m)
-        rpy = " ".join(number_text(v) for v in s.rotation_rpy_rad)
+        t, rpy_rad = xyz_rpy_from_T(s.T_joint)
+        xyz = " ".join(number_text(v) for v in t)
+        rpy = " ".join(number_text(v) for v in rpy_rad)
+        parent, child = s.joint
         lines += [
             "  " + _xml_comment(f"sensor {s.name} ({s.type.value}, {s.topic}): {_sigma_note(s)}"),
+            *("  " + _xml_comment(f"sensor {s.name}: {m}") for m in _joint_note(s)),
             *("  " + _xml_comment(f"sensor {s.name}: {m}") for m in _marks(s.name, held or {}, weak or {})),
             *("  " + _xml_comment(f"sensor {s.name}: {m}") for m in _clock_note(s)),
-            f'  <joint name={quoteattr(s.frame_id + "_joint")} type="fixed">',
-            f"    <parent link={quoteattr(s.parent_frame)}/>",
-            f"    <child link={quoteattr(s.frame_id)}/>",
+            f'  <joint name={quoteattr(child + "_joint")} type="fixed">',
+            f"    <parent link={quoteattr(parent)}/>",
+            f"    <child link={quoteattr(child)}/>",
             f'    <origin xyz="{xyz}" rpy="{rpy}"/>',
             "  </joint>",
         ]
@@ -96,10 +106,12 @@ def _node_name(sensor: str) -> str:
 
 
 def _node_lines(s: SensorEstimate, marks: Sequence[str]) -> list[str]:
-    values = [*s.translation_m, *s.quaternion_xyzw]
+    t, q = xyz_quat_from_T(s.T_joint)
+    values = [*t, *q]
     keys = ("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw")
     args = [f"{k!r}, {number_text(v)!r}," for k, v in zip(keys, values, strict=True)]
-    args += [f"'--frame-id', {s.parent_frame!r},", f"'--child-frame-id', {s.frame_id!r},"]
+    parent, child = s.joint
+    args += [f"'--frame-id', {parent!r},", f"'--child-frame-id', {child!r},"]
     return [
         f"            # {s.name} ({s.type.value}, {s.topic!r})",
         f"            # {_sigma_note(s)}",
@@ -137,6 +149,6 @@ def launch_py_text(result: CalibrationResult, held: Marks | None = None, weak: M
         "        [",
     ]
     for s in result.sensors.values():
-        lines += _node_lines(s, [*_marks(s.name, held or {}, weak or {}), *_clock_note(s)])
+        lines += _node_lines(s, [*_joint_note(s), *_marks(s.name, held or {}, weak or {}), *_clock_note(s)])
     lines += ["        ]", "    )"]
     return "\n".join(lines) + "\n"

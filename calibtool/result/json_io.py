@@ -136,8 +136,23 @@ def _map_consistency_from_json(doc: Doc, value: Any, where: str) -> MapConsisten
     return MapConsistency(n_points=n, **values)
 
 
+def _mount_to_json(s: SensorEstimate) -> dict[str, Any]:
+    t, rpy = xyz_rpy_from_T(s.T_joint)
+    return {
+        "parent": s.joint[0],
+        "child": s.joint[1],
+        "translation_m": to_plain(t),
+        "rotation_rpy_rad": to_plain(rpy),
+        "T_parent_child": to_plain(s.T_joint),
+        "T_parent_base": to_plain(s.T_mountparent_base),
+        "T_child_sensor": to_plain(s.T_mountchild_sensor),
+        "note": s.joint_note,
+    }
+
+
 def _sensor_to_json(s: SensorEstimate) -> dict[str, Any]:
     t0, rpy0 = xyz_rpy_from_T(s.T_base_sensor_initial)
+    mount = {"mount_joint": _mount_to_json(s)} if s.mount_joint[0] else {}
     return {
         "frame_id": s.frame_id,
         "parent_frame": s.parent_frame,
@@ -159,6 +174,7 @@ def _sensor_to_json(s: SensorEstimate) -> dict[str, Any]:
             "T_base_sensor": to_plain(s.T_base_sensor_initial),
             "time_offset_s": s.time_offset_initial_s,
         },
+        **mount,
     }
 
 
@@ -194,7 +210,24 @@ def _sensor_from_json(doc: Doc, value: Any, name: str, base: str) -> SensorEstim
             str(k): doc.text(v, f"{where}.not_estimated.{k}")
             for k, v in doc.mapping(d.get("not_estimated", {}), f"{where}.not_estimated").items()
         },
+        **_mount_from_json(doc, d.get("mount_joint"), f"{where}.mount_joint"),
     )
+
+
+def _mount_from_json(doc: Doc, value: Any, where: str) -> dict[str, Any]:
+    """SensorEstimate's mount_joint, T_mountparent_base and T_mountchild_sensor; none when absent."""
+    if value is None:
+        return {}
+    m = doc.mapping(value, where)
+    parent = doc.text(doc.get(m, "parent", where), f"{where}.parent")
+    child = doc.text(doc.get(m, "child", where), f"{where}.child")
+    return {
+        "mount_joint": (parent, child),
+        "T_mountparent_base": doc.array(doc.get(m, "T_parent_base", where), (4, 4), f"{where}.T_parent_base"),
+        "T_mountchild_sensor": doc.array(
+            doc.get(m, "T_child_sensor", where), (4, 4), f"{where}.T_child_sensor"
+        ),
+    }
 
 
 def _odometry_to_json(o: OdometryEstimate) -> dict[str, Any]:

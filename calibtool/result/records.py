@@ -138,6 +138,12 @@ class SensorEstimate(_Record):
         time ``stamp + time_offset_s``) and its start, seconds.
     not_estimated: per parameter held at its start (verdict ``not_estimated``), why: e.g. a 2D
         laser's ``z``, ``roll``, ``pitch`` ("a horizontal 2D scan sees no height or tilt").
+    mount_joint: (parent, child) of the joint the URDF and launch outputs write for this sensor, ""
+        for ``(parent_frame, frame_id)``: the editable joint of a chain several links below the
+        base (``base_link -> base_laser`` for ``base_link -> base_laser -> neato_laser``), or a new
+        frame for a sensor its driver stamps in the base frame itself (``base_link -> laser_link``).
+        T_mountparent_base / T_mountchild_sensor: (4, 4) the fixed transforms from the joint's
+        parent to the base and from its child to ``frame_id`` (see :attr:`T_joint`).
     """
 
     name: str
@@ -152,9 +158,20 @@ class SensorEstimate(_Record):
     time_offset_s: float = 0.0
     time_offset_initial_s: float = 0.0
     not_estimated: dict[str, str] = field(default_factory=dict)
+    mount_joint: tuple[str, str] = ("", "")
+    T_mountparent_base: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+    T_mountchild_sensor: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
 
     def __post_init__(self) -> None:
         self._set("type", SensorType(self.type))
+        joint = tuple(str(f) for f in self.mount_joint)
+        if len(joint) != 2 or (joint[0] == "") != (joint[1] == ""):
+            raise ValueError(f"{self.name}.mount_joint must be (parent, child) or ('', ''), got {joint}")
+        if joint[0] and joint[0] == joint[1]:
+            raise ValueError(f"{self.name}.mount_joint joins {joint[0]} to itself")
+        self._set("mount_joint", joint)
+        self._set("T_mountparent_base", _rigid(self.T_mountparent_base, f"{self.name}.T_mountparent_base"))
+        self._set("T_mountchild_sensor", _rigid(self.T_mountchild_sensor, f"{self.name}.T_mountchild_sensor"))
         unknown = sorted(set(self.not_estimated) - set(SENSOR_PARAM_NAMES))
         if unknown:
             raise ValueError(
@@ -212,6 +229,35 @@ class SensorEstimate(_Record):
         """Standard deviation per parameter (``x y z`` m, ``roll pitch yaw`` rad, ``time_offset_s``
         s), None without covariance."""
         return _sigma_dict(self.covariance, self.param_names)
+
+    @property
+    def joint(self) -> tuple[str, str]:
+        """(parent, child) of the joint the URDF and launch outputs write (see ``mount_joint``)."""
+        return self.mount_joint if self.mount_joint[0] else (self.parent_frame, self.frame_id)
+
+    @property
+    def T_joint(self) -> NDArray[np.float64]:
+        """(4, 4) that joint's origin, child in parent: ``T_mountparent_base @ T_base_sensor @
+        inv(T_mountchild_sensor)``; ``T_base_sensor`` when the joint is the sensor's own."""
+        return self.T_mountparent_base @ self.T_base_sensor @ np.linalg.inv(self.T_mountchild_sensor)
+
+    @property
+    def joint_note(self) -> str | None:
+        """One line on why the written joint is not ``parent_frame -> frame_id``; None when it is."""
+        parent, child = self.joint
+        if (parent, child) == (self.parent_frame, self.frame_id):
+            return None
+        if self.frame_id == self.parent_frame:
+            return (
+                f"the driver stamps {self.topic or self.name} in the base frame {self.frame_id} itself; the "
+                f"outputs name the sensor's frame {child} (joint {parent} -> {child}): set the driver's "
+                f"frame_id to {child}"
+            )
+        rest = "" if child == self.frame_id else f"; {child} -> {self.frame_id} stays as recorded"
+        return (
+            f"{self.frame_id} hangs below {self.parent_frame} through {parent} -> {child}, the joint to "
+            f"edit: its origin here moves the sensor by the calibration{rest}"
+        )
 
     def to_extrinsic(self) -> Extrinsic:
         """The shared :class:`~calibtool.model.Extrinsic` record of this estimate."""

@@ -168,7 +168,9 @@ def test_laser2d_sensors_on_request_chain_and_base_frame(tmp_path: Path, ros: in
     np.testing.assert_allclose(neato.T_base_sensor_init, T_base_laser @ T_laser_neato, atol=1e-12)
     assert neato.guess_source == "tf_static" and neato.mount_joint == ("base_link", "base_laser")
     np.testing.assert_allclose(neato.T_mountchild_sensor, T_laser_neato, atol=1e-12)
+    np.testing.assert_array_equal(neato.T_mountparent_base, np.eye(4))  # the joint hangs off the base
     assert (neato.output_frame_id, neato.driver_frame_is_base) == ("neato_laser", False)
+    assert any("through the joint base_link -> base_laser" in n for n in neato.notes)
     # stamped in base_link: identity, wide prior, a frame of its own, never base_link -> base_link
     base = by_topic["/base_scan"]
     assert base.name == "laser"  # /base_scan in base_link: neither topic nor frame names a device

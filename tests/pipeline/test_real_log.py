@@ -10,10 +10,12 @@ offset at -70 ms; the odometry's heading sigma now covers such transients and no
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from calibtool.config import config_from_dict
 from calibtool.frontend.motion import turn_rate_excess
@@ -21,6 +23,7 @@ from calibtool.io import open_log
 from calibtool.pipeline.discover import discover
 from calibtool.pipeline.measure import load_wheel_odometry
 from calibtool.pipeline.solve import solve_logs
+from calibtool.report import write_run_dir
 
 ROOT = Path(__file__).resolve().parents[2]
 REAL = ROOT / ".." / "shared" / "data" / "bags" / "zaki0929__bagfiles__2019-jan17-expt08.bag"
@@ -45,7 +48,7 @@ def test_the_odometry_s_turn_pulses_are_found(real: Path) -> None:
     assert np.median(excess) < 0.15  # the rest of the drive is smooth
 
 
-def test_the_whole_log_solves_to_the_offset_and_turn_the_scans_show(real: Path) -> None:
+def test_the_whole_log_solves_to_the_offset_and_turn_the_scans_show(real: Path, tmp_path: Path) -> None:
     result = solve_logs([real], config_from_dict({}))
     laser = result.sensors["laser"]
     scales = result.odometry.params
@@ -53,3 +56,12 @@ def test_the_whole_log_solves_to_the_offset_and_turn_the_scans_show(real: Path) 
     assert -0.21 <= laser.time_offset_s <= -0.12, laser.time_offset_s
     assert 0.93 <= scales["angular_scale"] <= 1.07, scales
     assert result.status.value != "ok"  # the offset and the angular scale stay weak on this drive
+    # the scans are stamped in base_link itself: the outputs give the laser a frame of its own
+    write_run_dir(result, tmp_path / "run", html=False)
+    joints = ET.parse(tmp_path / "run" / "sensors.urdf.xacro").getroot().findall("joint")
+    assert [(j.find("parent").get("link"), j.find("child").get("link")) for j in joints] == [
+        ("base_link", "laser_link")
+    ]
+    deployed = yaml.safe_load((tmp_path / "run" / "calibration.yaml").read_text())["sensors"]["laser"]
+    assert deployed["joint"]["child"] == "laser_link"
+    assert "set the driver's frame_id to laser_link" in deployed["joint"]["note"]

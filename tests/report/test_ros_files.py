@@ -87,3 +87,69 @@ def test_a_clock_offset_is_named_beside_its_joint_and_node(result: CalibrationRe
     assert line in urdf_xacro_text(shown)
     assert "clock offset -35.0 ms: its stamps run 35.0 ms late" in launch_py_text(shown)
     ET.fromstring(urdf_xacro_text(shown))  # still well-formed
+
+
+def _chained_and_base_stamped(result: CalibrationResult) -> CalibrationResult:
+    """The result's lidar hung two links below the base, and a camera stamped in base_link itself."""
+    from dataclasses import replace
+
+    lidar, camera = result.sensors["lidar"], next(s for n, s in result.sensors.items() if n != "lidar")
+    T_mast_lidar = T_from_xyz_rpy([0.05, 0.0, 0.3], [0.0, 0.1, 0.0])
+    chained = replace(
+        lidar,
+        frame_id="velodyne",
+        mount_joint=("base_link", "mast"),
+        T_mountchild_sensor=T_mast_lidar,
+    )
+    in_base = replace(camera, frame_id="base_link", mount_joint=("base_link", f"{camera.name}_link"))
+    return replace(result, sensors={**result.sensors, "lidar": chained, camera.name: in_base})
+
+
+def test_a_chain_writes_its_editable_joint_and_a_base_stamped_sensor_a_frame_of_its_own(
+    result: CalibrationResult,
+) -> None:
+    from calibtool.report.ros_files import launch_py_text, urdf_xacro_text
+
+    shown = _chained_and_base_stamped(result)
+    lidar = shown.sensors["lidar"]
+    camera = next(s for n, s in shown.sensors.items() if n != "lidar")
+    text = urdf_xacro_text(shown)
+    root = ET.fromstring(text)
+    joints = {(j.find("parent").get("link"), j.find("child").get("link")): j for j in root.findall("joint")}
+    assert ("base_link", "mast") in joints and ("base_link", f"{camera.name}_link") in joints
+    assert all(parent != child for parent, child in joints)  # never base_link -> base_link
+    assert not any(child == "velodyne" for _, child in joints)  # the rest of the chain stays as recorded
+    origin = joints[("base_link", "mast")].find("origin")
+    xyz = [float(v) for v in origin.get("xyz").split()]
+    rpy = [float(v) for v in origin.get("rpy").split()]
+    # the joint moves the chain so that base -> velodyne is the calibrated extrinsic
+    T_mast_lidar = lidar.T_mountchild_sensor
+    np.testing.assert_allclose(T_from_xyz_rpy(xyz, rpy) @ T_mast_lidar, lidar.T_base_sensor, atol=1e-9)
+    assert (
+        "through base_link -> mast, the joint to edit" in text
+        and "mast -> velodyne stays as recorded" in text
+    )
+    assert f"the outputs name the sensor's frame {camera.name}_link" in text
+    calls = [dict(zip(a[::2], a[1::2], strict=True)) for a in _launch_arguments_text(launch_py_text(shown))]
+    pairs = {(c["--frame-id"], c["--child-frame-id"]) for c in calls}
+    assert ("base_link", "mast") in pairs and ("base_link", f"{camera.name}_link") in pairs
+
+
+def _launch_arguments_text(text: str) -> list[list[str]]:
+    out = []
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "Node":
+            out.append(ast.literal_eval(next(k.value for k in node.keywords if k.arg == "arguments")))
+    return out
+
+
+def test_the_written_joint_survives_result_json(result: CalibrationResult) -> None:
+    from calibtool.result import result_from_json_dict, result_to_json_dict
+
+    shown = _chained_and_base_stamped(result)
+    back = result_from_json_dict(result_to_json_dict(shown))
+    for name, s in shown.sensors.items():
+        b = back.sensors[name]
+        assert b.joint == s.joint and b.joint_note == s.joint_note
+        np.testing.assert_allclose(b.T_joint, s.T_joint, atol=1e-12)
+    assert "mount_joint" not in result_to_json_dict(result)["sensors"]["lidar"]  # the common case: unchanged
