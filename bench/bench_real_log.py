@@ -121,8 +121,10 @@ def _icp_turn_rad(A: Any, B: Any, theta0: float, iterations: int = 30) -> float 
 def turn_lag(log_path: Path) -> dict[str, float] | None:
     """A model-free check of a 2D laser's clock offset: the offset (s) and turn ratio that best match
     the turn between consecutive scans (ICP) with the wheel odometry's heading change over the same
-    span, shifted by the offset (grid search over +-0.3 s, at mid-scan). None without a LaserScan
-    and an Odometry topic. No extrinsic enters: a planar turn is the same in every frame."""
+    span, shifted by the offset (grid search over +-0.3 s, at mid-scan); and the turn ratio at that
+    offset over the scan pairs that turned (0.02 rad or more) in place (odometry speed under 0.05
+    m/s) and while driving. None without a LaserScan and an Odometry topic. No extrinsic enters: a
+    planar turn is the same in every frame."""
     import numpy as np
 
     from calibtool.io import open_log
@@ -163,7 +165,16 @@ def turn_lag(log_path: Path) -> dict[str, float] | None:
         cost = float(np.sum((ds - ratio * do) ** 2))
         if cost < best[0]:
             best = (cost, float(lag), ratio)
-    return {"time_offset_s": best[1], "turn_ratio": best[2], "pairs": len(ds)}
+    # the turn ratio at that offset, turning in place against turning while driving
+    lag = best[1]
+    do = np.interp(ts[:, 1] + lag, t_odo, yaw) - np.interp(ts[:, 0] + lag, t_odo, yaw)
+    speed = np.linalg.norm(odo.linear_xyz[:, :2], axis=1)
+    moving = np.interp(ts.mean(axis=1) + lag, t_odo, speed) >= 0.05
+    turning = np.abs(do) >= 0.02
+    ratios = {}
+    for key, sel in (("turn_ratio_in_place", turning & ~moving), ("turn_ratio_driving", turning & moving)):
+        ratios[key] = float(ds[sel] @ do[sel] / (do[sel] @ do[sel])) if sel.sum() >= 5 else math.nan
+    return {"time_offset_s": lag, "turn_ratio": best[2], "pairs": len(ds), **ratios}
 
 
 def shown(label: str, v: float) -> str:
@@ -253,6 +264,8 @@ def main() -> int:
                 name,
                 f"{1e3 * check['time_offset_s']:.0f} ms",
                 f"{check['turn_ratio']:.3f}",
+                f"{check['turn_ratio_in_place']:.3f}",
+                f"{check['turn_ratio_driving']:.3f}",
                 str(check["pairs"]),
                 " ".join(solved),
             ]
@@ -260,7 +273,21 @@ def main() -> int:
         out["runs"][name]["model_free"] = check
     if rows:
         title = "model-free check: the scans' turns (consecutive-scan ICP) against the wheels' heading"
-        print(table(["log", "clock offset", "turn ratio", "scan pairs", "solved clock offset"], rows, title))
+        print(
+            table(
+                [
+                    "log",
+                    "clock offset",
+                    "turn ratio",
+                    "in place",
+                    "driving",
+                    "scan pairs",
+                    "solved clock offset",
+                ],
+                rows,
+                title,
+            )
+        )
     return finish("real_log", out, t_start)
 
 
