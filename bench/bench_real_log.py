@@ -61,11 +61,13 @@ def split_bag(src: Path, parts: int, out_dir: Path) -> list[Path]:
     return paths
 
 
-def solve(log: Path, out: Path) -> dict[str, Any]:
-    """``calibtool solve LOG --out OUT`` in a fresh process: exit code, wall time and result.json."""
+def solve(log: Path, out: Path, config: Path | None = None) -> dict[str, Any]:
+    """``calibtool solve LOG --out OUT [--config FILE]`` in a fresh process: exit code, wall time and
+    result.json."""
     t = time.perf_counter()
+    extra = [] if config is None else ["--config", str(config)]
     proc = subprocess.run(
-        [sys.executable, "-m", "calibtool", "solve", str(log), "--out", str(out), "--quiet"],
+        [sys.executable, "-m", "calibtool", "solve", str(log), "--out", str(out), "--quiet", *extra],
         capture_output=True,
         text=True,
         check=False,
@@ -192,6 +194,7 @@ def main() -> int:
     ap.add_argument("--log", type=Path, default=REAL_LOG, help="a ROS 1 bag (default: the shared real log)")
     ap.add_argument("--parts", type=int, default=2, help="consecutive slices solved apart (default 2)")
     ap.add_argument("--work", type=Path, default=None, help="keep the parts and run directories here")
+    ap.add_argument("--config", type=Path, default=None, help="a solve config for every run (default: none)")
     ap.add_argument(
         "--no-model-free",
         dest="model_free",
@@ -202,7 +205,13 @@ def main() -> int:
     if not args.log.exists():
         sys.exit(f"error: {args.log} not found; pass --log PATH.bag")
     t_start = time.perf_counter()
-    out: dict[str, Any] = {"machine": machine(), "log": str(args.log), "parts": args.parts, "runs": {}}
+    out: dict[str, Any] = {
+        "machine": machine(),
+        "log": str(args.log),
+        "parts": args.parts,
+        "config": None if args.config is None else args.config.read_text(),
+        "runs": {},
+    }
     with tempfile.TemporaryDirectory(prefix="bench_real_log_") as tmp:
         work = Path(tmp) if args.work is None else args.work
         work.mkdir(parents=True, exist_ok=True)
@@ -215,7 +224,7 @@ def main() -> int:
             run = work / name.replace(" ", "_").replace("/", "of")
             if run.exists():
                 shutil.rmtree(run)
-            runs[name] = solve(log, run)
+            runs[name] = solve(log, run, args.config)
         checks = {name: turn_lag(log) for name, log in logs.items()} if args.model_free else {}
     rows = []
     for name, r in runs.items():
@@ -288,7 +297,7 @@ def main() -> int:
                 title,
             )
         )
-    return finish("real_log", out, t_start)
+    return finish("real_log" if args.config is None else f"real_log_{args.config.stem}", out, t_start)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ def steady_turning(
     half_window_s: float,
     step_s: float,
     max_excess_radps: float,
+    accel_allowance_radps2: float = 0.0,
 ) -> SteadyMask:
     """Stamps whose ``[t - half_window_s, t + half_window_s]`` holds no turn-rate transient above
     ``max_excess_radps`` (:func:`calibtool.frontend.motion.turn_rate_excess` of ``heading_at`` on
@@ -29,7 +30,8 @@ def steady_turning(
 
     def steady(stamps_ns: NDArray[np.int64]) -> NDArray[np.bool_]:
         t = np.asarray(stamps_ns, np.int64)
-        return turn_rate_excess(t - w_ns, t + w_ns, heading_at, step_s) <= max_excess_radps
+        excess = turn_rate_excess(t - w_ns, t + w_ns, heading_at, step_s, accel_allowance_radps2)
+        return excess <= max_excess_radps
 
     return steady
 

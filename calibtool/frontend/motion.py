@@ -180,22 +180,28 @@ def turn_rate_excess(
     ends_ns: ArrayLike,
     heading_at: Callable[[NDArray[np.int64]], NDArray[np.float64]],
     step_s: float,
+    accel_allowance_radps2: float = 0.0,
 ) -> NDArray[np.float64]:
-    """(K,) how far the turn rate went up and back down within each span, rad/s.
+    """(K,) how far the turn rate went up and back down within each span, faster than a drive
+    follows, rad/s.
 
-    The total variation of the turn rate beyond its net change, the rate being the heading's
-    difference quotient on a grid of ``step_s`` from each span's start (``heading_at``: unwrapped
-    heading in rad at given stamps). A rate that rises or falls monotonically scores 0; a short
-    turn command inside the span (a pulse) scores twice its height. Spans shorter than two steps
-    score 0.
+    The rate is the heading's difference quotient on a grid of ``step_s`` from each span's start
+    (``heading_at``: unwrapped heading in rad at given stamps). Each step's change of rate is
+    shrunk towards 0 by ``accel_allowance_radps2 * step_s`` (changes a drive makes by accelerating
+    within that allowance do not count); the score is the total variation of what remains beyond
+    its net change. A rate that rises or falls monotonically scores 0, and so does a smooth turn
+    within the allowance; a short turn command inside the span (a pulse) scores about twice its
+    height. Spans shorter than two steps score 0.
     """
     a = np.asarray(starts_ns, np.int64).reshape(-1)
     b = np.asarray(ends_ns, np.int64).reshape(-1)
     out = np.zeros(len(a))
     step_ns = max(round(step_s * 1e9), 1)
+    allow = accel_allowance_radps2 * step_s
     n = (b - a) // step_ns
     for i in np.flatnonzero(n >= 2):
         grid = a[i] + step_ns * np.arange(n[i] + 1, dtype=np.int64)
-        rate = np.diff(heading_at(grid)) / step_s
-        out[i] = max(float(np.abs(np.diff(rate)).sum() - abs(rate[-1] - rate[0])), 0.0)
+        d = np.diff(np.diff(heading_at(grid)) / step_s)
+        d = np.sign(d) * np.maximum(np.abs(d) - allow, 0.0)
+        out[i] = max(float(np.abs(d).sum() - abs(d.sum())), 0.0)
     return out

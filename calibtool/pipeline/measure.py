@@ -324,6 +324,7 @@ def _steady_turning(
         half,
         cfg.solver.odometry_noise.turn_rate_step_s,
         cfg.frontend.keyframes.max_turn_rate_excess_radps,
+        cfg.solver.odometry_noise.turn_accel_allowance_radps2,
     )
 
 

@@ -306,7 +306,13 @@ def build_problem(logs: list[LogMeasurements], cfg: CalibConfig) -> tuple[sp.Cal
         T0 = m.odometry.pose_function()(stamps)
         shifts = time_shift_table(m.odometry, stamps, T0, lo, hi)
         on = cfg.solver.odometry_noise
-        excess = turn_rate_excess(stamps[:-1], stamps[1:], m.odometry.heading_at, on.turn_rate_step_s)
+        excess = turn_rate_excess(
+            stamps[:-1],
+            stamps[1:],
+            m.odometry.heading_at,
+            on.turn_rate_step_s,
+            on.turn_accel_allowance_radps2,
+        )
         trajectories.append(
             sp.TrajectoryData(
                 m.name, stamps, T0, increments, time_shifts=shifts, turn_rate_excess_radps=excess

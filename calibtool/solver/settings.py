@@ -130,6 +130,12 @@ class OdometryNoise(Strict):
     turn_rate_step_s: PositiveFloat = Field(
         default=0.1, description="the time step of the turn rate that turn_transient_s looks at"
     )
+    turn_accel_allowance_radps2: NonNegativeFloat = Field(
+        default=0.0,
+        description="changes of the turn rate up to this angular acceleration count as the drive "
+        "following its command, not as transients; 0: every rise and fall counts (a smooth spin's peak "
+        "too, which on the simulated samples stays below frontend.keyframes.max_turn_rate_excess_radps)",
+    )
     out_of_plane_sigma_m: PositiveFloat = Field(default=0.005, description="z of each relative motion")
     out_of_plane_sigma_rad: PositiveFloat = Field(
         default=math.radians(0.3), description="roll / pitch of each relative motion"

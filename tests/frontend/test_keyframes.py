@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from calibtool.frontend.keyframes import select_keyframes, select_keyframes_per_sensor
 from calibtool.frontend.motion import pose_interpolator
@@ -12,6 +15,7 @@ from .synthetic import planar_pose
 
 SETTINGS = KeyframeSettings(min_translation_m=0.15, min_rotation_rad=0.1, max_interval_s=2.0)
 FRAME_NS = 100_000_000
+SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
 
 def _odometry(poses: list[np.ndarray]):
@@ -103,3 +107,23 @@ def test_a_transient_past_the_longest_gap_defers_the_keyframe_to_the_next_steady
     blocked[18:25] = True
     keys = select_keyframes(stamps, at, settings, lambda s: ~blocked[(s // FRAME_NS).astype(int)])
     assert keys.tolist() == [0, 25]
+
+
+@pytest.mark.parametrize("name", ["jeeves_room_fig8", "jeeves_corridor", "jeeves_room_straight"])
+def test_smooth_simulated_drives_have_no_turn_transient(name: str) -> None:
+    """The samples' motion profiles (trapezoids within 1-1.5 rad/s^2) never trip the keyframe rule:
+    the largest excess in any clock-offset window stays under the threshold."""
+    from calibtool.config import config_from_dict
+    from calibtool.frontend.motion import turn_rate_excess
+    from calibtool.io import open_log
+    from calibtool.pipeline.discover import discover
+    from calibtool.pipeline.measure import load_wheel_odometry
+
+    cfg = config_from_dict({})
+    with open_log(SAMPLES / name) as log:
+        odom = load_wheel_odometry(log, discover(log, cfg), cfg)
+    half_ns = round((0.25 + 0.1) * 1e9)  # the default offset range, one step wider (steady_turning)
+    t = np.arange(odom.stamps_ns[0] + half_ns, odom.stamps_ns[-1] - half_ns, 100_000_000, dtype=np.int64)
+    excess = turn_rate_excess(t - half_ns, t + half_ns, odom.heading_at, 0.1)
+    assert len(excess) > 100
+    assert excess.max() < cfg.frontend.keyframes.max_turn_rate_excess_radps, excess.max()

@@ -85,3 +85,24 @@ def test_turn_rate_excess_scores_pulses_not_monotone_ramps() -> None:
     np.testing.assert_allclose(turn_rate_excess(starts[:1], ends[:1], at(ramp), 0.1), [0.0], atol=1e-9)
     np.testing.assert_allclose(turn_rate_excess(starts[:1], ends[:1], at(spin), 0.1), [0.0], atol=1e-9)
     np.testing.assert_allclose(turn_rate_excess(starts, ends, at(pulse), 0.1), [3.0, 3.0, 0.0], atol=1e-9)
+
+
+def test_a_smooth_turn_within_the_acceleration_allowance_is_no_transient() -> None:
+    from calibtool.frontend.motion import turn_rate_excess
+
+    step_ns = 100_000_000
+    t = np.arange(0, 31, dtype=np.int64) * step_ns
+    ts = t / 1e9
+    # a short spin: the rate ramps up at 1.5 rad/s^2 to 0.75 rad/s and straight back down
+    rate = np.clip(0.75 - 1.5 * np.abs(ts - 1.5), 0, None)
+    heading = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * 0.1)])
+    pulse = np.where(ts >= 1.6, 0.15, 0.0)
+
+    def at(h):
+        return lambda s: np.interp(s.astype(float), t.astype(float), h)
+
+    start, end = np.array([0]), np.array([30 * step_ns])
+    assert turn_rate_excess(start, end, at(heading), 0.1)[0] > 1.0  # without the allowance: a transient
+    assert turn_rate_excess(start, end, at(heading), 0.1, 3.0)[0] == pytest.approx(0.0, abs=1e-9)
+    # a 0.1 s pulse of 1.5 rad/s still counts, less the allowance on its two edges
+    assert turn_rate_excess(start, end, at(pulse), 0.1, 3.0)[0] == pytest.approx(2.4, abs=1e-9)

@@ -4,8 +4,9 @@ The robot's odometry reports short turn commands (0.05 s pulses of 1.57 rad/s on
 drive does not follow: between consecutive scans matched to each other it turned 0.65-0.69 times
 what the wheels reported while driving (every turn there is such a pulse), and 0.97-1.00 times in
 its spins in place, with the scans' stamps 0.14-0.16 s behind the odometry's clock
-(`bench/bench_real_log.py`'s model-free check, whole log and halves). A constant wheel scale fitted across both put the angular scale at 0.71-0.74 and the clock
-offset at -70 ms; the odometry's heading sigma now covers such transients and no keyframe sits on one.
+(`bench/bench_real_log.py`'s model-free check, whole log and halves). A constant wheel scale
+fitted across both put the angular scale at 0.71-0.74 and the clock offset at -70 ms; the
+odometry's heading sigma now covers such transients and no keyframe sits on one.
 """
 
 from __future__ import annotations
