@@ -9,7 +9,10 @@ extrinsic estimates) and compared, cloud by cloud in time order, with the landma
   disjoint coplanar patches far apart stay apart;
 - a Mahalanobis test on (normal angle, centroid distance) with the plane covariances plus an
   allowance for the pose error (``pose_sigma_rot_rad`` with the centroid's range as lever arm,
-  ``pose_sigma_trans_m``);
+  ``pose_sigma_trans_m``); matching a landmark that no observation of the same sensor is in yet,
+  the rotation errors of both extrinsics are allowed for too (``extrinsic_sigma_rot_rad`` each,
+  the angle gate widened by three times their combination): two sensors whose guesses are a
+  few degrees off in opposite directions still share a wall;
 - one observation per cloud per landmark.
 
 The reference of a landmark is its latest observation (``match_to="recent"``: planar odometry drift
@@ -50,6 +53,7 @@ class WorldPlanes:
     half_width_m: NDArray[np.float64]
     range_m: NDArray[np.float64]
     weight: NDArray[np.float64]
+    sensor: tuple[str, ...] = ()
 
 
 def planes_in_world(observations: Sequence[PlaneObs], T_world_sensor: ArrayLike) -> WorldPlanes:
@@ -73,6 +77,7 @@ def planes_in_world(observations: Sequence[PlaneObs], T_world_sensor: ArrayLike)
         half_width_m=np.array([float(o.extent_m[0]) for o in observations]),
         range_m=np.linalg.norm(c_s, axis=1),
         weight=np.array([float(o.n_inliers) for o in observations]),
+        sensor=tuple(o.sensor for o in observations),
     )
 
 
@@ -84,13 +89,17 @@ class _Landmarks:
     settings: AssociationSettings
     members: list[list[int]] = field(default_factory=list)
     ref: list[NDArray[np.float64]] = field(default_factory=list)  # rows [n(3), d, c(3), w, var_n, var_d]
+    sensors: list[set[str]] = field(default_factory=list)  # the sensors each landmark's members come from
 
     def add(self, i: int) -> None:
         self.members.append([i])
         self.ref.append(self._row_of([i]))
+        self.sensors.append({self.wp.sensor[i]} if self.wp.sensor else set())
 
     def extend(self, lm: int, i: int) -> None:
         self.members[lm].append(i)
+        if self.wp.sensor:
+            self.sensors[lm].add(self.wp.sensor[i])
         rows = [i] if self.settings.match_to == "recent" else self.members[lm]
         self.ref[lm] = self._row_of(rows)
 
@@ -120,12 +129,16 @@ def _gate_scores(lms: _Landmarks, R: NDArray[np.float64], i: int) -> NDArray[np.
     dist = np.maximum(dist_o, dist_r)
     dc = c_o - R[:, 4:7]
     in_plane = np.linalg.norm(dc - (dc @ n_o)[:, None] * n_o, axis=1)
-    var_a = wp.var_normal_rad2[i] + R[:, 8] + s.pose_sigma_rot_rad**2
-    lever = s.pose_sigma_rot_rad * wp.range_m[i]
-    var_d = wp.var_dist_m2[i] + R[:, 9] + s.pose_sigma_trans_m**2 + lever**2
+    # a landmark none of whose members this observation's sensor saw: both extrinsics' rotation
+    # errors come in (the first association runs on the guesses)
+    other = np.array([bool(wp.sensor) and wp.sensor[i] not in seen for seen in lms.sensors], bool)
+    var_rot = s.pose_sigma_rot_rad**2 + np.where(other, 2.0 * s.extrinsic_sigma_rot_rad**2, 0.0)
+    var_a = wp.var_normal_rad2[i] + R[:, 8] + var_rot
+    var_d = wp.var_dist_m2[i] + R[:, 9] + s.pose_sigma_trans_m**2 + var_rot * wp.range_m[i] ** 2
     m2 = angle**2 / var_a + dist**2 / var_d
+    gate = s.angle_gate_rad + np.where(other, 3.0 * np.sqrt(2.0) * s.extrinsic_sigma_rot_rad, 0.0)
     ok = (
-        (angle <= s.angle_gate_rad)
+        (angle <= gate)
         & (dist <= s.distance_gate_m)
         & (in_plane <= wp.half_width_m[i] + R[:, 7] + s.overlap_margin_m)
         & (m2 <= s.mahalanobis_gate)

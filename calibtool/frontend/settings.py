@@ -228,6 +228,12 @@ class AssociationSettings(Strict):
         default=0.02, description="uncertainty of T_world_sensor added to the gate's covariance"
     )
     pose_sigma_trans_m: PositiveFloat = 0.03
+    extrinsic_sigma_rot_rad: NonNegativeFloat = Field(
+        default=0.05,
+        description="rotation error of each sensor's extrinsic, allowed for when an observation is "
+        "matched to a landmark only other sensors saw so far (the first association runs on the "
+        "guesses: two guesses 3 degrees off in opposite directions put one wall 6 degrees apart)",
+    )
     match_to: Literal["recent", "fused"] = Field(
         default="recent",
         description="compare with a landmark's latest observation (robust to odometry drift) "

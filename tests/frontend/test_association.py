@@ -151,3 +151,39 @@ def test_floor_in_sensor_frame_with_a_wrong_nominal() -> None:
     assert abs(floor.coeffs_sensor[3] - 0.6) < 0.002
     walls = [o for o, t in zip(obs, truth, strict=True) if t != 0]
     assert find_floor_in_sensor(walls, X_CAMERA, FLOOR) is None
+
+
+def test_two_sensors_whose_guesses_err_in_opposite_directions_still_share_their_walls() -> None:
+    """The LiDAR's guess 3 deg off in yaw one way and the camera's 3 deg the other: each sensor's
+    walls come out 6 deg from the other's. Within one sensor the tight gates hold; across sensors
+    both extrinsics' errors are allowed for, so the walls are shared, and nothing else merges."""
+    rng = np.random.default_rng(5)
+    obs, poses, truth = _scene(rng)
+    turn = {"lidar": np.radians(3.0), "kinect": np.radians(-3.0)}
+    # a yaw error of the extrinsic: the sensor frame turned about the base's vertical axis
+    path_T_wb = [
+        P @ np.linalg.inv(X_LIDAR if o.sensor == "lidar" else X_CAMERA)
+        for o, P in zip(obs, poses, strict=True)
+    ]
+    guessed = np.stack(
+        [
+            T_wb
+            @ T_from_xyz_rpy(np.zeros(3), [0, 0, turn[o.sensor]])
+            @ (X_LIDAR if o.sensor == "lidar" else X_CAMERA)
+            for o, T_wb in zip(obs, path_T_wb, strict=True)
+        ]
+    )
+    tight = associate_planes(obs, guessed, AssociationSettings(extrinsic_sigma_rot_rad=0.0), FLOOR)
+    shared = associate_planes(obs, guessed, AssociationSettings(), FLOOR)
+    sensors = np.array([o.sensor for o in obs])
+
+    def shared_walls(assoc):
+        ids = assoc.landmark_ids
+        walls = [lm for lm in np.unique(ids[ids >= 0]) if lm != assoc.floor_landmark]
+        return [lm for lm in walls if len(set(sensors[ids == lm])) == 2]
+
+    assert not shared_walls(tight)  # 6 deg apart: no wall shared by the two sensors
+    assert len(shared_walls(shared)) >= 3
+    truth_arr = np.asarray(truth)
+    for lm in np.unique(shared.landmark_ids[shared.landmark_ids >= 0]):
+        assert len(np.unique(truth_arr[shared.landmark_ids == lm])) == 1, "a landmark mixes planes"
