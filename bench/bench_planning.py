@@ -22,7 +22,11 @@ Methods: the fixed recipes `back-and-forth`, `spin`, `figure-eight`, `straight-s
 than the planning footprint plus clearance is shrunk, then mirrored, and the cell stops with
 `no_fit` when even the smallest does not fit), `random` (collision-free random straights, spins
 and arcs, about `--chunk-s` per iteration) and `plan-next` (`calibtool plan-next RUN --out
-PLAN.yaml`, the plan simulated as the motion; stops when the plan says `converged` or `no_gain`).
+PLAN.yaml`, the plan simulated as the motion; stops when the plan says `no_gain`, or `converged`
+with every true error within tolerance too. When the plan says `converged` while a true error is
+still beyond its tolerance, the cell goes on as the recipes do (the metric is the same for every
+method), with plan-next asked for every sigma within half its tolerance (`planning.stop_sigma_ratio`
+0.5); the summary counts those early stops).
 
 Usage (from the project root):
     .venv/bin/python bench/bench_planning.py --worlds room,corridor --methods figure-eight,spin,random \\
@@ -44,7 +48,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
@@ -72,6 +76,7 @@ FIRST_DRIVE = "straight_1m"
 SOLVE_RESULT = ("ok", "degenerate", "failed")  # batch statuses with a result.json
 RECORDED = datetime(2026, 1, 1)  # the batch's "recorded" of round 0; round k is k minutes later
 PREDICTION_BAND = (0.7, 1.4)
+STRICT_STOP_RATIO = 0.5
 
 
 #: the environment the bench started with: the process pool limits BLAS to one thread in os.environ
@@ -96,6 +101,9 @@ class Settings:
     full: bool = False
     plan_config: Path | None = None
     """``--config`` for plan-next: the planning section with the simulated robot's footprint."""
+    strict_plan_config: Path | None = None
+    """The same with ``planning.stop_sigma_ratio`` STRICT_STOP_RATIO: asked for a plan after plan-next
+    said converged while the truth was not yet within tolerance (see ``_prepare``)."""
     backend: Any = None
     """The entered calibtool.batch backend the rounds' batches run on."""
 
@@ -377,6 +385,8 @@ class Track:
     dist: float
     pending: tuple[str, dict[str, Any], dict[str, Any]] | None = None
     """The drive simulated for the round being solved: (motion name, its info, the simulation)."""
+    nxt_strict: NextFn | None = None
+    """plan-next with the strict stop ratio (planners only)."""
 
 
 def start_track(cell: Cell, s: Settings, first: dict[str, Any]) -> Track:
@@ -392,12 +402,26 @@ def start_track(cell: Cell, s: Settings, first: dict[str, Any]) -> Track:
         nxt = random_next(world_obj, s, cell.seed, cell.world)
     else:
         nxt = plan_next_next(s, PLANNERS[cell.method])
+    strict = None
+    if cell.method in PLANNERS and s.strict_plan_config is not None:
+        strict = plan_next_next(replace(s, plan_config=s.strict_plan_config), PLANNERS[cell.method])
     cell_dir(s, cell).mkdir(parents=True, exist_ok=True)
     sim, judged = first["sim"], first["judged"]
     t_drive, dist = sim["duration_s"], sim["distance_m"]
     cell.steps.append(_step(0, FIRST_DRIVE, {}, sim, judged, t_drive, dist))
     cell.wall_s += time.perf_counter() - t0
-    return Track(cell, nxt, [sim["log"]], sim["truth"], sim["end"], judged, first["run"], t_drive, dist)
+    return Track(
+        cell,
+        nxt,
+        [sim["log"]],
+        sim["truth"],
+        sim["end"],
+        judged,
+        first["run"],
+        t_drive,
+        dist,
+        nxt_strict=strict,
+    )
 
 
 def prepare(tr: Track, k: int, s: Settings) -> _loop.SolveJob | None:
@@ -425,6 +449,12 @@ def _prepare(tr: Track, k: int, s: Settings) -> _loop.SolveJob | None:
         cell.stop = "converged"
         return None
     motion, info = tr.nxt(cell, tr.start, tr.run, k)
+    if info.get("stop") == "plan_converged" and not judged["converged"] and tr.nxt_strict is not None:
+        # the plan's stop rule fired while a true error was still beyond its tolerance: the metric
+        # is the same for every method (every sigma AND every true error within tolerance), so the
+        # cell goes on, with plan-next asked for every sigma within half its tolerance
+        motion, info = tr.nxt_strict(cell, tr.start, tr.run, k)
+        info["premature_stop"] = True
     if cell.method in PLANNERS:
         cell.steps[-1]["plan"] = info
     if motion is None:
@@ -506,6 +536,7 @@ def cell_summary(cell: Cell) -> dict[str, Any]:
         "final_error": last.get("error"),
         "final_worst_sigma": last.get("worst_sigma"),
         "final_worst_error": last.get("worst_error"),
+        "premature_stops": sum(bool((st.get("plan") or {}).get("premature_stop")) for st in cell.steps),
         "wall_s": cell.wall_s,
     }
 
@@ -549,6 +580,7 @@ def summarize(cells: list[Cell]) -> tuple[dict[str, Any], list[str]]:
                 "median_time_s": median_inf([c["time_to_converge_s"] for c in cs]),
                 "median_distance_m": median_inf([c["distance_to_converge_m"] for c in cs]),
                 "stops": sorted({c["stop"] for c in cs}),
+                "premature_stops": sum(c["premature_stops"] for c in cs),
             }
             w_out[method] = m
             rows.append(
@@ -559,6 +591,7 @@ def summarize(cells: list[Cell]) -> tuple[dict[str, Any], list[str]]:
                     _finite_or(m["median_time_s"], "never"),
                     _finite_or(m["median_distance_m"], "never"),
                     ", ".join(m["stops"]),
+                    m["premature_stops"] if method in PLANNERS else "-",
                 ]
             )
         fixed = {k: v for k, v in w_out.items() if k in RECIPES and v["success_rate"] > 0}
@@ -577,7 +610,8 @@ def summarize(cells: list[Cell]) -> tuple[dict[str, Any], list[str]]:
                     extra[f"plan_next_over_{other}"] = pn / w_out[other]["median_time_s"]
         out[world] = {"methods": w_out, **extra}
         title = f"{world}: median driving until converged (failures count as infinite)"
-        text.append(table(["method", "cells", "success", "median s", "median m", "stops"], rows, title))
+        header = ["method", "cells", "success", "median s", "median m", "stops", "early stops"]
+        text.append(table(header, rows, title))
         text.append(
             f"  best fixed recipe: {best or 'none converged'}"
             + "".join(
@@ -657,6 +691,17 @@ def main() -> int:
     work.mkdir(parents=True, exist_ok=True)
     plan_config = work / "planning.yaml"
     plan_config.write_text(yaml.safe_dump({"planning": {"footprint_radius_m": pcfg.footprint_radius_m}}))
+    strict_config = work / "planning_strict.yaml"
+    strict_config.write_text(
+        yaml.safe_dump(
+            {
+                "planning": {
+                    "footprint_radius_m": pcfg.footprint_radius_m,
+                    "stop_sigma_ratio": STRICT_STOP_RATIO,
+                }
+            }
+        )
+    )
     s = Settings(
         args.budget_s,
         args.chunk_s,
@@ -664,6 +709,7 @@ def main() -> int:
         _loop.limits_doc(pcfg),
         work,
         plan_config=plan_config,
+        strict_plan_config=strict_config,
     )
     cells = [Cell(w, m, seed) for w in worlds for seed in range(args.seeds) for m in methods]
     if args.full_resolution:

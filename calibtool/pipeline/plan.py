@@ -187,6 +187,7 @@ def plan_next(
             time_weight_per_s=pc.time_weight_per_s,
             overhead_s=pc.overhead_s,
             extend_many=extend_many,
+            stop_sigma_ratio=pc.stop_sigma_ratio,
         )
     plan, ro = _plan_file(belief, pc, result, T_start, log.name, library)
     return PlanOutcome(plan, result, grid, ro, belief, time.perf_counter() - t0, counter[0])

@@ -131,18 +131,20 @@ def search(
     time_weight_per_s: float,
     overhead_s: float = 5.0,
     extend_many: ExtendMany | None = None,
+    stop_sigma_ratio: float = 1.0,
 ) -> SearchResult:
     """The next drive by beam search (see the module docstring); ``overhead_s`` is added to every
     drive's duration when scoring gain per second (recording, saving and solving a log: without
     it a primitive of a second would win on a sliver of gain); ``extend_many`` evaluates the
-    children of a depth (default: one after another in this process)."""
+    children of a depth (default: one after another in this process); ``stop_sigma_ratio``: the
+    search aims at, and calls converged, every sigma within that fraction of its tolerance."""
     if extend_many is None:
 
         def extend_many(pairs: list[tuple[DriveState, DrivePath]]) -> list[DriveState]:
             return [extend(model, st, path) for st, path in pairs]
 
     b = model.belief
-    tol, est = b.tolerances, b.estimated
+    tol, est = b.tolerances * stop_sigma_ratio, b.estimated
 
     def node_of(state: DriveState, parent: Node | None, cand: Candidate | None) -> Node:
         cov = calibration_covariance_user(model, state)

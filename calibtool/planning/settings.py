@@ -50,6 +50,12 @@ class PlanningConfig(Strict):
         "a drive's duration when scoring information per second",
     )
     beam_width: Annotated[int, Field(ge=1, le=64)] = Field(default=4, description="prefixes kept per step")
+    stop_sigma_ratio: Annotated[float, Field(gt=0, le=1)] = Field(
+        default=1.0,
+        description="converged when every sigma is within this fraction of its tolerance (the search "
+        "aims there too); below 1 leaves a margin for the true error, which a sigma at its tolerance "
+        "exceeds about one time in three per parameter",
+    )
     grid_resolution_m: PositiveFloat = Field(default=0.05, description="cell size of the occupancy grid")
 
     @model_validator(mode="after")

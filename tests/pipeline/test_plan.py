@@ -267,3 +267,21 @@ def test_a_worst_parameter_nothing_can_move_does_not_hide_the_gain_on_the_others
     assert ratio[z] > 0.99  # the worst parameter: no drive here moves it
     assert ratio[b.param_labels.index("re05.x")] < 0.1
     assert res.status == "plan" and res.best.labels == ("spin +180°",)
+
+
+def test_a_stop_ratio_below_one_keeps_planning_where_the_tolerances_are_just_met(straight_run: Path) -> None:
+    model = _model(straight_run)
+    b = model.belief
+    # tolerances at 1.2 times the current sigmas: converged as the issue defines it ...
+    est = b.estimated
+    at = dataclasses.replace(
+        model, belief=dataclasses.replace(b, tolerances=np.where(est, 1.2 * b.sigma_user, b.tolerances))
+    )
+    spin = Candidate(
+        "spin", ({"spin": {"angle_rad": 1.57}},), _path(model, [{"spin": {"angle_rad": 1.57}}]), 0.0
+    )
+    kw = dict(cost="worst", horizon=1, beam_width=1, budget_s=60, time_weight_per_s=0)
+    assert search(at, lambda T, t: [spin], **kw).status == "converged"
+    # ... but not within half of them, with a margin for the true error
+    tight = search(at, lambda T, t: [spin], stop_sigma_ratio=0.5, **kw)
+    assert tight.status in ("plan", "no_gain") and tight.evaluated == 1
