@@ -71,12 +71,14 @@ class WheelOdometry:
 
     def heading_at(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.float64]:
         """The base's unwrapped heading in odom, rad, linearly interpolated at ``stamps_ns``."""
-        return np.interp(np.asarray(stamps_ns, np.float64), self.stamps_ns.astype(np.float64), self._heading)
+        stamps, heading = self._heading
+        return np.interp(np.asarray(stamps_ns, np.float64), stamps, heading)
 
     @cached_property
-    def _heading(self) -> NDArray[np.float64]:
+    def _heading(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(stamps as float, unwrapped heading): built once, every keyframe candidate asks."""
         R = self.T_odom_base[:, :2, :2]
-        return np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+        return self.stamps_ns.astype(np.float64), np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
 
 
 @dataclass

@@ -27,7 +27,7 @@ from calibtool.frontend.settings import AssociationSettings
 from calibtool.geometry import pose_error, transform_points
 from calibtool.io import open_log
 from calibtool.model import PlaneObs, SensorType
-from calibtool.pipeline.discover import LogSetup, SensorSetup, discover
+from calibtool.pipeline.discover import LogSetup, discover
 from calibtool.pipeline.measure import (
     LogMeasurements,
     WheelOdometry,
@@ -509,14 +509,6 @@ def _rejections(
     return rej
 
 
-def _written_joint(s: SensorSetup, base_frame: str) -> tuple[str, str]:
-    """The joint the outputs write for ``s``, ("", "") when it is ``base_frame -> frame_id`` itself."""
-    joint = tuple(s.mount_joint)
-    if not joint[0] or joint == (base_frame, s.frame_id):
-        return ("", "")
-    return (str(joint[0]), str(joint[1]))
-
-
 def _result(
     logs: list[LogMeasurements],
     cfg: CalibConfig,
@@ -551,7 +543,7 @@ def _result(
             est.time_offset_s + logs[0].sensors[name].time_shift_s,
             s.time_offset.initial_s,
             est.not_estimated,
-            _written_joint(s, setup.base_frame),
+            s.mount_joint,
             s.T_mountparent_base,
             s.T_mountchild_sensor,
         )

@@ -169,6 +169,8 @@ class SensorEstimate(_Record):
             raise ValueError(f"{self.name}.mount_joint must be (parent, child) or ('', ''), got {joint}")
         if joint[0] and joint[0] == joint[1]:
             raise ValueError(f"{self.name}.mount_joint joins {joint[0]} to itself")
+        if joint == (self.parent_frame, self.frame_id):
+            joint = ("", "")  # the sensor's own joint, written as such
         self._set("mount_joint", joint)
         self._set("T_mountparent_base", _rigid(self.T_mountparent_base, f"{self.name}.T_mountparent_base"))
         self._set("T_mountchild_sensor", _rigid(self.T_mountchild_sensor, f"{self.name}.T_mountchild_sensor"))
