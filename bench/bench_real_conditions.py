@@ -195,21 +195,36 @@ def main() -> int:
     ap.add_argument("--full", type=int, default=1, help="full-resolution logs (default 1)")
     ap.add_argument("--baseline", default=BASELINE, help="git revision for the speed check; 'none' skips it")
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds of the speed check")
+    ap.add_argument("--config", type=Path, help="a config file every solve of the logs is given (--config)")
+    ap.add_argument(
+        "--work",
+        type=Path,
+        help="keep the logs and runs here; a log already simulated from the same spec is reused",
+    )
     args = ap.parse_args()
     t_start = time.perf_counter()
     out: dict[str, Any] = {"machine": machine(), "logs": {}}
     rows = []
     from calibtool.pipeline.simulate import simulate_scenario
 
+    solve_extra = ["--config", str(args.config.resolve())] if args.config else []
+    if args.config:
+        out["config"] = args.config.read_text()
     with tempfile.TemporaryDirectory(prefix="bench_real_") as tmp:
-        work = Path(tmp)
+        work = Path(tmp) if args.work is None else args.work.resolve()
+        work.mkdir(parents=True, exist_ok=True)
         cases = [(s, False) for s in range(args.seeds)] + [(100 + s, True) for s in range(args.full)]
         for seed, full in cases:
             spec = scenario(seed, full)
             log = work / spec["name"]
-            print(f"simulating {spec['name']} ...", flush=True)
-            simulate_scenario(spec, log)
-            rc, wall = calibtool("solve", str(log), "--out", str(work / f"{spec['name']}_run"), "--quiet")
+            spec_file = work / f"{spec['name']}.spec.json"
+            if not (log.exists() and spec_file.exists() and json.loads(spec_file.read_text()) == spec):
+                print(f"simulating {spec['name']} ...", flush=True)
+                simulate_scenario(spec, log, force=True)
+                spec_file.write_text(json.dumps(spec))
+            run = work / f"{spec['name']}_run"
+            shutil.rmtree(run, ignore_errors=True)
+            rc, wall = calibtool("solve", str(log), "--out", str(run), "--quiet", *solve_extra)
             j = judge(work / f"{spec['name']}_run", Path(f"{log}.truth.yaml"))
             j.update(exit_code=rc, wall_s=wall, meets_targets=meets(j), spec=spec["robot_overrides"])
             out["logs"][spec["name"]] = j
@@ -234,7 +249,10 @@ def main() -> int:
                 flush=True,
             )
         straight = SAMPLE_LOGS / "jeeves_room_straight"
-        rc, _ = calibtool("solve", str(straight), "--out", str(work / "straight_run"), "--quiet")
+        shutil.rmtree(work / "straight_run", ignore_errors=True)
+        rc, _ = calibtool(
+            "solve", str(straight), "--out", str(work / "straight_run"), "--quiet", *solve_extra
+        )
         status = json.loads((work / "straight_run" / "result.json").read_text())["status"]
         out["straight"] = {"status": status, "exit_code": rc}
         if args.baseline != "none":
