@@ -19,6 +19,15 @@ in-plane eigenvalues). The (4, 4) covariance of the coefficients is ``G H^-1 G^T
 shrinks with the in-plane spread, the offset's with N, and the two are correlated when the centroid
 is off the sensor's foot point, as for any line fit. No noise floor is added here (the back end adds
 its own in quadrature): a noiseless cloud gives a near-zero covariance.
+
+Range-weighted fits. A LiDAR's and a depth camera's noise lies along each point's ray, not along
+the normal. Total least squares then is biased: the noise's in-plane part enters the scatter matrix
+as ``sum sigma^2 u_i u_i^T`` and tilts the normal towards the rays (a camera's floor seen at a
+slant, by a tenth of a degree and more). Least squares in range is not: the residual
+``rho_i = |p_i| + d / (n . u_i)`` (measured minus predicted range along the ray ``u_i``) carries the
+noise whatever the plane. The fit takes Gauss-Newton steps on it from the plain fit (rays within 5
+degrees of grazing left out); the information is ``J^T J / sigma_rho^2`` with ``sigma_rho^2 = sum
+rho_i^2 / (N - 3)``.
 """
 
 from __future__ import annotations
@@ -41,6 +50,9 @@ class PlaneFit:
     coeffs (4,), centroid_xyz (3,), eigenvalues (3,) of the scatter matrix in decreasing order (m^2,
     summed over points), axes (3, 3) columns = matching unit eigenvectors (the last is the normal up
     to sign), n_points, sigma2_m2 residual variance ``sum r^2 / (N - 3)``.
+    unit_information: None for a plain fit; for a fit in range (``fit_plane(..., True)``) the (3, 3)
+    ``J^T J`` of the range residuals in ``(dtheta, dd)``, with sigma2_m2 their variance
+    ``sum rho_i^2 / (N - 3)``, and the eigenvalues the points' scatter along the axes.
     """
 
     coeffs: NDArray[np.float64]
@@ -49,13 +61,28 @@ class PlaneFit:
     axes: NDArray[np.float64]
     n_points: int
     sigma2_m2: float
+    unit_information: NDArray[np.float64] | None = None
 
 
-def fit_plane(points_xyz: ArrayLike) -> PlaneFit:
-    """Total least-squares plane of (N >= 3, 3) points, signed so that ``d >= 0``."""
+def fit_plane(points_xyz: ArrayLike, range_weighted: bool = False) -> PlaneFit:
+    """Total least-squares plane of (N >= 4, 3) points, signed so that ``d >= 0``.
+
+    range_weighted: the points are in the frame of the sensor that measured them, their noise along
+    their rays (range noise of a LiDAR, depth noise of an RGB-D camera); fit by least squares in
+    range instead (see the module docstring).
+    """
     P = np.asarray(points_xyz, float).reshape(-1, 3)
     if len(P) < 4:
         raise FrontendError(f"a plane fit needs at least 4 points, got {len(P)}")
+    fit = _tls(P)
+    return _range_fit(P, fit) if range_weighted else fit
+
+
+_RANGE_FIT_ROUNDS = 4  # Gauss-Newton steps from the plain fit (converged to 1e-9 rad in 3 on tests)
+_MIN_RAY_COS = np.sin(np.radians(5.0))  # rays closer than this to grazing the plane are left out
+
+
+def _tls(P: NDArray[np.float64]) -> PlaneFit:
     c = P.mean(axis=0)
     Q = P - c
     w, V = np.linalg.eigh(Q.T @ Q)  # ascending
@@ -69,8 +96,59 @@ def fit_plane(points_xyz: ArrayLike) -> PlaneFit:
     return PlaneFit(np.r_[n, d], c, np.clip(w, 0.0, None), V, len(P), float(r @ r / max(len(P) - 3, 1)))
 
 
+def _range_fit(P: NDArray[np.float64], start: PlaneFit) -> PlaneFit:
+    """Least squares in range: residual ``rho_i = |p_i| + d / (n . u_i)`` (measured minus predicted
+    range along the ray ``u_i``), Gauss-Newton in ``(dtheta, dd)`` from ``start``."""
+    rng_m = np.linalg.norm(P, axis=1)
+    U = P / np.maximum(rng_m, 1e-9)[:, None]
+    n, d, V = start.coeffs[:3].copy(), float(start.coeffs[3]), start.axes.copy()
+    keep = np.abs(U @ n) >= _MIN_RAY_COS
+    if keep.sum() < 4 or d <= 0.0:
+        return start
+    U, rng_m = U[keep], rng_m[keep]
+    for _ in range(_RANGE_FIT_ROUNDS + 1):
+        B = V[:, :2]
+        cos = U @ n
+        rho = rng_m + d / cos
+        J = np.c_[-d * (U @ B) / (cos * cos)[:, None], 1.0 / cos]
+        H = J.T @ J
+        step = np.linalg.solve(H, -J.T @ rho)
+        if _ == _RANGE_FIT_ROUNDS:
+            break
+        n_new = n + B @ step[:2]
+        n_new /= np.linalg.norm(n_new)
+        d += step[2]
+        # the in-plane axes follow the normal (smallest rotation carrying n to n_new)
+        V = _rotate_axes(V, n, n_new)
+        n = n_new
+    dof = max(len(rho) - 3, 1)
+    sigma2 = float(rho @ rho / dof)
+    if not (np.isfinite(sigma2) and d > 0.0):
+        return start
+    Qc = P - P.mean(axis=0)
+    scatter = np.einsum("ij,ij->j", Qc @ V, Qc @ V)
+    return PlaneFit(np.r_[n, d], start.centroid_xyz, np.clip(scatter, 0.0, None), V, len(P), sigma2, H)
+
+
+def _rotate_axes(
+    V: NDArray[np.float64], n0: NDArray[np.float64], n1: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``V`` (3, 3) rotated by the smallest rotation carrying unit ``n0`` onto unit ``n1``."""
+    v = np.cross(n0, n1)
+    c = float(n0 @ n1)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    R = np.eye(3) + K + K @ K / (1.0 + c)
+    return R @ V
+
+
 def plane_covariance(fit: PlaneFit) -> NDArray[np.float64]:
     """(4, 4) covariance of ``fit.coeffs`` from its inliers (see the module docstring)."""
+    if fit.unit_information is not None:
+        G = np.zeros((4, 3))
+        G[:3, :2] = fit.axes[:, :2]
+        G[3, 2] = 1.0
+        cov = G @ (np.linalg.inv(fit.unit_information) * fit.sigma2_m2) @ G.T
+        return 0.5 * (cov + cov.T)
     return plane_covariances(
         fit.axes[None],
         fit.centroid_xyz[None],
@@ -200,25 +278,38 @@ def _ransac_plane(points_xyz: NDArray, settings: PlaneSettings) -> NDArray[np.fl
     return best
 
 
-def _refit(points_xyz: NDArray, model: NDArray, settings: PlaneSettings) -> tuple[NDArray, PlaneFit | None]:
-    """Alternate inlier selection (|distance| < threshold) and PCA refits, from a RANSAC model.
+def _refit(
+    points_xyz: NDArray, model: NDArray, settings: PlaneSettings
+) -> tuple[NDArray, PlaneFit | None, float]:
+    """Alternate inlier selection (|distance| < band) and refits, from a RANSAC model.
 
-    Returns (inlier indices into points_xyz, fit) or (empty, None) when too few inliers remain.
-    The alternation makes the result independent of which near-equal RANSAC sample won.
+    Returns (inlier indices into points_xyz, fit, the last band in metres) or (empty, None, band)
+    when too few inliers remain. The alternation makes the result independent of which near-equal
+    RANSAC sample won.
+
+    The first band is ``distance_threshold_m``; from then on it is ``band_sigmas`` robust sigmas
+    (1.4826 x the median absolute residual) of the plane's own inliers, within ``[min_band_m,
+    max_band_m]``. A fixed band clips a noisy plane's residuals (a depth camera at 3 m has a 25 mm
+    sigma against a 40 mm band), so the inlier set, and the fit, follow the RANSAC hypothesis; and it
+    takes in the foot of the adjacent surfaces of a sharp one, which tilts its fit.
     """
     n, d = model[:3] / np.linalg.norm(model[:3]), model[3] / np.linalg.norm(model[:3])
     idx = np.zeros(0, np.intp)
     fit = None
+    band = settings.distance_threshold_m
     for _ in range(settings.refit_iterations):
-        new = np.flatnonzero(np.abs(points_xyz @ n + d) < settings.distance_threshold_m)
+        new = np.flatnonzero(np.abs(points_xyz @ n + d) < band)
         if len(new) < max(settings.min_inliers, 4):
-            return np.zeros(0, np.intp), None
+            return (np.zeros(0, np.intp), None, band) if fit is None else (idx, fit, band)
         if np.array_equal(new, idx):
             break
         idx = new
-        fit = fit_plane(points_xyz[idx])
+        fit = fit_plane(points_xyz[idx], settings.range_weighted)
         n, d = fit.coeffs[:3], fit.coeffs[3]
-    return idx, fit
+        if settings.band_sigmas > 0:
+            sigma = 1.4826 * float(np.median(np.abs(points_xyz[idx] @ n + d)))
+            band = float(np.clip(settings.band_sigmas * sigma, settings.min_band_m, settings.max_band_m))
+    return idx, fit, band
 
 
 def _plane_obs(fit: PlaneFit, sensor: str, stamp_ns: int) -> PlaneObs:
@@ -281,7 +372,7 @@ def _without_intersections(seg: _Segment, others: list[_Segment], settings: Plan
             keep &= ~_near_segment(seg.points_xyz, other, settings.distance_threshold_m)
     if keep.all() or keep.sum() < max(settings.min_inliers, 4):
         return seg.fit
-    return fit_plane(seg.points_xyz[keep])
+    return fit_plane(seg.points_xyz[keep], settings.range_weighted)
 
 
 def _segments(down: NDArray, settings: PlaneSettings) -> list[_Segment]:
@@ -296,11 +387,13 @@ def _segments(down: NDArray, settings: PlaneSettings) -> list[_Segment]:
         if len(remaining) < max(settings.min_inliers, 4):
             break
         pts = down[remaining]
-        idx, fit = _refit(pts, _ransac_plane(pts, settings), settings)
+        idx, fit, band = _refit(pts, _ransac_plane(pts, settings), settings)
         if fit is None:
             break
         segments.append(_segment(fit, pts[idx], settings))
-        remaining = np.delete(remaining, idx)
+        # the surface's points go with it, also those a narrowed band left out (its noise tails)
+        near = np.abs(pts @ fit.coeffs[:3] + fit.coeffs[3]) < max(band, settings.distance_threshold_m)
+        remaining = remaining[~near]
     return segments
 
 

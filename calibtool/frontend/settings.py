@@ -144,7 +144,19 @@ class PlaneSettings(Strict):
         description="median angle between the inliers' rays and the plane; lower = grazing, e.g. one "
         "near-horizontal LiDAR ring across all walls, which fits a false plane through the sensor",
     )
-    refit_iterations: PositiveInt = Field(default=3, description="inlier re-selection rounds after RANSAC")
+    refit_iterations: PositiveInt = Field(default=8, description="inlier re-selection rounds after RANSAC")
+    band_sigmas: NonNegativeFloat = Field(
+        default=3.0,
+        description="after the first refit the inlier band is this many robust sigmas of the plane's own "
+        "residuals, within [min_band_m, max_band_m] (0: distance_threshold_m throughout)",
+    )
+    min_band_m: PositiveFloat = Field(default=0.01, description="narrowest inlier band of a refit")
+    max_band_m: PositiveFloat = Field(default=0.08, description="widest inlier band of a refit")
+    range_weighted: bool = Field(
+        default=True,
+        description="fit each plane by least squares in range (noise along the rays) instead of "
+        "orthogonal distance, which the rays' noise tilts towards them",
+    )
     seed: int = Field(default=0, description="seed of the RANSAC sampler")
 
 

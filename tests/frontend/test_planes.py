@@ -9,6 +9,7 @@ import pytest
 
 from calibtool.errors import FrontendError
 from calibtool.frontend.planes import (
+    _refit,
     deskew_points,
     extract_planes,
     fit_plane,
@@ -201,3 +202,61 @@ def test_deskew_undoes_motion_during_a_sweep() -> None:
     assert np.percentile(residual(fixed), 99) < 0.01
     with pytest.raises(FrontendError, match="one stamp per point"):
         deskew_points(points, point_stamps[:-1], T_odom_sensor_at, ref)
+
+
+def _along_rays(P: np.ndarray, rng: np.random.Generator, noise_per_m2: float) -> np.ndarray:
+    """A depth camera's noise: each point moved along its ray by sigma = noise_per_m2 * range^2."""
+    r = np.linalg.norm(P, axis=1, keepdims=True)
+    return P + rng.normal(0.0, 1.0, (len(P), 1)) * noise_per_m2 * r * P
+
+
+def _slanted_floor(rng: np.random.Generator, noise_per_m2: float, n: int = 800) -> np.ndarray:
+    """A floor 0.6 m below the sensor, seen from 0.8 to 3 m ahead (normal +z, d = 0.6)."""
+    xy = rng.uniform([0.8, -1.0], [3.0, 1.0], (n, 2))
+    return _along_rays(np.c_[xy, np.full(n, -0.6)], rng, noise_per_m2)
+
+
+def _tilt_deg(coeffs: np.ndarray) -> float:
+    return float(np.degrees(np.arctan2(coeffs[0], coeffs[2])))
+
+
+def test_a_fit_in_range_is_not_tilted_by_the_rays_noise() -> None:
+    """Noise along the rays (1 cm per m^2) tilts an orthogonal fit of a slanted floor towards them
+    (measured: 0.083 deg mean over 40 draws, sd 0.039); the fit in range is not (-0.010), and its
+    covariance holds its scatter (mean NEES near 3)."""
+    tilts: dict[bool, list[float]] = {False: [], True: []}
+    nees = []
+    truth = np.array([0.0, 0.0, 1.0, 0.6])
+    for seed in range(40):
+        P = _slanted_floor(np.random.default_rng(seed), 0.01)
+        for in_range in (False, True):
+            fit = fit_plane(P, in_range)
+            tilts[in_range].append(_tilt_deg(fit.coeffs))
+        e = fit.coeffs - truth
+        nees.append(float(e @ np.linalg.pinv(plane_covariance(fit), rcond=1e-9) @ e))
+    assert np.mean(tilts[False]) > 0.05
+    assert abs(np.mean(tilts[True])) < 0.03
+    assert 1.8 < np.mean(nees) < 4.5
+
+
+def test_the_refit_band_follows_the_planes_noise() -> None:
+    """A sharp floor meeting a wall: a fixed 4 cm band takes in the wall's foot and tilts the floor
+    (measured -0.21 deg); a band of three of its own sigmas does not (-0.016). A noisy wall's band
+    widens instead of clipping its residuals."""
+    rng = np.random.default_rng(3)
+    n = 1500
+    floor = np.c_[rng.uniform([0.8, -1.0], [3.0, 1.0], (n, 2)), np.full(n, -0.6)]
+    wall = np.c_[np.full(n, 3.0), rng.uniform([-1.0, -0.6], [1.0, 0.6], (n, 2))]
+    P = _along_rays(np.r_[floor, wall], rng, 0.0003)
+    start = np.array([0.0, 0.0, 1.0, 0.6])
+    fixed = PlaneSettings(distance_threshold_m=0.04, min_inliers=100, band_sigmas=0.0)
+    own = fixed.model_copy(update={"band_sigmas": 3.0})
+    assert _tilt_deg(_refit(P, start, fixed)[1].coeffs) < -0.15
+    assert abs(_tilt_deg(_refit(P, start, own)[1].coeffs)) < 0.05
+    assert _refit(P, start, own)[2] == pytest.approx(own.min_band_m)  # 3 sigmas of about 3 mm: at the floor
+
+    yz = np.random.default_rng(4).uniform([-1.0, -0.75], [1.0, 0.75], (3000, 2))
+    noisy = _along_rays(np.c_[np.full(3000, 2.5), yz], np.random.default_rng(5), 0.004)  # 25-30 mm
+    idx, _, band = _refit(noisy, np.array([-1.0, 0.0, 0.0, 2.5]), own)
+    assert band > fixed.distance_threshold_m
+    assert len(idx) > 0.98 * len(noisy)
