@@ -62,6 +62,8 @@ class PlaneFit:
     n_points: int
     sigma2_m2: float
     unit_information: NDArray[np.float64] | None = None
+    distance_rms_m: float | None = None
+    """A fit in range: the RMS point-to-plane distance of its points (sigma2_m2 is in range)."""
 
 
 def fit_plane(points_xyz: ArrayLike, range_weighted: bool = False) -> PlaneFit:
@@ -78,7 +80,7 @@ def fit_plane(points_xyz: ArrayLike, range_weighted: bool = False) -> PlaneFit:
     return _range_fit(P, fit) if range_weighted else fit
 
 
-_RANGE_FIT_ROUNDS = 4  # Gauss-Newton steps from the plain fit (converged to 1e-9 rad in 3 on tests)
+_RANGE_FIT_ROUNDS = 2  # Gauss-Newton steps from the plain fit
 _MIN_RAY_COS = np.sin(np.radians(5.0))  # rays closer than this to grazing the plane are left out
 
 
@@ -93,52 +95,60 @@ def _tls(P: NDArray[np.float64]) -> PlaneFit:
         n, d = -n, -d
         V[:, 2] = n
     r = Q @ n
-    return PlaneFit(np.r_[n, d], c, np.clip(w, 0.0, None), V, len(P), float(r @ r / max(len(P) - 3, 1)))
+    coeffs = np.array([n[0], n[1], n[2], d])
+    return PlaneFit(coeffs, c, np.clip(w, 0.0, None), V, len(P), float(r @ r / max(len(P) - 3, 1)))
 
 
 def _range_fit(P: NDArray[np.float64], start: PlaneFit) -> PlaneFit:
     """Least squares in range: residual ``rho_i = |p_i| + d / (n . u_i)`` (measured minus predicted
-    range along the ray ``u_i``), Gauss-Newton in ``(dtheta, dd)`` from ``start``."""
+    range along the ray ``u_i``), Gauss-Newton from ``start`` in the tangent basis of its normal."""
     rng_m = np.linalg.norm(P, axis=1)
     U = P / np.maximum(rng_m, 1e-9)[:, None]
-    n, d, V = start.coeffs[:3].copy(), float(start.coeffs[3]), start.axes.copy()
-    keep = np.abs(U @ n) >= _MIN_RAY_COS
+    n0, d = start.coeffs[:3], float(start.coeffs[3])
+    keep = np.abs(U @ n0) >= _MIN_RAY_COS
     if keep.sum() < 4 or d <= 0.0:
         return start
     U, rng_m = U[keep], rng_m[keep]
-    for _ in range(_RANGE_FIT_ROUNDS + 1):
-        B = V[:, :2]
+    B = start.axes[:, :2]
+    UB = U @ B
+    theta = np.zeros(2)
+    J = np.empty((len(U), 3))
+    for _ in range(_RANGE_FIT_ROUNDS):
+        n = n0 + B @ theta
+        n /= np.sqrt(n @ n)
         cos = U @ n
         rho = rng_m + d / cos
-        J = np.c_[-d * (U @ B) / (cos * cos)[:, None], 1.0 / cos]
-        H = J.T @ J
-        step = np.linalg.solve(H, -J.T @ rho)
-        if _ == _RANGE_FIT_ROUNDS:
-            break
-        n_new = n + B @ step[:2]
-        n_new /= np.linalg.norm(n_new)
-        d += step[2]
-        # the in-plane axes follow the normal (smallest rotation carrying n to n_new)
-        V = _rotate_axes(V, n, n_new)
-        n = n_new
-    dof = max(len(rho) - 3, 1)
-    sigma2 = float(rho @ rho / dof)
+        J[:, :2] = UB * (-d / (cos * cos))[:, None]
+        J[:, 2] = 1.0 / cos
+        step = np.linalg.solve(J.T @ J, -(J.T @ rho))
+        theta += step[:2]
+        d += float(step[2])
+    n = n0 + B @ theta
+    n /= np.linalg.norm(n)
+    b1 = B[:, 0] - (B[:, 0] @ n) * n
+    b1 /= np.linalg.norm(b1)
+    V = np.stack([b1, np.cross(n, b1), n], axis=1)
+    cos = U @ n
+    rho = rng_m + d / cos
+    J[:, :2] = (U @ V[:, :2]) * (-d / (cos * cos))[:, None]
+    J[:, 2] = 1.0 / cos
+    sigma2 = float(rho @ rho / max(len(rho) - 3, 1))
     if not (np.isfinite(sigma2) and d > 0.0):
         return start
     Qc = P - P.mean(axis=0)
-    scatter = np.einsum("ij,ij->j", Qc @ V, Qc @ V)
-    return PlaneFit(np.r_[n, d], start.centroid_xyz, np.clip(scatter, 0.0, None), V, len(P), sigma2, H)
-
-
-def _rotate_axes(
-    V: NDArray[np.float64], n0: NDArray[np.float64], n1: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """``V`` (3, 3) rotated by the smallest rotation carrying unit ``n0`` onto unit ``n1``."""
-    v = np.cross(n0, n1)
-    c = float(n0 @ n1)
-    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    R = np.eye(3) + K + K @ K / (1.0 + c)
-    return R @ V
+    QV = Qc @ V
+    scatter = np.einsum("ij,ij->j", QV, QV)
+    dist = P @ n + d
+    return PlaneFit(
+        np.array([n[0], n[1], n[2], d]),
+        start.centroid_xyz,
+        np.clip(scatter, 0.0, None),
+        V,
+        len(P),
+        sigma2,
+        J.T @ J,
+        float(np.sqrt(dist @ dist / len(P))),
+    )
 
 
 def plane_covariance(fit: PlaneFit) -> NDArray[np.float64]:
@@ -304,7 +314,7 @@ def _refit(
         if np.array_equal(new, idx):
             break
         idx = new
-        fit = fit_plane(points_xyz[idx], settings.range_weighted)
+        fit = fit_plane(points_xyz[idx])
         n, d = fit.coeffs[:3], fit.coeffs[3]
         if settings.band_sigmas > 0:
             sigma = 1.4826 * float(np.median(np.abs(points_xyz[idx] @ n + d)))
@@ -315,6 +325,8 @@ def _refit(
 def _plane_obs(fit: PlaneFit, sensor: str, stamp_ns: int) -> PlaneObs:
     """PlaneObs record of a fit; extents are 2-sigma half widths along the in-plane axes."""
     r2 = fit.sigma2_m2 * max(fit.n_points - 3, 1) / fit.n_points
+    if fit.distance_rms_m is not None:
+        r2 = fit.distance_rms_m**2
     return PlaneObs(
         sensor=sensor,
         stamp_ns=int(stamp_ns),
@@ -359,20 +371,22 @@ def _near_segment(points_xyz: NDArray, seg: _Segment, band_m: float) -> NDArray[
     return (np.abs(points_xyz @ n + d) < band_m) & inside
 
 
-def _without_intersections(seg: _Segment, others: list[_Segment], settings: PlaneSettings) -> PlaneFit:
+def _without_intersections(
+    seg: _Segment, others: list[_Segment], settings: PlaneSettings
+) -> tuple[PlaneFit, NDArray[np.float64]]:
     """Refit of ``seg`` without the points it shares with another, non-parallel segment.
 
     Inliers within the band of another surface near their intersection (the foot of a wall seen in
     the floor's band, the floor's edge in a wall's band) lie on one side of the plane and bias it;
-    they are dropped when enough inliers remain.
+    they are dropped when enough inliers remain. Returns the fit and the points it was fitted to.
     """
     keep = np.ones(len(seg.points_xyz), bool)
     for other in others:
         if abs(float(other.fit.coeffs[:3] @ seg.fit.coeffs[:3])) < np.cos(np.radians(20.0)):
             keep &= ~_near_segment(seg.points_xyz, other, settings.distance_threshold_m)
     if keep.all() or keep.sum() < max(settings.min_inliers, 4):
-        return seg.fit
-    return fit_plane(seg.points_xyz[keep], settings.range_weighted)
+        return seg.fit, seg.points_xyz
+    return fit_plane(seg.points_xyz[keep]), seg.points_xyz[keep]
 
 
 def _segments(down: NDArray, settings: PlaneSettings) -> list[_Segment]:
@@ -410,7 +424,8 @@ def extract_planes(
     seen at grazing incidence (``min_incidence_rad``); its inliers are removed either way. The search
     stops after ``2 * max_planes`` planes or when the largest remaining plane is too small. Each kept
     plane is then refitted without the inliers it shares with another found surface near their
-    intersection, and the ``max_planes`` largest are returned.
+    intersection, in range (``range_weighted``, see the module docstring), and the ``max_planes``
+    largest are returned.
     """
     P = np.asarray(points_xyz, float).reshape(-1, 3)
     P = P[np.all(np.isfinite(P), axis=1)]
@@ -419,8 +434,10 @@ def extract_planes(
     out: list[PlaneObs] = []
     for i, seg in enumerate(segments):
         if seg.kept:
-            fit = _without_intersections(seg, segments[:i] + segments[i + 1 :], settings)
+            fit, points = _without_intersections(seg, segments[:i] + segments[i + 1 :], settings)
             if fit is seg.fit or _acceptable(fit, seg.points_xyz, settings):
+                if settings.range_weighted:
+                    fit = fit_plane(points, True)
                 out.append(_plane_obs(fit, sensor, stamp_ns))
     return sorted(out, key=lambda o: -o.n_inliers)[: settings.max_planes]
 

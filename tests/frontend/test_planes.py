@@ -241,8 +241,8 @@ def test_a_fit_in_range_is_not_tilted_by_the_rays_noise() -> None:
 
 def test_the_refit_band_follows_the_planes_noise() -> None:
     """A sharp floor meeting a wall: a fixed 4 cm band takes in the wall's foot and tilts the floor
-    (measured -0.21 deg); a band of three of its own sigmas does not (-0.016). A noisy wall's band
-    widens instead of clipping its residuals."""
+    (measured -0.09 deg, -0.19 fitted in range); a band of three of its own sigmas does not (-0.008,
+    -0.016). A noisy wall's band widens instead of clipping its residuals."""
     rng = np.random.default_rng(3)
     n = 1500
     floor = np.c_[rng.uniform([0.8, -1.0], [3.0, 1.0], (n, 2)), np.full(n, -0.6)]
@@ -251,8 +251,10 @@ def test_the_refit_band_follows_the_planes_noise() -> None:
     start = np.array([0.0, 0.0, 1.0, 0.6])
     fixed = PlaneSettings(distance_threshold_m=0.04, min_inliers=100, band_sigmas=0.0)
     own = fixed.model_copy(update={"band_sigmas": 3.0})
-    assert _tilt_deg(_refit(P, start, fixed)[1].coeffs) < -0.15
-    assert abs(_tilt_deg(_refit(P, start, own)[1].coeffs)) < 0.05
+    assert _tilt_deg(_refit(P, start, fixed)[1].coeffs) < -0.05
+    assert abs(_tilt_deg(_refit(P, start, own)[1].coeffs)) < 0.02
+    assert _tilt_deg(fit_plane(P[_refit(P, start, fixed)[0]], True).coeffs) < -0.1
+    assert abs(_tilt_deg(fit_plane(P[_refit(P, start, own)[0]], True).coeffs)) < 0.03
     assert _refit(P, start, own)[2] == pytest.approx(own.min_band_m)  # 3 sigmas of about 3 mm: at the floor
 
     yz = np.random.default_rng(4).uniform([-1.0, -0.75], [1.0, 0.75], (3000, 2))
