@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 from calibtool.cli import app
 from calibtool.config import config_from_dict
 from calibtool.errors import PlanningError
-from calibtool.pipeline.plan import plan_next
+from calibtool.pipeline.plan import START_ZONE_M, plan_next
 from calibtool.pipeline.simulate import simulate
 from calibtool.pipeline.solve import solve_logs
 from calibtool.planning.belief import load_belief
@@ -172,14 +172,22 @@ def test_bad_input_one_line_errors(straight_run: Path, tmp_path: Path) -> None:
 
 def test_a_start_closer_than_the_clearance_leaves_in_place(straight_run: Path, tmp_path: Path) -> None:
     """The robot stopped with less free space than plans keep (but more than its footprint): it may
-    turn where it stands, and what leaves the start zone keeps the full clearance."""
+    turn where it stands or leave with the margin it has, and what leaves the start zone keeps the
+    full clearance."""
     tight = tmp_path / "tight.yaml"
     tight.write_text(yaml.safe_dump({"planning": {"clearance_m": 1.5}}))  # start has ~1.6 m
     outcome = plan_next(straight_run, config=tight, horizon=1)
     assert outcome.plan.status == "plan"
     assert outcome.rollout is not None
-    assert np.hypot(*(outcome.rollout.xy_m - outcome.rollout.xy_m[0]).T).max() < 0.5
-    assert all(s.primitive.startswith("spin") for s in outcome.plan.steps)
+    log = load_belief(straight_run).logs[-1]
+    grid = OccupancyGrid(
+        np.asarray(log.grid.origin_xy_m, float), float(log.grid.resolution_m), log.grid.cells
+    )
+    xy = outcome.rollout.xy_m
+    assert not clear_samples(grid, xy[:1], 0.35, 1.5).any()  # the start lacks the clearance
+    far = np.hypot(*(xy - xy[0]).T) >= START_ZONE_M
+    assert clear_samples(grid, xy[far], 0.35, 1.5).all()
+    assert clear_samples(grid, xy[~far], 0.35, 0.0).all()
 
 
 def test_cli_writes_plan_and_figure(straight_run: Path, tmp_path: Path) -> None:
