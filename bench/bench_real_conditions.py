@@ -14,6 +14,9 @@ and compared with its truth. Then:
 Usage (from the project root):
     .venv/bin/python bench/bench_real_conditions.py                  # 4 reduced logs + 1 full resolution
     .venv/bin/python bench/bench_real_conditions.py --seeds 6 --full 0 --baseline none
+    .venv/bin/python bench/bench_real_conditions.py --seeds 4 --full 0 --baseline none \
+        --offset-ms 100,200 --height-m 0.45          # harder: larger offsets, a taller base
+    .venv/bin/python bench/bench_real_conditions.py --seeds 4 --full 0 --baseline none --slips 5,0.4 --crowd 5
 Targets (issue "solve on real robots' logs"): LiDAR within 5 mm / 0.1 deg, RGB-D within 1 cm /
 0.2 deg, time offsets within 2 ms, truth inside 3 sigma for every parameter, status ok; speed on a
 clean log within 10 % of the baseline.
@@ -31,6 +34,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,16 +51,46 @@ REDUCED = {  # the sample logs' rates and resolutions (small logs, quick solves)
 }
 
 
-def scenario(seed: int, full: bool) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Harder:
+    """Conditions beyond the default draw (``--offset-ms``, ``--height-m``, ``--slips``, ``--crowd``);
+    None keeps the default. The logs' names say which were changed."""
+
+    offset_ms: tuple[float, float] | None = None  # |offset| uniform in [lo, hi] ms, random sign
+    height_m: float | None = None
+    slips: tuple[int, float] | None = None  # bursts, largest fraction
+    crowd: int | None = None
+
+    def suffix(self) -> str:
+        out = ""
+        if self.offset_ms:
+            out += f"_off{self.offset_ms[0]:g}-{self.offset_ms[1]:g}ms"
+        if self.height_m is not None:
+            out += f"_h{self.height_m:g}m"
+        if self.slips:
+            out += f"_slip{self.slips[0]}x{self.slips[1]:g}"
+        if self.crowd is not None:
+            out += f"_crowd{self.crowd}"
+        return out
+
+
+def scenario(seed: int, full: bool, harder: Harder = Harder()) -> dict[str, Any]:
     """A figure-eight scenario with the conditions of the module doc, drawn from ``seed``."""
     rng = np.random.default_rng(1000 + seed)
     sensors: dict[str, dict[str, Any]] = {n: ({} if full else dict(v)) for n, v in REDUCED.items()}
     for s in sensors.values():
         s["stamp_error_s"] = round(float(rng.uniform(-0.08, 0.08)), 4)
         s["drop_fraction"] = 0.02
+    if harder.offset_ms:
+        extra = np.random.default_rng(5000 + seed)
+        for s in sensors.values():
+            lo, hi = harder.offset_ms
+            s["stamp_error_s"] = round(float(extra.choice([-1.0, 1.0]) * extra.uniform(lo, hi)) * 1e-3, 4)
     if seed % 2:
         sensors["re05"]["point_time_field"] = False
     height = round(float(rng.uniform(0.0, 0.3)), 3)
+    if harder.height_m is not None:
+        height = harder.height_m
     robot: dict[str, Any] = {
         "base_link_height_m": height,
         "drive": {"drop_fraction": 0.01, "slip": {"count": 3, "duration_s": 0.6, "max_frac": 0.3}},
@@ -64,9 +98,14 @@ def scenario(seed: int, full: bool) -> dict[str, Any]:
     }
     if height > 0:
         robot["footprint_frame"] = "base_footprint"
-    crowd = {"count": 3, "area": {"min_xy_m": [-3.2, -2.8], "max_xy_m": [3.2, 2.8]}}
+    if harder.slips:
+        robot["drive"]["slip"] = {"count": harder.slips[0], "duration_s": 0.6, "max_frac": harder.slips[1]}
+    crowd = {
+        "count": 3 if harder.crowd is None else harder.crowd,
+        "area": {"min_xy_m": [-3.2, -2.8], "max_xy_m": [3.2, 2.8]},
+    }
     return {
-        "name": f"fig8_real_{seed}{'_full' if full else ''}",
+        "name": f"fig8_real_{seed}{'_full' if full else ''}{harder.suffix()}",
         "description": "figure-eight with clock offsets, base_link above the floor, people, slips, drops",
         "world": "room",
         "robot": "jeeves",
@@ -189,6 +228,11 @@ def speed(work: Path, baseline: str, rounds: int) -> dict[str, Any]:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)], check=False)
 
 
+def _pair(text: str, cast: type) -> tuple[Any, Any]:
+    lo, hi = (cast(v) for v in text.split(","))
+    return lo, hi
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=4, help="reduced-resolution logs (default 4)")
@@ -201,7 +245,21 @@ def main() -> int:
         type=Path,
         help="keep the logs and runs here; a log already simulated from the same spec is reused",
     )
+    ap.add_argument(
+        "--offset-ms", metavar="LO,HI", help="clock offsets of LO to HI ms either way (default: -80..80)"
+    )
+    ap.add_argument(
+        "--height-m", type=float, help="base_link this high above the floor (default: 0 to 0.3 m)"
+    )
+    ap.add_argument("--slips", metavar="N,FRAC", help="N wheel-slip bursts up to FRAC (default: 3,0.3)")
+    ap.add_argument("--crowd", type=int, help="people walking through (default: 3)")
     args = ap.parse_args()
+    harder = Harder(
+        offset_ms=_pair(args.offset_ms, float) if args.offset_ms else None,
+        height_m=args.height_m,
+        slips=(int(args.slips.split(",")[0]), float(args.slips.split(",")[1])) if args.slips else None,
+        crowd=args.crowd,
+    )
     t_start = time.perf_counter()
     out: dict[str, Any] = {"machine": machine(), "logs": {}}
     rows = []
@@ -215,7 +273,7 @@ def main() -> int:
         work.mkdir(parents=True, exist_ok=True)
         cases = [(s, False) for s in range(args.seeds)] + [(100 + s, True) for s in range(args.full)]
         for seed, full in cases:
-            spec = scenario(seed, full)
+            spec = scenario(seed, full, harder)
             log = work / spec["name"]
             spec_file = work / f"{spec['name']}.spec.json"
             if not (log.exists() and spec_file.exists() and json.loads(spec_file.read_text()) == spec):
