@@ -388,16 +388,19 @@ def far_from_guess(
 
 
 def time_offsets_to_remeasure(first: LogMeasurements, out: SolveOutput, cfg: CalibConfig) -> dict[str, float]:
-    """Per sensor, the clock offset (s, total) to measure it again with: those the data determine
-    that were solved farther than ``frontend.reseed.time_offset_s`` from the offset their clouds
-    were measured with. The solver models the offset through the base motion around each keyframe;
-    the front end (deskewing, sensor odometry against wheels, initialization) sees it only from
-    the clouds' stamps."""
+    """Per sensor, the clock offset (s, total) to measure it again with: those the data determine,
+    if only weakly, that were solved farther than ``frontend.reseed.time_offset_s`` and than two
+    sigmas from the offset their clouds were measured with. The solver models the offset through
+    the base motion around each keyframe; the front end (deskewing, sensor odometry against wheels,
+    initialization) sees it only from the clouds' stamps, and a front end measured far from the
+    offset widens its sigma: offsets of 126-177 ms left the first solve of a figure-eight 42 ms
+    short of them at 2.1 ms sigma, `weak` against the 2 ms tolerance, and not measured again
+    they stayed there."""
     lim = cfg.frontend.reseed.time_offset_s
     out_shifts = {}
     for name, m in first.sensors.items():
         est = out.sensors.get(name)
-        if est is None or est.observability.get(TIME_OFFSET) != "observable":
+        if est is None or est.observability.get(TIME_OFFSET) not in ("observable", "weak"):
             continue
         if abs(est.time_offset_s) > max(lim, 2.0 * est.sigma.get(TIME_OFFSET, 0.0)):
             out_shifts[name] = m.time_shift_s + est.time_offset_s

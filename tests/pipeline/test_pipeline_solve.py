@@ -2,6 +2,7 @@
 
 import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from calibtool.errors import CalibtoolError, LogError
 from calibtool.geometry import T_from_vec6, pose_error, vec6_from_T
 from calibtool.pipeline.compare import compare
 from calibtool.pipeline.discover import guess_sensor_type
-from calibtool.pipeline.solve import solve_logs
+from calibtool.pipeline.solve import solve_logs, time_offsets_to_remeasure
 from calibtool.report import write_run_dir
 from calibtool.result import load_calibration
 
@@ -246,3 +247,28 @@ def test_sensors_measured_again_are_deskewed_through_their_solution_when_its_rot
     assert list(chosen) == ["lidar"] and np.array_equal(chosen["lidar"], T)
     off = config_from_dict({"frontend": {"reseed": {"deskew_with_wheels": False}}})
     assert deskew_extrinsics(out, off) == {}  # type: ignore[arg-type]
+
+
+def test_a_weakly_determined_clock_offset_far_from_its_measurement_is_measured_again() -> None:
+    """The front end measured far from a sensor's offset widens the offset's sigma (a log with
+    offsets of 126-177 ms came out `weak` at 2.1 ms, 42 ms short): it is measured again when the
+    solve puts it beyond two sigmas and the threshold; not when its sigma covers the move, nor
+    when the data do not determine it."""
+
+    def est(offset_s: float, sigma_s: float, verdict: str) -> SimpleNamespace:
+        return SimpleNamespace(
+            time_offset_s=offset_s, sigma={"time_offset_s": sigma_s}, observability={"time_offset_s": verdict}
+        )
+
+    first = SimpleNamespace(sensors={n: SimpleNamespace(time_shift_s=0.01) for n in "abcdef"})
+    out = SimpleNamespace(
+        sensors={
+            "a": est(0.167, 0.0021, "observable"),
+            "b": est(0.167, 0.0021, "weak"),
+            "c": est(0.030, 0.020, "weak"),  # within two of its sigmas
+            "d": est(0.167, 0.2, "unobservable"),
+            "e": est(0.001, 0.0002, "observable"),  # within the threshold (2 ms)
+        }
+    )
+    shifts = time_offsets_to_remeasure(first, out, config_from_dict({}))  # type: ignore[arg-type]
+    assert shifts == pytest.approx({"a": 0.177, "b": 0.177})
