@@ -60,6 +60,7 @@ def test_describe_config_is_loadable_yaml():
             r"needs translation_m",
         ),
         ({"sensors": [{"name": "bad name", "topic": "/p", "type": "lidar"}]}, r"sensor name"),
+        ({"frontend": {"planes": {"rgbd": {"min_band_m": 0.1}}}}, r"min_band_m \(0\.1\) must not exceed"),
     ],
 )
 def test_wrong_keys_and_values_are_named(data, match):

@@ -159,6 +159,12 @@ class PlaneSettings(Strict):
     )
     seed: int = Field(default=0, description="seed of the RANSAC sampler")
 
+    @model_validator(mode="after")
+    def _band_order(self) -> PlaneSettings:
+        if self.min_band_m > self.max_band_m:
+            raise ValueError(f"min_band_m ({self.min_band_m}) must not exceed max_band_m ({self.max_band_m})")
+        return self
+
 
 def _rgbd_planes() -> PlaneSettings:
     return PlaneSettings(voxel_size_m=0.04, distance_threshold_m=0.04, min_inliers=100, min_extent_m=0.2)
