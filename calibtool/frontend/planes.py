@@ -120,7 +120,10 @@ def _range_fit(P: NDArray[np.float64], start: PlaneFit) -> PlaneFit:
         rho = rng_m + d / cos
         J[:, :2] = UB * (-d / (cos * cos))[:, None]
         J[:, 2] = 1.0 / cos
-        step = np.linalg.solve(J.T @ J, -(J.T @ rho))
+        try:
+            step = np.linalg.solve(J.T @ J, -(J.T @ rho))
+        except np.linalg.LinAlgError:  # rays that cannot tell the plane's tilt: keep the plain fit
+            return start
         theta += step[:2]
         d += float(step[2])
     n = n0 + B @ theta

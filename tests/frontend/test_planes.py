@@ -262,3 +262,13 @@ def test_the_refit_band_follows_the_planes_noise() -> None:
     idx, _, band = _refit(noisy, np.array([-1.0, 0.0, 0.0, 2.5]), own)
     assert band > fixed.distance_threshold_m
     assert len(idx) > 0.98 * len(noisy)
+
+
+def test_a_fit_in_range_that_cannot_tell_the_tilt_keeps_the_plain_fit() -> None:
+    """Points on one ray (or one point repeated) leave the range residuals' normal equations
+    singular: the plain fit is returned, not a numpy error."""
+    for P in (np.tile([[0.3, 0.2, 2.0]], (20, 1)), np.c_[np.full((20, 2), 0.5), np.linspace(1.0, 2.0, 20)]):
+        plain = fit_plane(P)
+        fit = fit_plane(P, True)
+        assert fit.unit_information is None
+        np.testing.assert_array_equal(fit.coeffs, plain.coeffs)
