@@ -321,6 +321,13 @@ class ReseedSettings(Strict):
     max_time_offset_rounds: Annotated[int, Field(ge=0, le=5)] = Field(
         default=2, description="at most this many re-runs for clock offsets"
     )
+    weak_time_offset_tolerances: NonNegativeFloat = Field(
+        default=1.5,
+        description="a clock offset the data determine only weakly is measured again too when its sigma "
+        "is within this many tolerances (a front end measured far from the offset widens it a little); "
+        "one known to tens of milliseconds is not (measured again there, a real log's fell into another "
+        "solution)",
+    )
     deskew_with_wheels: bool = Field(
         default=True,
         description="a LiDAR measured again deskews its sweeps with the wheel odometry through the solved "

@@ -388,21 +388,29 @@ def far_from_guess(
 
 
 def time_offsets_to_remeasure(first: LogMeasurements, out: SolveOutput, cfg: CalibConfig) -> dict[str, float]:
-    """Per sensor, the clock offset (s, total) to measure it again with: those the data determine,
-    if only weakly, that were solved farther than ``frontend.reseed.time_offset_s`` and than two
-    sigmas from the offset their clouds were measured with. The solver models the offset through
-    the base motion around each keyframe; the front end (deskewing, sensor odometry against wheels,
+    """Per sensor, the clock offset (s, total) to measure it again with: those the data determine
+    that were solved farther than ``frontend.reseed.time_offset_s`` and than two sigmas from the
+    offset their clouds were measured with. The solver models the offset through the base motion
+    around each keyframe; the front end (deskewing, sensor odometry against wheels,
     initialization) sees it only from the clouds' stamps, and a front end measured far from the
-    offset widens its sigma: offsets of 126-177 ms left the first solve of a figure-eight 42 ms
-    short of them at 2.1 ms sigma, `weak` against the 2 ms tolerance, and not measured again
-    they stayed there."""
-    lim = cfg.frontend.reseed.time_offset_s
+    offset widens its sigma a little: offsets of 126-177 ms left the first solve of a figure-eight
+    42 ms short of them at 2.1 ms sigma, `weak` against the 2 ms tolerance, and not measured again
+    they stayed there. So a `weak` offset counts too while its sigma is within
+    ``frontend.reseed.weak_time_offset_tolerances`` tolerances; one known only to tens of
+    milliseconds does not (the shared real log's, -191 +- 10 ms, measured again there fell to
+    -58 ms with the laser's lever arm 80 mm away)."""
+    rs = cfg.frontend.reseed
+    weak_sigma_s = rs.weak_time_offset_tolerances * cfg.solver.observability.tolerances.time_offset_s
     out_shifts = {}
     for name, m in first.sensors.items():
         est = out.sensors.get(name)
-        if est is None or est.observability.get(TIME_OFFSET) not in ("observable", "weak"):
+        if est is None:
             continue
-        if abs(est.time_offset_s) > max(lim, 2.0 * est.sigma.get(TIME_OFFSET, 0.0)):
+        verdict = est.observability.get(TIME_OFFSET)
+        close = verdict == "weak" and est.sigma.get(TIME_OFFSET, np.inf) <= weak_sigma_s
+        if verdict != "observable" and not close:
+            continue
+        if abs(est.time_offset_s) > max(rs.time_offset_s, 2.0 * est.sigma.get(TIME_OFFSET, 0.0)):
             out_shifts[name] = m.time_shift_s + est.time_offset_s
     return out_shifts
 

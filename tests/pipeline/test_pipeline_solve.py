@@ -250,10 +250,10 @@ def test_sensors_measured_again_are_deskewed_through_their_solution_when_its_rot
 
 
 def test_a_weakly_determined_clock_offset_far_from_its_measurement_is_measured_again() -> None:
-    """The front end measured far from a sensor's offset widens the offset's sigma (a log with
-    offsets of 126-177 ms came out `weak` at 2.1 ms, 42 ms short): it is measured again when the
-    solve puts it beyond two sigmas and the threshold; not when its sigma covers the move, nor
-    when the data do not determine it."""
+    """The front end measured far from a sensor's offset widens the offset's sigma a little (a log
+    with offsets of 126-177 ms came out `weak` at 2.1 ms, 42 ms short): it is measured again when
+    the solve puts it beyond two sigmas and the threshold; not when its sigma covers the move, nor
+    when the data determine it only to several tolerances or not at all."""
 
     def est(offset_s: float, sigma_s: float, verdict: str) -> SimpleNamespace:
         return SimpleNamespace(
@@ -268,6 +268,7 @@ def test_a_weakly_determined_clock_offset_far_from_its_measurement_is_measured_a
             "c": est(0.030, 0.020, "weak"),  # within two of its sigmas
             "d": est(0.167, 0.2, "unobservable"),
             "e": est(0.001, 0.0002, "observable"),  # within the threshold (2 ms)
+            "f": est(-0.191, 0.010, "weak"),  # known to 5 tolerances only (the real log's)
         }
     )
     shifts = time_offsets_to_remeasure(first, out, config_from_dict({}))  # type: ignore[arg-type]
