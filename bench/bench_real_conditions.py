@@ -83,8 +83,8 @@ def scenario(seed: int, full: bool, harder: Harder = Harder()) -> dict[str, Any]
         s["drop_fraction"] = 0.02
     if harder.offset_ms:
         extra = np.random.default_rng(5000 + seed)
+        lo, hi = harder.offset_ms
         for s in sensors.values():
-            lo, hi = harder.offset_ms
             s["stamp_error_s"] = round(float(extra.choice([-1.0, 1.0]) * extra.uniform(lo, hi)) * 1e-3, 4)
     if seed % 2:
         sensors["re05"]["point_time_field"] = False
@@ -228,9 +228,14 @@ def speed(work: Path, baseline: str, rounds: int) -> dict[str, Any]:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)], check=False)
 
 
-def _pair(text: str, cast: type) -> tuple[Any, Any]:
-    lo, hi = (cast(v) for v in text.split(","))
+def _pair(text: str) -> tuple[float, float]:
+    lo, hi = (float(v) for v in text.split(","))
     return lo, hi
+
+
+def _slips(text: str) -> tuple[int, float]:
+    count, frac = _pair(text)
+    return int(count), frac
 
 
 def main() -> int:
@@ -255,9 +260,9 @@ def main() -> int:
     ap.add_argument("--crowd", type=int, help="people walking through (default: 3)")
     args = ap.parse_args()
     harder = Harder(
-        offset_ms=_pair(args.offset_ms, float) if args.offset_ms else None,
+        offset_ms=_pair(args.offset_ms) if args.offset_ms else None,
         height_m=args.height_m,
-        slips=(int(args.slips.split(",")[0]), float(args.slips.split(",")[1])) if args.slips else None,
+        slips=_slips(args.slips) if args.slips else None,
         crowd=args.crowd,
     )
     t_start = time.perf_counter()
@@ -283,7 +288,7 @@ def main() -> int:
             run = work / f"{spec['name']}_run"
             shutil.rmtree(run, ignore_errors=True)
             rc, wall = calibtool("solve", str(log), "--out", str(run), "--quiet", *solve_extra)
-            j = judge(work / f"{spec['name']}_run", Path(f"{log}.truth.yaml"))
+            j = judge(run, Path(f"{log}.truth.yaml"))
             j.update(exit_code=rc, wall_s=wall, meets_targets=meets(j), spec=spec["robot_overrides"])
             out["logs"][spec["name"]] = j
             for name, s in j["sensors"].items():

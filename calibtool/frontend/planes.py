@@ -327,9 +327,10 @@ def _refit(
 
 def _plane_obs(fit: PlaneFit, sensor: str, stamp_ns: int) -> PlaneObs:
     """PlaneObs record of a fit; extents are 2-sigma half widths along the in-plane axes."""
-    r2 = fit.sigma2_m2 * max(fit.n_points - 3, 1) / fit.n_points
-    if fit.distance_rms_m is not None:
+    if fit.distance_rms_m is not None:  # a fit in range: its sigma2_m2 is along the rays
         r2 = fit.distance_rms_m**2
+    else:
+        r2 = fit.sigma2_m2 * max(fit.n_points - 3, 1) / fit.n_points
     return PlaneObs(
         sensor=sensor,
         stamp_ns=int(stamp_ns),
