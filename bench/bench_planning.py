@@ -106,6 +106,8 @@ class Settings:
     said converged while the truth was not yet within tolerance (see ``_prepare``)."""
     backend: Any = None
     """The entered calibtool.batch backend the rounds' batches run on."""
+    cache: Path | None = None
+    """The front-end cache every solve shares (``calibtool batch --cache``), None: none."""
 
 
 @dataclass
@@ -223,7 +225,7 @@ def solve_round(k: int, solves: list[_loop.SolveJob], s: Settings) -> dict[str, 
         for j in solves
     ]
     out = s.work / "batch" / f"round_{k:02d}"
-    summary = run_batch(jobs, out, s.backend, html=False, command=("bench/bench_planning.py",))
+    summary = run_batch(jobs, out, s.backend, html=False, command=("bench/bench_planning.py",), cache=s.cache)
     c = summary.counts
     print(
         f"round {k}: {c.total} solve(s) on the {s.backend.kind} ({s.backend.workers} workers) in "
@@ -664,6 +666,12 @@ def main() -> int:
         help="keep logs, plans and the rounds' batch directories here (default: a temp dir); "
         "rerun with the same DIR to resume: finished simulations and solves are skipped",
     )
+    ap.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="measure every log's front end in every solve (default: WORK/cache keeps each log's "
+        "measurements for its later solves, as `calibtool batch --cache`; the results are the same)",
+    )
     ap.add_argument("--out", type=Path, default=Path("bench/results/planning.json"), help="result file")
     args = ap.parse_args()
     worlds = [w for w in args.worlds.split(",") if w]
@@ -710,6 +718,7 @@ def main() -> int:
         work,
         plan_config=plan_config,
         strict_plan_config=strict_config,
+        cache=None if args.no_cache else work / "cache",
     )
     cells = [Cell(w, m, seed) for w in worlds for seed in range(args.seeds) for m in methods]
     if args.full_resolution:
@@ -721,7 +730,7 @@ def main() -> int:
         f"({first_len:.1f} s), footprint {pcfg.footprint_radius_m} m + clearance {pcfg.clearance_m} m, "
         f"limits {s.limits}, reduced sensors {REDUCED}"
         f"{', one full-resolution cell' if args.full_resolution else ''}, "
-        f"jobs {args.jobs}, work {work}"
+        f"jobs {args.jobs}, work {work}, front-end cache {s.cache or 'none'}"
     )
     print(
         f"{len(cells)} cells; a cell that never converges solves up to ~{args.budget_s / args.chunk_s:.0f} "

@@ -391,6 +391,14 @@ def solve_cmd(
             help="Sensors measured and figures drawn at once, in processes (default: the cores).",
         ),
     ] = None,
+    cache: Annotated[
+        Path | None,
+        typer.Option(
+            "--cache",
+            help="Front-end cache directory: a log measured there before with the same settings is not "
+            "measured again (KISS-ICP, planes); for solving every log again after each new drive.",
+        ),
+    ] = None,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
 ) -> None:
@@ -409,6 +417,7 @@ def solve_cmd(
     Examples:
       calibtool solve sample_logs/jeeves_room_fig8 --out runs/fig8
       calibtool solve day1.bag day2.bag --config configs/jeeves.yaml --out runs/both --em
+      calibtool solve log_0 log_1 --cache runs/cache --out runs/two  # log_0 measured once
     """
     from calibtool.config import load_config
     from calibtool.pipeline.solve import solve_logs
@@ -423,7 +432,13 @@ def solve_cmd(
         with _Bar("solve", quiet or as_json) as bar:
             n_jobs = jobs if jobs is not None else (os.cpu_count() or 1)
             result = solve_logs(
-                logs, cfg, em=em, command=["calibtool", *sys.argv[1:]], progress=bar.fraction, jobs=n_jobs
+                logs,
+                cfg,
+                em=em,
+                command=["calibtool", *sys.argv[1:]],
+                progress=bar.fraction,
+                jobs=n_jobs,
+                cache_dir=cache,
             )
             bar.fraction(1.0, "writing")
             write_run_dir(result, out, force=force, html=not no_html, jobs=n_jobs)
@@ -508,6 +523,14 @@ def batch_cmd(
             "--grr-study", help="Also write a Gauge R&R study file (part = robot, operator = group)."
         ),
     ] = None,
+    cache: Annotated[
+        Path | None,
+        typer.Option(
+            "--cache",
+            help="Front-end cache directory the jobs share (as solve --cache): a log two jobs solve is "
+            "measured once; on a cluster, a directory every worker sees.",
+        ),
+    ] = None,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
 ) -> None:
@@ -565,6 +588,7 @@ def batch_cmd(
                 grr_study_path=grr_study,
                 progress=progress,
                 command=("calibtool", "batch", manifest),
+                cache=cache,
             )
         c = summary.counts
         if as_json:

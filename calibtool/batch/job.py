@@ -51,6 +51,8 @@ class JobTask:
     command: tuple[str, ...] = ("calibtool", "batch")
     threads: int = 1
     """KISS-ICP threads of the job where its config says 0 (all cores): the cores per worker."""
+    cache: str | None = None
+    """Front-end cache directory shared by the jobs (:mod:`calibtool.pipeline.cache`), or None."""
 
 
 @dataclass(frozen=True)
@@ -152,7 +154,9 @@ def run_job(task: JobTask) -> JobOutcome:
         from calibtool.report.run_dir import render_into
 
         cfg = with_threads(load_config(task.config), task.threads)
-        result = solve_logs(list(task.logs), cfg, em=task.em, command=list(task.command), jobs=1)
+        result = solve_logs(
+            list(task.logs), cfg, em=task.em, command=list(task.command), jobs=1, cache_dir=task.cache
+        )
         status = result.status.value
         code = {"degenerate": EXIT_DEGENERATE, "failed": EXIT_FAILED}.get(status, 0)
         reason = "; ".join(result.notes[:1]) if status == "failed" else ""

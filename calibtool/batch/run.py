@@ -158,13 +158,16 @@ def run_batch(
     noise_sigmas: float = NOISE_SIGMAS,
     progress: Callable[[Counts], None] = lambda c: None,
     command: Sequence[str] = ("calibtool", "batch"),
+    cache: Path | None = None,
 ) -> BatchSummary:
     """Solve every job on ``backend`` (already entered) into ``out``; see the module doc.
 
     config: the config of jobs whose manifest row names none (None: defaults from the log).
     html: fleet.html; run_html: report.html in every run directory. grr_study_path: also write the
-    Gauge R&R study file of the jobs with a group there. Interrupted (Ctrl-C), batch.json is written
-    with the unfinished jobs marked ``interrupted`` and the interrupt propagates.
+    Gauge R&R study file of the jobs with a group there. cache: a front-end cache directory the
+    jobs share (:mod:`calibtool.pipeline.cache`); results do not depend on it. Interrupted
+    (Ctrl-C), batch.json is written with the unfinished jobs marked ``interrupted`` and the
+    interrupt propagates.
     """
     t0 = time.perf_counter()
     out = Path(out)
@@ -199,6 +202,7 @@ def run_batch(
             run_html,
             (*command, job.name),
             backend.threads_per_job,
+            None if cache is None else str(Path(cache).resolve()),
         )
         todo.append((i, task))
     counts.running = min(backend.workers, len(todo))

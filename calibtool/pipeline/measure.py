@@ -469,8 +469,11 @@ def measure_sensors(
     jobs: int = 1,
     done: SensorDone | None = None,
     deskew_extrinsics: Mapping[str, NDArray[np.float64]] | None = None,
+    known: Mapping[str, SensorMeasurements] | None = None,
 ) -> dict[str, SensorMeasurements]:
     """:func:`measure_sensor` for every sensor of ``setup`` (keys in its order), ``jobs`` at once.
+
+    known: sensors already measured with these inputs (from the front-end cache), taken as they are.
 
     With ``jobs > 1`` (and where processes can fork) each sensor is measured in a forked process
     reading its own handle on ``path``: KISS-ICP is one sensor's work at a time, so two cores
@@ -483,16 +486,21 @@ def measure_sensors(
     sensors = list(setup.sensors)
     deskew = dict(deskew_extrinsics or {})
     rngs = [np.random.default_rng([*seed, j]) for j in range(len(sensors))]
-    jobs = min(jobs, len(sensors))
-    out: dict[int, SensorMeasurements] = {}
+    known = dict(known or {})
+    out: dict[int, SensorMeasurements] = {j: known[s.name] for j, s in enumerate(sensors) if s.name in known}
+    todo = [j for j in range(len(sensors)) if j not in out]
+    if out and done is not None:
+        done(len(out), ", ".join(sensors[j].name for j in sorted(out)))
+    jobs = min(jobs, len(todo))
     if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-        for j, s in enumerate(sensors):
+        for j in todo:
+            s = sensors[j]
             guess, shift = guesses.get(s.name), time_shifts_s.get(s.name, 0.0)
             out[j] = measure_sensor(log, cfg, s, odom, rngs[j], guess, shift, deskew.get(s.name))
             if done is not None:
                 done(len(out), s.name)
         return {s.name: out[j] for j, s in enumerate(sensors)}
-    order = sorted(range(len(sensors)), key=lambda j: not needs_sensor_odometry(sensors[j], cfg))
+    order = sorted(todo, key=lambda j: not needs_sensor_odometry(sensors[j], cfg))
     _FORKED[:] = [(path, cfg, sensors, odom, rngs, guesses, time_shifts_s, deskew)]
     try:
         with multiprocessing.get_context("fork").Pool(jobs) as pool:

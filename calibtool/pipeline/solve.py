@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import pairwise
 from pathlib import Path
 
@@ -27,6 +27,7 @@ from calibtool.frontend.settings import AssociationSettings
 from calibtool.geometry import pose_error, transform_points
 from calibtool.io import open_log
 from calibtool.model import PlaneObs, SensorType
+from calibtool.pipeline.cache import FrontendCache, log_digest
 from calibtool.pipeline.discover import LogSetup, discover
 from calibtool.pipeline.measure import (
     LogMeasurements,
@@ -89,6 +90,8 @@ def measure_logs(
     time_shifts_s: Mapping[str, float] | None = None,
     jobs: int = 1,
     deskew_extrinsics: Mapping[str, NDArray[np.float64]] | None = None,
+    cache: FrontendCache | None = None,
+    sha256_by_file: Mapping[str, str] | None = None,
 ) -> list[LogMeasurements]:
     """Run the front end on every log; the first log decides the sensors when the config has none.
 
@@ -98,6 +101,9 @@ def measure_logs(
     solved extrinsic its sweeps are deskewed with through the wheel odometry. jobs: sensors
     measured at once, each in a forked process of its own
     (:func:`calibtool.pipeline.measure.measure_sensors`); the result does not depend on it.
+    cache: sensors measured before with the same inputs are taken from it, and those measured
+    here are stored in it (:mod:`calibtool.pipeline.cache`); sha256_by_file: the logs' files'
+    hashes by resolved path (the provenance's), which key it.
     """
     out: list[LogMeasurements] = []
     sensors = None
@@ -116,6 +122,24 @@ def measure_logs(
             def done(j: int, what: str, k: int = k, name: str = name, n: int = len(setup.sensors)) -> None:
                 progress((k + j / max(n, 1)) / len(paths), f"{name}: {what} measured")
 
+            keys: dict[str, str] = {}
+            known = {}
+            if cache is not None:
+                digest = log_digest(path, sha256_by_file or {})
+                for sensor in setup.sensors:
+                    keys[sensor.name] = cache.key(
+                        digest,
+                        k,
+                        sensor.name,
+                        setup,
+                        log_cfg,
+                        (guesses or {}).get(sensor.name),
+                        (time_shifts_s or {}).get(sensor.name, 0.0),
+                        (deskew_extrinsics or {}).get(sensor.name),
+                    )
+                    hit = cache.load(keys[sensor.name])
+                    if hit is not None:
+                        known[sensor.name] = hit
             measured = measure_sensors(
                 log,
                 path,
@@ -128,8 +152,13 @@ def measure_logs(
                 jobs,
                 done,
                 deskew_extrinsics,
+                known,
             )
             losses = log_losses(log, measured)
+            if cache is not None and not losses:  # a log with losses is measured by reading it
+                for sensor_name, m in measured.items():
+                    if sensor_name not in known:
+                        cache.store(keys[sensor_name], m)
         out.append(
             LogMeasurements(
                 name,
@@ -681,10 +710,13 @@ def solve_logs(
     command: str | Sequence[str] = "calibtool solve",
     progress: Progress = _noop,
     jobs: int = 1,
+    cache_dir: Path | str | None = None,
 ) -> CalibrationResult:
     """Calibrate from ``paths`` (one or several logs of the same robot); see the module docstring.
 
-    jobs: sensors measured at once in forked processes (see :func:`measure_logs`)."""
+    jobs: sensors measured at once in forked processes (see :func:`measure_logs`). cache_dir: a
+    front-end cache (:mod:`calibtool.pipeline.cache`): sensors of logs measured there before with
+    the same settings are not measured again; the result does not depend on it."""
     from calibtool.solver.solve import solve, solve_em
 
     t0 = time.perf_counter()
@@ -694,6 +726,8 @@ def solve_logs(
             raise LogError(f"log {p} not found; pass a .bag, .db3, .mcap file or a rosbag2 directory")
     provenance = build_provenance(log_paths, cfg.seed, command)
     timing = {"read": 0.0, "frontend": 0.0, "solve": 0.0}
+    cache = None if cache_dir is None else FrontendCache(cache_dir)
+    sha256_by_file = {rec["path"]: rec["sha256"] for rec in provenance["inputs"]}
 
     def measure_and_solve(
         guesses: Mapping[str, NDArray[np.float64]] | None,
@@ -701,7 +735,7 @@ def solve_logs(
         what: str,
         deskew: Mapping[str, NDArray[np.float64]] | None = None,
     ) -> tuple[list[LogMeasurements], sp.CalibProblem, SolveOutput, list[_LogIndex]]:
-        logs = measure_logs(log_paths, cfg, progress, guesses, shifts, jobs, deskew)
+        logs = measure_logs(log_paths, cfg, progress, guesses, shifts, jobs, deskew, cache, sha256_by_file)
         t1 = time.perf_counter()
         progress(0.9, what)
         problem, indices = build_problem(logs, cfg)
@@ -730,4 +764,7 @@ def solve_logs(
         shifts = time_offsets_to_remeasure(logs[0], out, cfg)
     timing["total"] = time.perf_counter() - t0
     progress(1.0, "done")
-    return _result(logs, cfg, problem, out, timing, provenance, indices)
+    result = _result(logs, cfg, problem, out, timing, provenance, indices)
+    if cache is None:
+        return result
+    return replace(result, notes=(*result.notes, cache.describe()))

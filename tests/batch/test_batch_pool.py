@@ -148,3 +148,18 @@ def test_kiss_icp_threads_are_the_cores_per_worker_unless_the_config_sets_them()
     given = config_from_dict({"frontend": {"kiss": {"lidar": {"max_num_threads": 2}}}}, "given")
     kept = job_mod.with_threads(given, 1)
     assert kept.frontend.kiss.lidar.max_num_threads == 2 and kept.frontend.kiss.rgbd.max_num_threads == 1
+
+
+def test_jobs_share_a_front_end_cache(small_logs, tmp_path):
+    """Two rounds of a batch over the same logs: the second measures nothing again (--cache)."""
+    m = _manifest(tmp_path, small_logs, [("r1", "2024-01-01", "log0"), ("r2", "2024-01-02", "log1")])
+    cache = tmp_path / "cache"
+    notes = []
+    for k in range(2):
+        out = tmp_path / f"round{k}"
+        code, output, data = _batch(str(m), "--out", str(out), "--cache", str(cache))
+        assert code == 0, output
+        for j in data["jobs"]:
+            notes.append(json.loads(Path(j["result"]).read_text())["notes"][-1])
+    assert all(n.startswith("front end: 0 of 3 ") for n in notes[:2]), notes
+    assert all(n.startswith("front end: 3 of 3 ") for n in notes[2:]), notes
