@@ -20,13 +20,14 @@ start) and the batch's finished jobs are skipped.
 Methods: the fixed recipes `back-and-forth`, `spin`, `figure-eight`, `straight-spin`, `square`
 (one chunk of configs/sim/motions/ per iteration; a chunk that would come closer to an obstacle
 than the planning footprint plus clearance is shrunk, then mirrored, and the cell stops with
-`no_fit` when even the smallest does not fit), `random` (collision-free random straights, spins
-and arcs, about `--chunk-s` per iteration) and `plan-next` (`calibtool plan-next RUN --out
-PLAN.yaml`, the plan simulated as the motion; stops when the plan says `no_gain`, or `converged`
-with every true error within tolerance too. When the plan says `converged` while a true error is
-still beyond its tolerance, the cell goes on as the recipes do (the metric is the same for every
-method), with plan-next asked for every sigma within half its tolerance (`planning.stop_sigma_ratio`
-0.5); the summary counts those early stops).
+`no_fit` when even the smallest does not fit, or with `stalled`, a failure, when a parameter's
+sigma beyond 1.5 tolerances fell by less than 1 % over each of the last two chunks), `random`
+(collision-free random straights, spins and arcs, about `--chunk-s` per iteration) and
+`plan-next` (`calibtool plan-next RUN --out PLAN.yaml`, the plan simulated as the motion; stops
+when the plan says `no_gain`, or `converged` with every true error within tolerance too. When the
+plan says `converged` while a true error is still beyond its tolerance, the cell goes on as the
+recipes do (the metric is the same for every method), with plan-next asked for every sigma within
+half its tolerance (`planning.stop_sigma_ratio` 0.5); the summary counts those early stops).
 
 Usage (from the project root):
     .venv/bin/python bench/bench_planning.py --worlds room,corridor --methods figure-eight,spin,random \\
@@ -50,6 +51,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timedelta
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +79,11 @@ SOLVE_RESULT = ("ok", "degenerate", "failed")  # batch statuses with a result.js
 RECORDED = datetime(2026, 1, 1)  # the batch's "recorded" of round 0; round k is k minutes later
 PREDICTION_BAND = (0.7, 1.4)
 STRICT_STOP_RATIO = 0.5
+STALL_RATIO, STALL_GAIN = 1.5, 0.01
+"""A recipe cell stops as ``stalled`` (a failure) when some parameter's sigma is beyond
+STALL_RATIO tolerances and fell by less than STALL_GAIN over each of its last two chunks: more of
+the same motion cannot bring it within tolerance (a spin in place never sees the wheels' linear
+scale). It saves the budget's worth of solves such a cell would run."""
 
 
 #: the environment the bench started with: the process pool limits BLAS to one thread in os.environ
@@ -450,6 +457,11 @@ def _prepare(tr: Track, k: int, s: Settings) -> _loop.SolveJob | None:
     if judged["converged"] and cell.method not in PLANNERS:
         cell.stop = "converged"
         return None
+    stall = stalled(cell.steps) if cell.method in RECIPES else None
+    if stall is not None:
+        cell.stop = "stalled"
+        cell.steps[-1]["stalled"] = stall
+        return None
     motion, info = tr.nxt(cell, tr.start, tr.run, k)
     if info.get("stop") == "plan_converged" and not judged["converged"] and tr.nxt_strict is not None:
         # the plan's stop rule fired while a true error was still beyond its tolerance: the metric
@@ -483,6 +495,21 @@ def _prepare(tr: Track, k: int, s: Settings) -> _loop.SolveJob | None:
     name = motion.name if isinstance(motion, Path) else motion["name"]
     tr.pending = (name, info, sim)
     return _loop.SolveJob(job_name(cell.world, cell.seed, cell.full, f"{cell.method}_{k}"), tuple(tr.logs))
+
+
+def stalled(steps: list[dict[str, Any]]) -> str | None:
+    """The parameter that stalls a recipe cell (see STALL_RATIO), or None."""
+    if len(steps) < 3:
+        return None
+    ratios = [st.get("sigma_over_tol") or {} for st in steps[-3:]]
+    for label, now in ratios[-1].items():
+        before = [r.get(label) for r in ratios[:-1]]
+        if now <= STALL_RATIO or any(b is None or b <= 0 for b in before):
+            continue
+        chain = [*before, now]
+        if all(b - a < STALL_GAIN * b for b, a in pairwise(chain)):
+            return label
+    return None
 
 
 def absorb(tr: Track, k: int, entry: dict[str, Any], s: Settings) -> None:

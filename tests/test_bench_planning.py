@@ -229,3 +229,29 @@ def test_a_simulation_recorded_earlier_is_reused_and_another_one_redone(tmp_path
     other = bench_planning.simulate_cached("corridor", motion, out, 6, start, False)  # another seed
     assert {p: p.stat().st_mtime_ns for p in Path(other["log"]).rglob("*")} != stamps
     assert json.loads((tmp_path / "log_0.sim.json").read_text())["key"]["seed"] == 6
+
+
+def test_a_recipe_stalls_only_on_a_parameter_far_off_that_two_chunks_did_not_move() -> None:
+    import bench_planning
+
+    def steps(*chains: dict[str, float]) -> list[dict[str, object]]:
+        return [{"sigma_over_tol": c} for c in chains]
+
+    # the scale held by its prior through two spins: stalled
+    flat = steps(
+        {"odometry.linear_scale": 3.0}, {"odometry.linear_scale": 2.99}, {"odometry.linear_scale": 2.98}
+    )
+    assert bench_planning.stalled(flat) == "odometry.linear_scale"
+    assert bench_planning.stalled(flat[:2]) is None  # one chunk says nothing yet
+    # still falling, if slowly: not stalled
+    falling = steps({"a": 3.0}, {"a": 2.8}, {"a": 2.75})
+    assert bench_planning.stalled(falling) is None
+    # flat but close to its tolerance: more of the same may still bring it in
+    near = steps({"a": 1.4}, {"a": 1.4}, {"a": 1.4})
+    assert bench_planning.stalled(near) is None
+    # one flat parameter among falling ones stalls the cell
+    mixed = steps({"a": 4.0, "b": 2.0}, {"a": 3.0, "b": 2.0}, {"a": 2.0, "b": 1.99})
+    assert bench_planning.stalled(mixed) == "b"
+    # a parameter new in the last solve is not judged
+    new = steps({"a": 1.0}, {"a": 1.0}, {"a": 1.0, "c": 5.0})
+    assert bench_planning.stalled(new) is None
