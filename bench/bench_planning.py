@@ -674,7 +674,8 @@ def main() -> int:
     ap.add_argument(
         "--full-resolution",
         action="store_true",
-        help="add one cell (first world, first method, seed 0) at the robot's full sensor rates",
+        help="add one cell (first world, plan-next or else the first method, seed 0) at the robot's "
+        "full sensor rates",
     )
     ap.add_argument(
         "--jobs",
@@ -749,7 +750,8 @@ def main() -> int:
     )
     cells = [Cell(w, m, seed) for w in worlds for seed in range(args.seeds) for m in methods]
     if args.full_resolution:
-        cells.append(Cell(worlds[0], methods[0], 0, full=True))
+        full_method = "plan-next" if "plan-next" in methods else methods[0]
+        cells.append(Cell(worlds[0], full_method, 0, full=True))
     first_len = _loop.chunk_duration_s(MOTIONS / f"{FIRST_DRIVE}.yaml")
     print(
         f"settings: worlds {worlds}, methods {methods}, seeds {args.seeds}, budget {args.budget_s:.0f} s "
