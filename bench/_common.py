@@ -23,6 +23,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 SAMPLE_LOGS = ROOT / "sample_logs"
+QUICK_FIG8 = ROOT / "bench" / "grr_demo" / "fig8_quick.yaml"
+"""The quick figure-eight motion of the small logs that batches and tests solve many times."""
+TINY_SENSORS = {
+    "re05": {"rate_hz": 4.0, "azimuth_steps": 120, "quantum_m": 2.0**-9},
+    "kinect": {"rate_hz": 4.0, "resolution": [24, 18]},
+    "xtion": {"rate_hz": 4.0, "resolution": [20, 15]},
+}
+"""Tiny sensors for those logs (robot_overrides' ``sensors``): a 6 s log solves in about 0.7 s."""
 
 
 def machine() -> dict[str, Any]:

@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import QUICK_FIG8 as MOTION
+from _common import TINY_SENSORS as TINY
 from _common import finish, machine
 
 from calibtool.batch.backends import DaskBackend, ProcessPool
@@ -43,13 +45,6 @@ from calibtool.batch.manifest import read_manifest
 from calibtool.batch.run import run_batch
 from calibtool.result import dumps_json
 
-ROOT = Path(__file__).resolve().parents[1]
-MOTION = ROOT / "bench" / "grr_demo" / "fig8_quick.yaml"
-TINY = {
-    "re05": {"rate_hz": 4.0, "azimuth_steps": 120, "quantum_m": 2.0**-9},
-    "kinect": {"rate_hz": 4.0, "resolution": [24, 18]},
-    "xtion": {"rate_hz": 4.0, "resolution": [20, 15]},
-}
 N_LOGS = 8
 DURATION_S = 6.0
 TRIVIAL = 1000

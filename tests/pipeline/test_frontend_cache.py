@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tiny_logs import tiny_logs
 from typer.testing import CliRunner
 
 from calibtool.cli import app
@@ -20,26 +21,10 @@ from calibtool.pipeline.discover import discover
 from calibtool.pipeline.solve import solve_logs
 from calibtool.result.provenance import build_provenance
 
-ROOT = Path(__file__).resolve().parents[2]
-MOTION = ROOT / "bench" / "grr_demo" / "fig8_quick.yaml"
-TINY = {
-    "re05": {"rate_hz": 4.0, "azimuth_steps": 120, "quantum_m": 2.0**-9},
-    "kinect": {"rate_hz": 4.0, "resolution": [24, 18]},
-    "xtion": {"rate_hz": 4.0, "resolution": [20, 15]},
-}
-
 
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
-    from calibtool.pipeline.simulate import simulate
-
-    d = tmp_path_factory.mktemp("cache_logs")
-    out = []
-    for k in range(2):
-        p = d / f"log{k}"
-        simulate("room", "jeeves", MOTION, p, seed=k, duration_s=6.0, robot_overrides={"sensors": TINY})
-        out.append(p)
-    return out
+    return tiny_logs(tmp_path_factory.mktemp("cache_logs"), range(2))
 
 
 def _estimates(result) -> tuple[np.ndarray, list[str]]:
