@@ -5,15 +5,17 @@ each solve runs KISS-ICP and the plane extraction again over the old logs, with 
 entry is keyed by everything :func:`calibtool.pipeline.measure.measure_sensor` reads: the log's
 content (sha256 of its files, not its path), its place in the solve (the random generator's seed),
 the log's discovered setup, the effective configuration but its ``planning`` section, the guess,
-clock shift and deskew extrinsic it is measured with, and the tool's version. So a hit returns what
-measuring again would, to the bit. A log whose reader lost a region is not stored (its losses come
-from reading it). An entry that cannot be read is measured again and replaced.
+clock shift and deskew extrinsic it is measured with, and the tool's own source and dependency
+versions. So a hit returns what measuring again would, to the bit. A log whose reader lost a
+region is not stored (its losses come from reading it). An entry that cannot be read is measured
+again and replaced.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import hashlib
 import json
 import os
@@ -28,6 +30,7 @@ from pydantic import BaseModel
 
 from calibtool import __version__
 from calibtool.errors import OutputError, one_line
+from calibtool.result.provenance import dependency_versions
 
 CACHE_VERSION = 1
 """Bumped when an entry's layout or the meaning of its key changes."""
@@ -71,6 +74,18 @@ def canonical(obj: Any) -> Any:
     raise TypeError(f"no canonical form for {type(obj).__name__}")
 
 
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """sha256 of calibtool's own source (every .py and .c file of the package) and the versions of
+    its dependencies: a cache written by other code is not read."""
+    package = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256(json.dumps(dependency_versions(), sort_keys=True).encode())
+    for f in sorted(p for p in package.rglob("*") if p.suffix in (".py", ".c") and p.is_file()):
+        h.update(f.relative_to(package).as_posix().encode())
+        h.update(hashlib.sha256(f.read_bytes()).digest())
+    return h.hexdigest()
+
+
 def log_digest(path: Path, sha256_by_file: Mapping[str, str]) -> list[list[str]]:
     """The content of a log: (file name within it, sha256) per file, the hashes taken from
     ``sha256_by_file`` (by resolved path: the provenance's)."""
@@ -111,6 +126,7 @@ class FrontendCache:
         parts = {
             "cache_version": CACHE_VERSION,
             "calibtool": __version__,
+            "code": code_digest(),
             "log": [list(x) for x in digest],
             "log_index": log_index,
             "sensor": sensor,

@@ -63,7 +63,7 @@ def test_a_log_measured_before_is_taken_from_the_cache_with_the_same_result(logs
     assert both.notes[:-1] == plain.notes
 
 
-def test_a_copy_of_a_log_hits_and_another_setting_misses(logs, tmp_path):
+def test_a_copy_of_a_log_hits_and_another_setting_misses(logs, tmp_path, monkeypatch):
     cfg = config_from_dict({})
     sha = {r["path"]: r["sha256"] for r in build_provenance(logs, 0, "test")["inputs"]}
     with open_log([logs[0]]) as log:
@@ -90,6 +90,9 @@ def test_a_copy_of_a_log_hits_and_another_setting_misses(logs, tmp_path):
     assert len(set(variants.values())) == len(variants)
     # the planning section does not touch the front end
     assert FrontendCache.key(log_digest(logs[0], sha), 0, "re05", setup, other_plan, None, 0.0, None) == key
+    # other code (an edited source file, another kiss-icp) does not read this code's entries
+    monkeypatch.setattr("calibtool.pipeline.cache.code_digest", lambda: "other code")
+    assert FrontendCache.key(log_digest(logs[0], sha), 0, "re05", setup, cfg, None, 0.0, None) != key
 
 
 def test_the_key_does_not_depend_on_the_process_hash_seed(logs):
