@@ -22,9 +22,9 @@ from numpy.typing import NDArray
 
 from calibtool.config import CalibConfig, load_config
 from calibtool.errors import ConfigError, PlanningError
+from calibtool.planning import transit
 from calibtool.planning.belief import Belief, load_belief
 from calibtool.planning.candidates import (
-    Primitive,
     Rollout,
     limits_spec,
     primitive_library,
@@ -155,18 +155,23 @@ def plan_next(
         progress(0.05, "calibrating the measurement model")
     model = MeasurementModel.of(belief, cfg)
     counter = [0]
+    goal_list = transit.goals(belief, start_xy, pc.transits)
+
+    def clear(xy: NDArray[np.float64]) -> bool:
+        near = np.hypot(*(xy - start_xy).T) < START_ZONE_M
+        if not clear_samples(grid, xy[~near], pc.footprint_radius_m, pc.clearance_m, clearance).all():
+            return False
+        return bool(clear_samples(grid, xy[near], pc.footprint_radius_m, start_margin, clearance).all())
 
     def expand(T_end: NDArray[np.float64], t_done: float) -> list[Candidate]:
         out = []
         c, s = T_end[0, 0], T_end[1, 0]
         yaw0 = float(np.arctan2(s, c))
+        R_T = np.array([[c, s], [-s, c]])  # row vectors: local @ R_T = odom direction
         for p in fits:
             r = local[p.label]
-            xy = r.xy_m @ np.array([[c, s], [-s, c]]) + T_end[:2, 3]
-            near = np.hypot(*(xy - start_xy).T) < START_ZONE_M
-            if not clear_samples(grid, xy[~near], pc.footprint_radius_m, pc.clearance_m, clearance).all():
-                continue
-            if not clear_samples(grid, xy[near], pc.footprint_radius_m, start_margin, clearance).all():
+            xy = r.xy_m @ R_T + T_end[:2, 3]
+            if not clear(xy):
                 continue
             counter[0] += 1
             out.append(Candidate(p.label, p.items, DrivePath(r.t_s, xy, r.yaw_rad + yaw0), r.distance_m))
@@ -174,6 +179,27 @@ def plan_next(
             progress(
                 min(0.95, 0.1 + 0.85 * counter[0] / max(len(fits) * pc.horizon * pc.beam_width, 1)), "search"
             )
+        return out
+
+    def explore(T_end: NDArray[np.float64]) -> list[Candidate]:
+        """Transits from ``T_end`` to the goals (:mod:`calibtool.planning.transit`), collision-free."""
+        out = []
+        c, s = T_end[0, 0], T_end[1, 0]
+        yaw0 = float(np.arctan2(s, c))
+        R_T = np.array([[c, s], [-s, c]])
+        for g in goal_list:
+            goal_local = R_T @ (g.xy_m - T_end[:2, 3])
+            items = transit.transit_items(np.zeros(2), 0.0, goal_local)
+            r = rollout((0.0, 0.0), 0.0, items, pc.limits, ROLLOUT_DT_S)
+            if r.duration_s > pc.budget_s:
+                continue
+            xy = r.xy_m @ R_T + T_end[:2, 3]
+            if not clear(xy):
+                continue
+            label = f"transit {r.distance_m:.1f} m to ({g.xy_m[0]:.1f}, {g.xy_m[1]:.1f}) m"
+            counter[0] += 1
+            path = DrivePath(r.t_s, xy, r.yaw_rad + yaw0)
+            out.append(Candidate(label, tuple(items), path, r.distance_m, explore=True))
         return out
 
     with _extender(model, jobs) as extend_many:
@@ -188,8 +214,9 @@ def plan_next(
             overhead_s=pc.overhead_s,
             extend_many=extend_many,
             stop_sigma_ratio=pc.stop_sigma_ratio,
+            explore=explore if goal_list else None,
         )
-    plan, ro = _plan_file(belief, pc, result, T_start, log.name, library)
+    plan, ro = _plan_file(belief, pc, result, T_start, log.name)
     return PlanOutcome(plan, result, grid, ro, belief, time.perf_counter() - t0, counter[0])
 
 
@@ -297,7 +324,6 @@ def _plan_file(
     result: SearchResult,
     T_start: NDArray[np.float64],
     log_name: str,
-    library: list[Primitive],
 ) -> tuple[PlanFile, Rollout | None]:
     yaw = float(np.arctan2(T_start[1, 0], T_start[0, 0]))
     start = PlanStart(log=log_name, xy_m=(float(T_start[0, 3]), float(T_start[1, 3])), yaw_rad=yaw)
@@ -330,8 +356,7 @@ def _plan_file(
     ro = rollout(start.xy_m, yaw, items, pc.limits, 0.01)
     rows = schedule_rows(ro)
     # each chosen primitive ends where its last item ends
-    item_counts = [len(next(p for p in library if p.label == lab).items) for lab in best.labels]
-    last_item = np.cumsum(item_counts) - 1
+    last_item = np.cumsum(best.n_items) - 1
     ends = [float(ro.primitive_end_s[i]) for i in last_item]
     ends[-1] = ro.duration_s
     steps = [

@@ -67,6 +67,44 @@ def view_cone(direction_mask: NDArray[np.bool_]) -> tuple[NDArray[np.float64], f
     return axis, (float(np.cos(half)) if half < np.pi / 2 else -1.0)
 
 
+def bin_directions(direction_mask: NDArray[np.bool_], per_side: int = 1) -> NDArray[np.float64]:
+    """(N, 3) unit directions in the bins set in ``direction_mask``: ``per_side``^2 of each, on a
+    grid inside it (1: its centre)."""
+    e, a = np.nonzero(np.asarray(direction_mask, bool))
+    f = (np.arange(per_side) + 0.5) / per_side
+    el = ((e[:, None, None] + f[None, :, None]) * DIRECTION_BIN_RAD - np.pi / 2) + 0 * f[None, None, :]
+    az = ((a[:, None, None] + f[None, None, :]) * DIRECTION_BIN_RAD - np.pi) + 0 * f[None, :, None]
+    el, az = el.ravel(), az.ravel()
+    return np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+
+
+def mirrored_fov(direction_mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """A depth camera's field of view from the directions it returned points in: those directions
+    mirrored about its optical axis (the coordinate axis, of x, y, z either way, nearest their mean:
+    +z in an optical frame, +x in a body frame), left-right and up-down, added to the mask.
+
+    A pinhole camera's view is symmetric about its axis, but it returns points only where a
+    surface lies within its range: in a large hall a camera tilted down returns the floor and
+    nothing above it. Its mask alone would say it can never see a wall, from anywhere; mirrored,
+    the upper half of the view is there for a wall it is driven up to. Where the whole view
+    returned points (a room), mirroring adds nothing."""
+    mask = np.asarray(direction_mask, bool)
+    u = bin_directions(mask, per_side=3)  # bins shrink towards the poles: sample each densely
+    if not len(u):
+        return mask
+    mean = u.mean(axis=0)
+    k = int(np.argmax(np.abs(mean)))
+    others = [i for i in range(3) if i != k]
+    out = mask.copy()
+    for flip in ((-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)):
+        v = u.copy()
+        v[:, others[0]] *= flip[0]
+        v[:, others[1]] *= flip[1]
+        e, a = direction_bins(v)
+        out[e, a] = True
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class SensorModel:
     """What a sensor's clouds covered, in its own frame (any convention: a camera's optical frame
@@ -89,9 +127,17 @@ class SensorModel:
     information a solve keeps: residuals are never zero)."""
 
     @cached_property
+    def view_mask(self) -> NDArray[np.bool_]:
+        """The directions a prediction lets the sensor see: a depth camera's :func:`mirrored_fov`,
+        any other sensor's :attr:`direction_mask` as it is (a LiDAR's sweep is not symmetric)."""
+        if self.type == "rgbd":
+            return mirrored_fov(self.direction_mask)
+        return np.asarray(self.direction_mask, bool)
+
+    @cached_property
     def cone(self) -> tuple[NDArray[np.float64], float]:
-        """:func:`view_cone` of :attr:`direction_mask`: no direction outside it is in the mask."""
-        return view_cone(self.direction_mask)
+        """:func:`view_cone` of :attr:`view_mask`: no direction outside it is in the mask."""
+        return view_cone(self.view_mask)
 
 
 @dataclass(frozen=True, eq=False)

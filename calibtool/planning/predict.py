@@ -247,7 +247,7 @@ def _visibility(  # type: ignore[no-untyped-def]
         azimuths: NDArray[np.bool_] = np.any(np.asarray(model.direction_mask, bool), axis=0)
         keep = azimuths[a] & (np.abs(q[:, 2]) <= SCAN_BAND_M)
     else:
-        keep = model.direction_mask[e, a]
+        keep = model.view_mask[e, a]
     kk, pp = kk[keep], pp[keep]
     ray, rk = rays[kk, pp], r[kk, pp]
     sin_inc = np.abs(np.sum(ray * parts.normal[pp], axis=1)) / np.maximum(rk, 1e-9)

@@ -4,9 +4,10 @@ Every sequence of up to ``horizon`` primitives is a node; a node's children exte
 primitive, sharing its :class:`~calibtool.planning.predict.DriveState` (the prefix's work is done
 once). A node is scored by the cost it removes per second of driving,
 ``(J(root) - J(node) - time_weight_per_s * t_node) / (t_node + overhead_s)``; the ``beam_width``
-best of each depth are
-extended. The plan is the shortest sequence predicted to bring every estimated parameter within
-its tolerance when one exists, else the best-scoring one. Costs are functions of the
+best of each depth are extended, and up to ``EXPLORE_KEPT`` explore candidates (transits to a
+mapped wall, whose gain comes from the primitives driven after them) besides. The plan is the
+shortest sequence predicted to bring every estimated parameter within its tolerance when one
+exists, else the best-scoring one. Costs are functions of the
 tolerance-normalized calibration covariance ``D^-1 C D^-1`` (``D = diag(tolerances)``) over the
 estimated parameters, so they do not depend on units:
 
@@ -44,6 +45,10 @@ from calibtool.planning.predict import (
 
 NO_GAIN_FRACTION = 0.01
 """A best drive removing less than this fraction of the cost above convergence counts as no gain."""
+EXPLORE_KEPT = 2
+STUCK_RATIO = 3.0
+"""A parameter beyond this many tolerances that no first primitive moves calls for transits."""
+"""Explore candidates (transits) kept per depth beside the ``beam_width`` best, by score."""
 
 
 def normalized_sigma(cov_user: NDArray[np.float64], tolerances: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -82,6 +87,9 @@ class Candidate:
     items: tuple[dict[str, Any], ...]
     path: DrivePath
     distance_m: float
+    explore: bool = False
+    """A transit (:mod:`calibtool.planning.transit`): kept for the next depth whatever its own score
+    (up to EXPLORE_KEPT of them), since its gain comes from what is driven after it."""
 
 
 ExpandFn = Callable[[NDArray[np.float64], float], Sequence[Candidate]]
@@ -102,6 +110,9 @@ class Node:
     paths: tuple[DrivePath, ...] = ()
     distance_m: float = 0.0
     steps: tuple[tuple[str, float, NDArray[np.float64]], ...] = ()
+    explore: bool = False
+    n_items: tuple[int, ...] = ()
+    """Motion-file items of each primitive, in order."""
 
     @property
     def duration_s(self) -> float:
@@ -132,12 +143,15 @@ def search(
     overhead_s: float = 5.0,
     extend_many: ExtendMany | None = None,
     stop_sigma_ratio: float = 1.0,
+    explore: Callable[[NDArray[np.float64]], Sequence[Candidate]] | None = None,
 ) -> SearchResult:
     """The next drive by beam search (see the module docstring); ``overhead_s`` is added to every
     drive's duration when scoring gain per second (recording, saving and solving a log: without
     it a primitive of a second would win on a sliver of gain); ``extend_many`` evaluates the
     children of a depth (default: one after another in this process); ``stop_sigma_ratio``: the
-    search aims at, and calls converged, every sigma within that fraction of its tolerance."""
+    search aims at, and calls converged, every sigma within that fraction of its tolerance;
+    ``explore``: explore candidates (transits) from the start pose, evaluated beside the first
+    primitives only when those leave some parameter :func:`stuck`, and extended by the next."""
     if extend_many is None:
 
         def extend_many(pairs: list[tuple[DriveState, DrivePath]]) -> list[DriveState]:
@@ -161,13 +175,15 @@ def search(
             (*parent.paths, cand.path),
             parent.distance_m + cand.distance_m,
             (*parent.steps, (cand.label, state.t_end_s, sig)),
+            cand.explore,
+            (*parent.n_items, len(cand.items)),
         )
 
     root = node_of(initial_state(model), None, None)
     if converged(root.sigma_user / tol, est):
         return SearchResult("converged", root, root, 0)
     beam, evaluated, all_nodes = [root], 0, []
-    for _ in range(horizon):
+    for depth in range(horizon):
         todo = [
             (node, cand)
             for node in beam
@@ -176,12 +192,18 @@ def search(
         ]
         states = extend_many([(node.state, cand.path) for node, cand in todo])
         children = [node_of(st, node, cand) for st, (node, cand) in zip(states, todo, strict=True)]
+        if depth == 0 and explore is not None and horizon > 1 and stuck(root, children, tol, est):
+            far = [(root, c) for c in explore(root.state.T_end) if float(c.path.t_s[-1]) <= budget_s]
+            far_states = extend_many([(root.state, c.path) for _, c in far])
+            children += [node_of(st, root, c) for st, (_, c) in zip(far_states, far, strict=True)]
         evaluated += len(children)
         if not children:
             break
         all_nodes += children
         children.sort(key=lambda n: -_score(root, n, time_weight_per_s, overhead_s))
-        beam = [n for n in children if not converged(n.sigma_user / tol, est)][:beam_width]
+        open_ = [n for n in children if not converged(n.sigma_user / tol, est)]
+        beam = open_[:beam_width]
+        beam += [n for n in open_[beam_width:] if n.explore][:EXPLORE_KEPT]
         if not beam:
             break
     if not all_nodes:
@@ -196,6 +218,20 @@ def search(
     if little and not _moves_the_rest(root, all_nodes, tol, est):
         return SearchResult("no_gain", root, best, evaluated, all_nodes)
     return SearchResult("plan", root, best, evaluated, all_nodes)
+
+
+def stuck(root: Node, children: Sequence[Node], tol: NDArray[np.float64], est: NDArray[np.bool_]) -> bool:
+    """Some parameter beyond STUCK_RATIO tolerances that no child moves by ``NO_GAIN_FRACTION`` of
+    its excess: the primitives from here cannot reach what would determine it."""
+    r0 = root.sigma_user[est] / tol[est]
+    far = r0 > STUCK_RATIO
+    if not far.any():
+        return False
+    if not children:
+        return True
+    r = np.array([n.sigma_user[est] / tol[est] for n in children])[:, far]
+    gain = (r0[far][None, :] - r) / (r0[far][None, :] - 1.0)
+    return bool(np.any(gain.max(axis=0) < NO_GAIN_FRACTION))
 
 
 def _moves_the_rest(root: Node, nodes: list[Node], tol: NDArray[np.float64], est: NDArray[np.bool_]) -> bool:

@@ -57,6 +57,12 @@ class PlanningConfig(Strict):
         "exceeds about one time in three per parameter",
     )
     grid_resolution_m: PositiveFloat = Field(default=0.05, description="cell size of the occupancy grid")
+    transits: Annotated[int, Field(ge=0, le=16)] = Field(
+        default=6,
+        description="drives from the start to a goal in front of a mapped wall (half a depth camera's "
+        "range off it), searched beside the primitives, for a camera that sees only the floor where "
+        "it stands; 0: none",
+    )
 
     @model_validator(mode="after")
     def _clearance(self) -> PlanningConfig:
