@@ -75,7 +75,7 @@ def _visible_reference(model: SensorModel, parts: SeenParts, resolution_m: float
         if model.type == "laser2d":  # its scan plane: any elevation of the azimuths it saw, near the plane
             ok &= model.direction_mask.any(axis=0)[a] & (np.abs(Q[:, 2]) <= SCAN_BAND_M)
         else:
-            ok &= model.direction_mask[e, a]
+            ok &= model.view_mask[e, a]  # a depth camera: its view mirrored about its axis
         sin_inc = np.abs(np.sum(rays * parts.normal, axis=1)) / np.maximum(r, 1e-9)
         ok &= sin_inc >= np.sin(inc)
         d_occ = parts.occupied_xy - Tk[:2, 3]
