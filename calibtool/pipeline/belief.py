@@ -127,6 +127,20 @@ def _motion_weight(name: str, logs: Sequence[LogMeasurements], out: SolveOutput)
     return float(min(kept / possible, 1.0)) if possible else 0.0
 
 
+def stop_pose(
+    m: LogMeasurements, T_keyframe: NDArray[np.float64], t_keyframe_ns: int
+) -> tuple[NDArray[np.float64], int]:
+    """Where the robot stopped, and when: the last keyframe's solved pose carried on to the log's
+    last odometry stamp by the wheel odometry. Keyframes come every 0.15 m or 0.3 rad, so the last
+    one may be a second before the end of the drive: after a figure-eight in the hall the robot
+    turned 9.5 degrees more, and a plan started from the keyframe drove 1.3 m off its path over 8 m."""
+    t_end = int(m.odometry.stamps_ns[-1])
+    if t_end <= t_keyframe_ns:
+        return T_keyframe, t_keyframe_ns
+    O = m.odometry.pose_function()(np.array([t_keyframe_ns, t_end], np.int64))
+    return T_keyframe @ (np.linalg.inv(O[0]) @ O[1]), t_end
+
+
 def _log_belief(
     m: LogMeasurements,
     problem: sp.CalibProblem,
@@ -165,10 +179,11 @@ def _log_belief(
         n_in.append(o.n_inliers if o is not None else 0)
         rms.append(o.rms_m if o is not None else np.nan)
     ids = np.array(sorted(lm_coeffs), np.int64)
+    T_last, t_last = stop_pose(m, np.asarray(T[-1], float), int(traj.stamps_ns[-1]))
     return LogBelief(
         name=m.name,
-        T_odom_last=np.asarray(T[-1], float),
-        last_stamp_ns=int(traj.stamps_ns[-1]),
+        T_odom_last=T_last,
+        last_stamp_ns=t_last,
         landmark_ids=ids,
         landmark_coeffs=np.array([lm_coeffs[int(j)] for j in ids]).reshape(-1, 4),
         landmark_is_floor=np.array([int(j) in floor_ids for j in ids], bool),

@@ -293,3 +293,27 @@ def test_a_stop_ratio_below_one_keeps_planning_where_the_tolerances_are_just_met
     # ... but not within half of them, with a margin for the true error
     tight = search(at, lambda T, t: [spin], stop_sigma_ratio=0.5, **kw)
     assert tight.status in ("plan", "no_gain") and tight.evaluated == 1
+
+
+def test_the_stop_pose_is_where_the_wheels_ended_not_the_last_keyframe() -> None:
+    """The last keyframe may come a second before the drive ends; the robot turned on after it."""
+    from types import SimpleNamespace
+
+    from calibtool.geometry import T_from_vec6
+    from calibtool.pipeline.belief import stop_pose
+    from calibtool.pipeline.measure import WheelOdometry
+
+    t = np.arange(0, 21) * 100_000_000  # 2 s of odometry at 10 Hz
+    yaw = np.where(t <= 1_000_000_000, 0.0, 0.3 * (t - 1e9) / 1e9)  # turns 0.3 rad in the last second
+    T_odo = np.stack([T_from_vec6([0.1 * k, 0, 0, 0, 0, y]) for k, y in enumerate(yaw)])
+    m = SimpleNamespace(odometry=WheelOdometry(t.astype(np.int64), T_odo, None))
+    T_kf = T_from_vec6([5.0, 2.0, 0.0, 0.0, 0.0, 1.0])  # the solve's pose of the keyframe at 1 s
+    T_stop, t_stop = stop_pose(m, T_kf, 1_000_000_000)  # type: ignore[arg-type]
+    assert t_stop == int(t[-1])
+    assert np.arctan2(T_stop[1, 0], T_stop[0, 0]) == pytest.approx(1.3, abs=1e-6)
+    # the wheels' motion after the keyframe, turned into the solve's frame
+    d = np.linalg.inv(T_odo[10]) @ T_odo[-1]
+    np.testing.assert_allclose(T_stop, T_kf @ d, atol=1e-9)
+    # a log that ends on its last keyframe keeps it
+    same, t_same = stop_pose(m, T_kf, int(t[-1]))  # type: ignore[arg-type]
+    assert t_same == int(t[-1]) and np.array_equal(same, T_kf)
