@@ -143,16 +143,11 @@ class FrontendCache:
 
     def load(self, key: str) -> Any | None:
         """The stored measurement, or None when there is none or it cannot be read."""
-        p = self._path(key)
         try:
-            with p.open("rb") as f:
+            with self._path(key).open("rb") as f:
                 stored_key, value = pickle.load(f)
-        except FileNotFoundError:
-            self.misses += 1
-            return None
-        except Exception:  # a truncated or foreign entry is measured again and replaced
-            self.misses += 1
-            return None
+        except Exception:  # none yet, or a truncated or foreign entry: measured again and replaced
+            stored_key = value = None
         if stored_key != key:
             self.misses += 1
             return None

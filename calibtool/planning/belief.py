@@ -72,9 +72,9 @@ def bin_directions(direction_mask: NDArray[np.bool_], per_side: int = 1) -> NDAr
     grid inside it (1: its centre)."""
     e, a = np.nonzero(np.asarray(direction_mask, bool))
     f = (np.arange(per_side) + 0.5) / per_side
-    el = ((e[:, None, None] + f[None, :, None]) * DIRECTION_BIN_RAD - np.pi / 2) + 0 * f[None, None, :]
-    az = ((a[:, None, None] + f[None, None, :]) * DIRECTION_BIN_RAD - np.pi) + 0 * f[None, :, None]
-    el, az = el.ravel(), az.ravel()
+    fe, fa = (g.ravel() for g in np.meshgrid(f, f, indexing="ij"))
+    el = ((e[:, None] + fe[None, :]) * DIRECTION_BIN_RAD - np.pi / 2).ravel()
+    az = ((a[:, None] + fa[None, :]) * DIRECTION_BIN_RAD - np.pi).ravel()
     return np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
 
 

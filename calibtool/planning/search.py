@@ -46,9 +46,9 @@ from calibtool.planning.predict import (
 NO_GAIN_FRACTION = 0.01
 """A best drive removing less than this fraction of the cost above convergence counts as no gain."""
 EXPLORE_KEPT = 2
+"""Explore candidates (transits) kept per depth beside the ``beam_width`` best, by score."""
 STUCK_RATIO = 3.0
 """A parameter beyond this many tolerances that no first primitive moves calls for transits."""
-"""Explore candidates (transits) kept per depth beside the ``beam_width`` best, by score."""
 
 
 def normalized_sigma(cov_user: NDArray[np.float64], tolerances: NDArray[np.float64]) -> NDArray[np.float64]:
