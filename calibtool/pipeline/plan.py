@@ -157,24 +157,27 @@ def plan_next(
     counter = [0]
     goal_list = transit.goals(belief, start_xy, pc.transits)
 
-    def clear(xy: NDArray[np.float64]) -> bool:
+    def placed(T_end: NDArray[np.float64], r: Rollout) -> DrivePath | None:
+        """Rollout ``r`` (from the origin, heading +x) driven from ``T_end`` in odom, or None when
+        it does not keep the footprint clear (the clearance, or the start's own where it stopped)."""
+        c, s = T_end[0, 0], T_end[1, 0]
+        xy = r.xy_m @ np.array([[c, s], [-s, c]]) + T_end[:2, 3]
         near = np.hypot(*(xy - start_xy).T) < START_ZONE_M
         if not clear_samples(grid, xy[~near], pc.footprint_radius_m, pc.clearance_m, clearance).all():
-            return False
-        return bool(clear_samples(grid, xy[near], pc.footprint_radius_m, start_margin, clearance).all())
+            return None
+        if not clear_samples(grid, xy[near], pc.footprint_radius_m, start_margin, clearance).all():
+            return None
+        return DrivePath(r.t_s, xy, r.yaw_rad + float(np.arctan2(s, c)))
 
     def expand(T_end: NDArray[np.float64], t_done: float) -> list[Candidate]:
         out = []
-        c, s = T_end[0, 0], T_end[1, 0]
-        yaw0 = float(np.arctan2(s, c))
-        R_T = np.array([[c, s], [-s, c]])  # row vectors: local @ R_T = odom direction
         for p in fits:
             r = local[p.label]
-            xy = r.xy_m @ R_T + T_end[:2, 3]
-            if not clear(xy):
+            path = placed(T_end, r)
+            if path is None:
                 continue
             counter[0] += 1
-            out.append(Candidate(p.label, p.items, DrivePath(r.t_s, xy, r.yaw_rad + yaw0), r.distance_m))
+            out.append(Candidate(p.label, p.items, path, r.distance_m))
         if progress:
             progress(
                 min(0.95, 0.1 + 0.85 * counter[0] / max(len(fits) * pc.horizon * pc.beam_width, 1)), "search"
@@ -185,20 +188,15 @@ def plan_next(
         """Transits from ``T_end`` to the goals (:mod:`calibtool.planning.transit`), collision-free."""
         out = []
         c, s = T_end[0, 0], T_end[1, 0]
-        yaw0 = float(np.arctan2(s, c))
-        R_T = np.array([[c, s], [-s, c]])
         for g in goal_list:
-            goal_local = R_T @ (g.xy_m - T_end[:2, 3])
+            goal_local = np.array([[c, s], [-s, c]]) @ (g.xy_m - T_end[:2, 3])
             items = transit.transit_items(np.zeros(2), 0.0, goal_local)
             r = rollout((0.0, 0.0), 0.0, items, pc.limits, ROLLOUT_DT_S)
-            if r.duration_s > pc.budget_s:
-                continue
-            xy = r.xy_m @ R_T + T_end[:2, 3]
-            if not clear(xy):
+            path = None if r.duration_s > pc.budget_s else placed(T_end, r)
+            if path is None:
                 continue
             label = f"transit {r.distance_m:.1f} m to ({g.xy_m[0]:.1f}, {g.xy_m[1]:.1f}) m"
             counter[0] += 1
-            path = DrivePath(r.t_s, xy, r.yaw_rad + yaw0)
             out.append(Candidate(label, tuple(items), path, r.distance_m, explore=True))
         return out
 
