@@ -196,7 +196,7 @@ def _log_belief(
         obs_n_inliers=np.array(n_in, np.int64),
         obs_rms_m=np.array(rms, float),
         path_xy_m=np.asarray(path_xy, float),
-        grid=Grid(grid.origin_xy_m, grid.resolution_m, grid.cells),
+        grid=Grid(grid.origin_xy_m, grid.resolution_m, grid.cells, grid.top_z_m),
     )
 
 

@@ -125,7 +125,10 @@ def plan_next(
     belief = load_belief(run_dir)
     log = belief.logs[-1]
     grid = OccupancyGrid(
-        np.asarray(log.grid.origin_xy_m, float), float(log.grid.resolution_m), log.grid.cells
+        np.asarray(log.grid.origin_xy_m, float),
+        float(log.grid.resolution_m),
+        log.grid.cells,
+        log.grid.top_z_m,
     )
     clearance = clearance_map(grid)
     T_start = np.asarray(log.T_odom_last, float)

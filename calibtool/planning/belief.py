@@ -143,11 +143,14 @@ class SensorModel:
 @dataclass(frozen=True, eq=False)
 class Grid:
     """Occupancy grid in a log's odom frame: cells (H, W) int8, -1 unknown, 0 free, 1 occupied;
-    cell (r, c) covers ``origin_xy_m + [c, r] * resolution_m`` to one cell further."""
+    cell (r, c) covers ``origin_xy_m + [c, r] * resolution_m`` to one cell further. top_z_m (H, W)
+    float32: odom z of each occupied cell's highest hit (NaN elsewhere); None when the file has none
+    (an occupied cell is then of any height)."""
 
     origin_xy_m: NDArray[np.float64]
     resolution_m: float
     cells: NDArray[np.int8]
+    top_z_m: NDArray[np.float32] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -271,6 +274,8 @@ def belief_bytes(b: Belief) -> bytes:
             arrays[f"log{k}/{name}"] = np.asarray(getattr(lg, name))
         arrays[f"log{k}/grid_cells"] = lg.grid.cells
         arrays[f"log{k}/grid_origin_xy_m"] = lg.grid.origin_xy_m
+        if lg.grid.top_z_m is not None:
+            arrays[f"log{k}/grid_top_z_m"] = lg.grid.top_z_m
     meta = {
         "schema_version": SCHEMA_VERSION,
         "status": b.status,
@@ -352,7 +357,12 @@ def _from_arrays(a: dict[str, NDArray[Any]], meta: dict[str, Any]) -> Belief:
     logs = []
     for k, lm in enumerate(meta["logs"]):
         kw = {name: a[f"log{k}/{name}"] for name in _LOG_ARRAYS}
-        grid = Grid(a[f"log{k}/grid_origin_xy_m"], float(lm["grid_resolution_m"]), a[f"log{k}/grid_cells"])
+        grid = Grid(
+            a[f"log{k}/grid_origin_xy_m"],
+            float(lm["grid_resolution_m"]),
+            a[f"log{k}/grid_cells"],
+            a.get(f"log{k}/grid_top_z_m"),
+        )
         logs.append(LogBelief(name=lm["name"], last_stamp_ns=int(lm["last_stamp_ns"]), grid=grid, **kw))
     return Belief(
         status=meta["status"],

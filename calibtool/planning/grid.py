@@ -10,6 +10,10 @@ keyframe, with the sensor origin):
 - a point whose height above the floor is in ``[min_height_m, max_height_m]`` *hits* its cell;
 - the 2D ray from the origin to every point (any height) *crosses* the cells before it; a point
   below ``min_height_m`` (the floor) also crosses its own cell; a ray is cut at ``max_range_m``;
+- a crossing of a cell that some scan hit counts only where the 3D ray passes the cell within the
+  height span of that cell's hits (``[lowest, highest]`` hit height, widened by a quarter cell): a
+  ray over a 0.8 m crate, or under a table top, says nothing about the crate or the table; a ray
+  through where a person stood says the person has gone;
 - within one scan a hit wins over a crossing; over all scans a cell is OCCUPIED when
   ``hit_scans >= min_hit_fraction * (hit_scans + crossed_scans)``, FREE when it was crossed and not
   occupied, UNKNOWN otherwise. A static obstacle is hit in nearly every scan that sees it; a person
@@ -40,13 +44,20 @@ FREE = 0
 OCCUPIED = 1
 #: default share of the scans seeing a cell that must hit it for the cell to be occupied
 MIN_HIT_FRACTION = 0.25
+#: an occupied cell hit (it or a neighbour) within this of the height band's top is taken to be
+#: taller than the band
+TALL_MARGIN_M = 0.5
 _MAX_BEARING_BINS = 1 << 16
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compare fields with numpy
 class OccupancyGrid:
     """A 2D grid: ``origin_xy_m`` (2,) corner of cell (0, 0), ``resolution_m`` cell size,
-    ``cells`` (H, W) int8 of UNKNOWN / FREE / OCCUPIED, indexed ``[iy, ix]`` (odom frame).
+    ``cells`` (H, W) int8 of UNKNOWN / FREE / OCCUPIED, indexed ``[iy, ix]`` (odom frame);
+    ``top_z_m`` (H, W) float32 or None: the odom z of the highest hit in each occupied cell and its
+    8 neighbours, +inf where that is within :data:`TALL_MARGIN_M` of the height band's top (it may
+    be taller), NaN in the other cells; None:
+    not known, an occupied cell is taken to be of any height.
 
     The arrays are read-only copies (the grid is immutable); edits return a new grid.
     """
@@ -54,6 +65,7 @@ class OccupancyGrid:
     origin_xy_m: NDArray[np.float64]
     resolution_m: float
     cells: NDArray[np.int8]
+    top_z_m: NDArray[np.float32] | None = None
 
     def __post_init__(self) -> None:
         origin = np.array(self.origin_xy_m, dtype=np.float64).reshape(-1)
@@ -66,6 +78,12 @@ class OccupancyGrid:
             raise ValueError(f"cells must be a non-empty (H, W) array, got shape {cells.shape}")
         if not np.all(np.isin(cells, (UNKNOWN, FREE, OCCUPIED))):
             raise ValueError("cells may hold only -1 (unknown), 0 (free) and 1 (occupied)")
+        if self.top_z_m is not None:
+            top = np.array(self.top_z_m, dtype=np.float32)
+            if top.shape != cells.shape:
+                raise ValueError(f"top_z_m must have the cells' shape {cells.shape}, got {top.shape}")
+            top.setflags(write=False)
+            object.__setattr__(self, "top_z_m", top)
         origin.setflags(write=False)
         cells.setflags(write=False)
         object.__setattr__(self, "origin_xy_m", origin)
@@ -111,12 +129,16 @@ class OccupancyGrid:
         return out
 
     def to_arrays(self) -> dict[str, NDArray[Any]]:
-        """Plain arrays for ``np.savez``: ``origin_xy_m`` (2,), ``resolution_m`` (), ``cells`` (H, W) int8."""
-        return {
+        """Plain arrays for ``np.savez``: ``origin_xy_m`` (2,), ``resolution_m`` (), ``cells`` (H, W) int8,
+        and ``top_z_m`` (H, W) float32 when known."""
+        out: dict[str, NDArray[Any]] = {
             "origin_xy_m": self.origin_xy_m.copy(),
             "resolution_m": np.array(self.resolution_m, dtype=np.float64),
             "cells": self.cells.copy(),
         }
+        if self.top_z_m is not None:
+            out["top_z_m"] = self.top_z_m.copy()
+        return out
 
     @staticmethod
     def from_arrays(arrays: Mapping[str, Any], source: str = "occupancy grid") -> OccupancyGrid:
@@ -139,6 +161,7 @@ class OccupancyGrid:
                 origin_xy_m=np.asarray(arrays["origin_xy_m"], dtype=np.float64),
                 resolution_m=float(np.asarray(arrays["resolution_m"], dtype=np.float64).reshape(-1)[0]),
                 cells=cells.astype(np.int8),
+                top_z_m=np.asarray(arrays["top_z_m"]) if "top_z_m" in arrays else None,
             )
         except (ValueError, TypeError, IndexError) as err:
             raise ConfigError(one_line(f"{source} is not a valid occupancy grid: {err}")) from err
@@ -300,6 +323,60 @@ def _crossed_cells(
     return iy[flat // len(ix)], ix[flat % len(ix)]
 
 
+def _crossed_within_span(
+    origin_xy_m: NDArray[np.float64],
+    centres_xy_m: NDArray[np.float64],
+    low_m: NDArray[np.float64],
+    high_m: NDArray[np.float64],
+    rays: tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]],
+    origin_height_m: float,
+    resolution_m: float,
+) -> NDArray[np.bool_]:
+    """Whether some ray of the scan passes each cell (centre (K, 2)) at a height in [low, high].
+
+    ``rays`` are the points' x, y relative to the origin, their heights above the floor and the reach
+    of their crossings; a ray passes a cell when its bearing is within the cell's inscribed circle
+    (as in :func:`_crossed_cells`) and it reaches beyond the centre; its height there is interpolated
+    from the sensor's to the point's.
+    """
+    x, y, z, reach = rays
+    keep = reach > 0
+    x, y, z, reach = x[keep], y[keep], z[keep], reach[keep].astype(np.float64, copy=False)
+    out = np.zeros(len(centres_xy_m), bool)
+    if not len(x):
+        return out
+    bearing = np.arctan2(y, x).astype(np.float64)
+    order = np.argsort(bearing, kind="stable")
+    bearing, reach = bearing[order], reach[order]
+    length = np.hypot(x, y).astype(np.float64)[order]
+    z_end = z.astype(np.float64)[order]
+    rel = centres_xy_m - origin_xy_m
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    b = np.arctan2(rel[:, 1], rel[:, 0])
+    half = np.arcsin(np.minimum(1.0, 0.5 * resolution_m / np.maximum(dist, 1e-12)))
+    # each cell's bearing window as index ranges into the sorted rays (two where it wraps at +-pi)
+    starts, stops, owner = [], [], []
+    for shift in (-2 * math.pi, 0.0, 2 * math.pi):
+        lo = np.searchsorted(bearing, b - half + shift, side="left")
+        hi = np.searchsorted(bearing, b + half + shift, side="right")
+        sel = hi > lo
+        starts.append(lo[sel])
+        stops.append(hi[sel])
+        owner.append(np.flatnonzero(sel))
+    lo_i, hi_i, cell = np.concatenate(starts), np.concatenate(stops), np.concatenate(owner)
+    if not len(cell):
+        return out
+    counts = hi_i - lo_i
+    pair_cell = np.repeat(cell, counts)
+    first = np.repeat(lo_i - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    ray = first + np.arange(len(pair_cell))
+    d = dist[pair_cell]
+    height = origin_height_m + (z_end[ray] - origin_height_m) * d / np.maximum(length[ray], 1e-12)
+    ok = (reach[ray] > d) & (height >= low_m[pair_cell]) & (height <= high_m[pair_cell])
+    out[pair_cell[ok]] = True
+    return out
+
+
 def build_occupancy_grid(
     scans: Iterable[tuple[ArrayLike, ArrayLike]],
     resolution_m: float,
@@ -342,6 +419,9 @@ def build_occupancy_grid(
     w, h = (np.floor((top - origin_grid) / resolution_m).astype(np.int64) + 1).tolist()
     hit_scans = np.zeros(h * w, np.int32)
     crossed_scans = np.zeros(h * w, np.int32)
+    hit_low_m = np.full(h * w, np.inf)
+    hit_high_m = np.full(h * w, -np.inf)
+    crossed_per_scan: list[NDArray[np.int64]] = []
     for i, (origin, points) in enumerate(scan_list):
         o, x, y, z = _relative(origin, points, floor_z_m, i)
         reach, band = _reach(x, y, z, *bands)
@@ -349,17 +429,46 @@ def build_occupancy_grid(
         gx = np.floor((x[band] + (o[0] - origin_grid[0])) / resolution_m).astype(np.int64)
         gy = np.floor((y[band] + (o[1] - origin_grid[1])) / resolution_m).astype(np.int64)
         ok = (gx >= 0) & (gx < w) & (gy >= 0) & (gy < h)
+        hit_flat = gy[ok] * w + gx[ok]
         hit = np.zeros(h * w, bool)
-        hit[gy[ok] * w + gx[ok]] = True
+        hit[hit_flat] = True
+        z_band = z[band][ok].astype(np.float64, copy=False)
+        np.minimum.at(hit_low_m, hit_flat, z_band)
+        np.maximum.at(hit_high_m, hit_flat, z_band)
         cy, cx = _crossed_cells((h, w), origin_grid, resolution_m, scan)
         crossed_flat = cy * w + cx
-        crossed_scans[crossed_flat[~hit[crossed_flat]]] += 1
+        crossed_per_scan.append(crossed_flat[~hit[crossed_flat]])
         hit_scans += hit
+    ever_hit = hit_scans > 0
+    tol_m = 0.25 * resolution_m
+    for i, ((origin, points), crossed_flat) in enumerate(zip(scan_list, crossed_per_scan, strict=True)):
+        crossed_scans[crossed_flat[~ever_hit[crossed_flat]]] += 1
+        cand = crossed_flat[ever_hit[crossed_flat]]
+        if len(cand):
+            o, x, y, z = _relative(origin, points, floor_z_m, i)
+            reach, _ = _reach(x, y, z, *bands)
+            centre = origin_grid + (np.column_stack([cand % w, cand // w]) + 0.5) * resolution_m
+            through = _crossed_within_span(
+                o[:2],
+                centre,
+                hit_low_m[cand] - tol_m,
+                hit_high_m[cand] + tol_m,
+                (x, y, z, reach),
+                float(o[2] - floor_z_m),
+                resolution_m,
+            )
+            crossed_scans[cand[through]] += 1
     occupied = (hit_scans > 0) & (hit_scans >= min_hit_fraction * (hit_scans + crossed_scans))
     cells = np.full(h * w, UNKNOWN, np.int8)
     cells[(crossed_scans > 0) & ~occupied] = FREE
     cells[occupied] = OCCUPIED
-    return OccupancyGrid(origin_grid, resolution_m, cells.reshape(h, w))
+    # a cell's top: the highest hit in it and its 8 neighbours (the map points are a sample: one
+    # cell's highest hit is often well below the obstacle's top); near the band's top: of any height
+    padded = np.pad(hit_high_m.reshape(h, w), 1, constant_values=-np.inf)
+    high = np.max([padded[i : i + h, j : j + w] for i in range(3) for j in range(3)], axis=0).ravel()
+    tall = high >= max_height_m - TALL_MARGIN_M
+    top = np.where(occupied, np.where(tall, np.inf, floor_z_m + high), np.nan).astype(np.float32)
+    return OccupancyGrid(origin_grid, resolution_m, cells.reshape(h, w), top.reshape(h, w))
 
 
 def mark_free_disc(grid: OccupancyGrid, xy_m: ArrayLike, radius_m: float) -> OccupancyGrid:
@@ -383,7 +492,10 @@ def mark_free_disc(grid: OccupancyGrid, xy_m: ArrayLike, radius_m: float) -> Occ
         cy = grid.origin_xy_m[1] + (iy + 0.5) * res - chunk[:, 1:]
         sel = (cx**2 + cy**2 <= radius_m**2) & (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
         cells[iy[sel], ix[sel]] = FREE
-    return OccupancyGrid(grid.origin_xy_m, res, cells)
+    top = None
+    if grid.top_z_m is not None:
+        top = np.where(cells == OCCUPIED, grid.top_z_m, np.float32(np.nan)).astype(np.float32)
+    return OccupancyGrid(grid.origin_xy_m, res, cells, top)
 
 
 # ------------------------------------------------------------------------------------------ clearance

@@ -170,7 +170,8 @@ MAX_SAMPLES_PER_LANDMARK = 120
 class SeenParts:
     """The seen-part samples of one log's planes, thinned for speed, with what visibility needs:
     xyz (P, 3), landmark (P,) id, row (P,) index into the log's landmark arrays, normal (P, 3) of
-    their plane, floor (P,) whether on the floor; occupied (O, 2) the grid's occupied cell centres."""
+    their plane, floor (P,) whether on the floor; occupied (O, 2) the grid's occupied cell centres
+    and occupied_top_z (O,) the odom z of their tops (+inf: of any height)."""
 
     xyz: NDArray[np.float64]
     landmark: NDArray[np.int64]
@@ -178,6 +179,7 @@ class SeenParts:
     normal: NDArray[np.float64]
     floor: NDArray[np.bool_]
     occupied_xy: NDArray[np.float64]
+    occupied_top_z: NDArray[np.float64]
 
     @staticmethod
     def of(log: LogBelief) -> SeenParts:
@@ -193,6 +195,7 @@ class SeenParts:
         g = log.grid
         rr, cc = np.nonzero(g.cells == 1)
         occ = np.column_stack([cc + 0.5, rr + 0.5]) * g.resolution_m + g.origin_xy_m
+        top = np.full(len(rr), np.inf) if g.top_z_m is None else np.asarray(g.top_z_m, float)[rr, cc]
         return SeenParts(
             log.extent_xyz[sel].astype(float),
             lm,
@@ -200,6 +203,7 @@ class SeenParts:
             log.landmark_coeffs[row, :3],
             log.landmark_is_floor[row],
             occ,
+            np.where(np.isnan(top), np.inf, top),
         )
 
 
@@ -213,7 +217,8 @@ def visible_samples(
 ) -> NDArray[np.bool_]:
     """(K, P) which samples of ``parts`` ``sensor`` would see from each pose ``T_odom_sensor``
     (K, 4, 4): inside its ranges and directions, not grazing, not behind an occupied cell (the
-    floor is never occluded)."""
+    floor is never occluded). An occupied cell hides a sample when the ray to it passes the cell
+    below the cell's top: a camera sees a wall over a low crate."""
     return _visibility(belief, parts, resolution_m, sensor, T_odom_sensor, min_incidence_rad)[0]
 
 
@@ -276,14 +281,68 @@ def _visibility(  # type: ignore[no-untyped-def]
     ko, oo = np.nonzero(dx * dx + dy * dy <= reach2)
     dx, dy = dx[ko, oo], dy[ko, oo]
     b_occ = ((np.arctan2(dy, dx) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS + POLAR_BINS * ko
-    nearest = np.full(len(poses) * POLAR_BINS, np.inf)
-    np.minimum.at(nearest, b_occ, np.hypot(dx, dy))
+    d_occ = np.hypot(dx, dy)
+    # the slope of each cell's top seen from the sensor; a sample is hidden by a nearer cell of its
+    # bin whose top slope is at least the slope of the ray to the sample
+    slope_occ = (parts.occupied_top_z[oo] - t[poses[ko], 2]) / np.maximum(d_occ, 1e-9)
     bb = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
     tan_inc = np.maximum(si / np.maximum(np.sqrt(1.0 - si**2), 1e-9), 0.05)
     margin = OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc
-    hidden = nearest[at_pose * POLAR_BINS + bb] < r2 - margin
+    slope_sample = (parts.xyz[w, 2] - t[kw, 2]) / np.maximum(r2, 1e-9)
+    hidden = _hidden_by_skyline(b_occ, d_occ, slope_occ, at_pose * POLAR_BINS + bb, r2 - margin, slope_sample)
     ok[kw[hidden], w[hidden]] = False
     return ok, Q, r
+
+
+_SLOPE_CAP = 1e3  # steeper is vertical: an obstacle of any height
+
+
+def _hidden_by_skyline(
+    bin_occ: NDArray[np.intp],
+    dist_occ: NDArray[np.float64],
+    slope_occ: NDArray[np.float64],
+    bin_sample: NDArray[np.intp],
+    before_m: NDArray[np.float64],
+    slope_sample: NDArray[np.float64],
+) -> NDArray[np.bool_]:
+    """Whether some occupied cell of each sample's bin nearer than ``before_m`` has a top slope at
+    least the sample's: the prefix maximum of the slope by distance within each bin."""
+    out = np.zeros(len(bin_sample), bool)
+    if not len(bin_occ) or not len(bin_sample):
+        return out
+    order = np.lexsort((dist_occ, bin_occ))
+    b, dist = bin_occ[order], dist_occ[order]
+    slope = np.clip(slope_occ[order], -_SLOPE_CAP, _SLOPE_CAP)
+    # one running maximum over all bins: each bin's slopes lifted above the previous bins'
+    group = np.cumsum(np.r_[True, b[1:] != b[:-1]]) - 1
+    lift = group * (4.0 * _SLOPE_CAP)
+    running = np.maximum.accumulate(slope + lift) - lift
+    start = np.searchsorted(b, bin_sample, side="left")
+    stop = np.searchsorted(b, bin_sample, side="right")
+    # within the sample's bin: the cells nearer than before_m (dist is sorted inside each bin)
+    s_idx = np.flatnonzero(stop > start)
+    n_before = _count_before(dist, start[s_idx], stop[s_idx], before_m[s_idx])
+    has = n_before > 0
+    last = start[s_idx] + n_before - 1
+    out[s_idx[has]] = running[last[has]] >= np.minimum(slope_sample[s_idx[has]], _SLOPE_CAP)
+    return out
+
+
+def _count_before(
+    dist: NDArray[np.float64], start: NDArray[np.intp], stop: NDArray[np.intp], before_m: NDArray[np.float64]
+) -> NDArray[np.intp]:
+    """For each segment ``dist[start:stop]`` (sorted), how many of its values are below ``before_m``."""
+    # a vectorized binary search over the segments at once
+    lo, hi = start.copy(), stop.copy()
+    while True:
+        active = lo < hi
+        if not active.any():
+            return lo - start
+        mid = (lo + hi) // 2
+        below = np.zeros(len(lo), bool)
+        below[active] = dist[mid[active]] < before_m[active]
+        lo = np.where(active & below, mid + 1, lo)
+        hi = np.where(active & ~below, mid, hi)
 
 
 def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:

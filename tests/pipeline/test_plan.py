@@ -81,6 +81,10 @@ def test_belief_holds_the_solve_posterior(straight_run: Path) -> None:
     assert len(log.landmark_ids) >= 4 and len(log.extent_xyz) > 100 and log.landmark_is_floor.any()
     cells = set(np.unique(log.grid.cells).tolist())
     assert cells == {-1, 0, 1}  # unknown, free and occupied cells
+    # every occupied cell has its top (the room's walls are taller than the band: +inf), no other
+    occ = log.grid.cells == 1
+    assert log.grid.top_z_m is not None and not np.isnan(log.grid.top_z_m[occ]).any()
+    assert np.isnan(log.grid.top_z_m[~occ]).all() and np.isinf(log.grid.top_z_m[occ]).mean() > 0.5
 
 
 def test_prediction_follows_observability(straight_run: Path) -> None:
@@ -233,8 +237,10 @@ def test_closed_loop_realized_sigma_matches_prediction(straight_run: Path, tmp_p
 
 def test_occupancy_grid_type_roundtrip(straight_run: Path) -> None:
     g = load_belief(straight_run).logs[-1].grid
-    grid = OccupancyGrid(np.asarray(g.origin_xy_m, float), float(g.resolution_m), g.cells)
-    assert OccupancyGrid.from_arrays(grid.to_arrays()).cells.shape == g.cells.shape
+    grid = OccupancyGrid(np.asarray(g.origin_xy_m, float), float(g.resolution_m), g.cells, g.top_z_m)
+    back = OccupancyGrid.from_arrays(grid.to_arrays())
+    assert back.cells.shape == g.cells.shape
+    assert np.array_equal(back.top_z_m, g.top_z_m, equal_nan=True)
 
 
 def test_a_widened_noise_model_widens_the_prediction_the_same(straight_run: Path) -> None:

@@ -86,6 +86,55 @@ def test_a_static_obstacle_stays_and_a_passing_person_is_freed():
     assert kept.values_at(front)[0] == OCCUPIED
 
 
+def _crate_scan(
+    origin_xy: tuple[float, float], rng: np.random.Generator, crate: tuple[float, float, float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """A scan of the room from a sensor 1 m up with a round crate ``(x, y, radius, top_m)`` in it:
+    each ray aims at a wall point (0.1 to 1.9 m up) or a floor point and ends on the crate where it
+    passes the crate's circle below its top."""
+    zs = 1.0
+    o = np.array([*origin_xy, zs])
+    n = 720
+    bearing = np.linspace(-math.pi, math.pi, n, endpoint=False) + rng.uniform(0, 1e-3)
+    d = np.column_stack([np.cos(bearing), np.sin(bearing)])
+    with np.errstate(divide="ignore"):
+        t_wall = np.min(np.where(d != 0, (np.sign(d) * HALF_ROOM_M - o[:2]) / d, np.inf), axis=1)
+    c = np.array(crate[:2]) - o[:2]
+    proj = d @ c
+    perp2 = c @ c - proj**2
+    meets = (proj > 0) & (perp2 < crate[2] ** 2)
+    t_box = proj - np.sqrt(np.maximum(crate[2] ** 2 - perp2, 0))
+    clouds = []
+    for t_end, z_end in ((t_wall, rng.uniform(0.1, 1.9, n)), (t_wall * rng.uniform(0.2, 0.95, n), 0.0)):
+        z_at_box = zs + (z_end - zs) * t_box / t_end
+        blocked = meets & (t_box < t_end) & (z_at_box <= crate[3])
+        t = np.where(blocked, t_box, t_end)
+        z = np.where(blocked, z_at_box, z_end)
+        clouds.append(np.column_stack([o[:2] + d * t[:, None], z]))
+    return o, np.vstack(clouds)
+
+
+def test_a_low_crate_stays_occupied_under_rays_that_pass_over_it():
+    """Rays from a sensor above a 0.6 m crate to the wall behind cross the crate's cells in 2D; they
+    pass over it, so they must not free it (the grid is the planner's collision map)."""
+    rng = np.random.default_rng(3)
+    crate = (0.8, 0.0, 0.2, 0.6)
+    origins = [(x, y) for x in (-1.5, -0.8, 0.0) for y in (-1.0, 0.0, 1.0)]
+    g = build_occupancy_grid([_crate_scan(o, rng, crate) for o in origins], RES_M, floor_z_m=0.0)
+    ring = np.linspace(-math.pi, math.pi, 72, endpoint=False)
+    face = np.column_stack([crate[0] + 0.17 * np.cos(ring), 0.17 * np.sin(ring)])
+    seen = g.values_at(face) != UNKNOWN
+    assert seen.sum() > 20  # the sensor saw much of the crate's rim
+    near = (np.abs(face[:, 0] - crate[0]) < 0.2) & (face[:, 0] < crate[0] + 0.05)
+    occupied_near = g.values_at(face[near]) == OCCUPIED
+    assert occupied_near.mean() > 0.5, occupied_near
+    # a robot is not planned through the crate, and is planned past it
+    through = np.column_stack([np.linspace(-1.0, 1.6, 60), np.zeros(60)])
+    past = np.column_stack([np.linspace(-1.0, 1.6, 60), np.full(60, -0.7)])
+    assert not path_is_clear(g, through, radius_m=0.1, clearance_m=0.05)
+    assert path_is_clear(g, past, radius_m=0.1, clearance_m=0.05)
+
+
 def test_heights_outside_the_band_are_not_obstacles_and_max_range_cuts_rays():
     o = np.array([0.0, 0.0, 0.5])
     pts = np.array([[1.0, 0.0, 0.05], [0.0, 1.0, 2.5], [-1.0, 0.0, 0.8], [0.0, -3.0, 0.8]])
@@ -120,6 +169,15 @@ def test_npz_round_trip_and_malformed_arrays(tmp_path):
         back = OccupancyGrid.from_arrays(data, str(path))
     assert np.array_equal(back.cells, g.cells) and back.resolution_m == g.resolution_m
     assert np.array_equal(back.origin_xy_m, g.origin_xy_m)
+    # the tops: the walls' highest hits (wall points are 0.3 to 1.5 m up), NaN off them
+    occ = g.cells == OCCUPIED
+    assert np.array_equal(back.top_z_m, g.top_z_m, equal_nan=True)
+    assert np.all(np.isnan(g.top_z_m[~occ])) and np.all((g.top_z_m[occ] > 0.3) & (g.top_z_m[occ] <= 1.5))
+    assert (
+        OccupancyGrid.from_arrays({k: v for k, v in g.to_arrays().items() if k != "top_z_m"}).top_z_m is None
+    )
+    with pytest.raises(ConfigError, match="top_z_m"):
+        OccupancyGrid.from_arrays({**g.to_arrays(), "top_z_m": np.zeros((2, 2))})
     arrays = g.to_arrays()
     with pytest.raises(ConfigError, match="lacks cells"):
         OccupancyGrid.from_arrays({k: v for k, v in arrays.items() if k != "cells"})

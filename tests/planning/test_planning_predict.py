@@ -43,7 +43,8 @@ def _mask(el_deg: tuple[float, float], az_deg: tuple[float, float]) -> np.ndarra
 
 
 def _room(rng: np.random.Generator) -> SeenParts:
-    """Four walls of a 6 x 4 m room and its floor as samples, a pillar of occupied cells."""
+    """Four walls of a 6 x 4 m room and its floor as samples, a crate of occupied cells 0.6 m high
+    and wall cells of any height."""
     walls = []
     for x0, y0, x1, y1, n in ((-3, -2, 3, -2, (0, 1)), (3, -2, 3, 2, (-1, 0)), (3, 2, -3, 2, (0, -1))):
         s = rng.uniform(0, 1, 150)
@@ -57,14 +58,15 @@ def _room(rng: np.random.Generator) -> SeenParts:
     lm = np.repeat(np.arange(4), [150, 150, 150, 200])
     pillar = np.array([[x, y] for x in np.arange(0.5, 0.9, 0.1) for y in np.arange(-0.2, 0.2, 0.1)])
     wall_cells = np.column_stack([np.arange(-3, 3, 0.1), np.full(60, -2.0)])
-    return SeenParts(xyz, lm, lm, normal, lm == 3, np.concatenate([pillar, wall_cells]))
+    top = np.r_[np.full(len(pillar), 0.6), np.full(len(wall_cells), np.inf)]
+    return SeenParts(xyz, lm, lm, normal, lm == 3, np.concatenate([pillar, wall_cells]), top)
 
 
 def _visible_reference(model: SensorModel, parts: SeenParts, resolution_m: float, T, inc: float):
-    """One pose at a time, every test on every sample (the definition); and how many samples
-    occlusion hid."""
+    """One pose at a time, every test on every sample (the definition); how many samples occlusion
+    hid, and how many it would have hid if every occupied cell were of any height."""
     out = np.zeros((len(T), len(parts.xyz)), bool)
-    hidden = 0
+    hidden = hidden_2d = 0
     bin_rad = 2 * np.pi / POLAR_BINS
     for k, Tk in enumerate(T):
         rays = parts.xyz - Tk[:3, 3]
@@ -80,18 +82,22 @@ def _visible_reference(model: SensorModel, parts: SeenParts, resolution_m: float
         ok &= sin_inc >= np.sin(inc)
         d_occ = parts.occupied_xy - Tk[:2, 3]
         b_occ = ((np.arctan2(d_occ[:, 1], d_occ[:, 0]) + np.pi) / bin_rad).astype(np.intp) % POLAR_BINS
-        nearest = np.full(POLAR_BINS, np.inf)
-        np.minimum.at(nearest, b_occ, np.hypot(d_occ[:, 0], d_occ[:, 1]))
+        dist_occ = np.hypot(d_occ[:, 0], d_occ[:, 1])
         for p in np.flatnonzero(ok & ~parts.floor):
             r2 = float(np.hypot(*rays[p, :2]))
             b = int((np.arctan2(rays[p, 1], rays[p, 0]) + np.pi) / bin_rad) % POLAR_BINS
             si = min(max(float(sin_inc[p]), 0.0), 1.0)
             tan_inc = max(si / max(np.sqrt(1.0 - si**2), 1e-9), 0.05)
-            if nearest[b] < r2 - (OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc):
+            margin = OCCLUSION_MARGIN_M + resolution_m + r2 * bin_rad / tan_inc
+            nearer = (b_occ == b) & (dist_occ < r2 - margin)
+            # the ray's height where it passes each nearer cell, against the cell's top
+            z_ray = Tk[2, 3] + (parts.xyz[p, 2] - Tk[2, 3]) * dist_occ[nearer] / r2
+            hidden_2d += bool(nearer.any())
+            if np.any(parts.occupied_top_z[nearer] >= z_ray):
                 ok[p] = False
                 hidden += 1
         out[k] = ok
-    return out, hidden
+    return out, hidden, hidden_2d
 
 
 @pytest.mark.parametrize(
@@ -118,8 +124,10 @@ def test_visibility_of_many_poses_matches_the_one_pose_definition(kind, el_deg, 
     T[:, :3, :3] = R
     T[:, :3, 3] = np.column_stack([rng.uniform(-2.5, 2.5, 25), rng.uniform(-1.5, 1.5, 25), np.full(25, 0.5)])
     got = visible_samples(_Sensors(model), parts, 0.1, "s", T, np.radians(10.0))  # type: ignore[arg-type]
-    want, hidden = _visible_reference(model, parts, 0.1, T, np.radians(10.0))
+    want, hidden, hidden_2d = _visible_reference(model, parts, 0.1, T, np.radians(10.0))
     assert want.sum() > 100 and (want & ~parts.floor[None]).any() and hidden > 0
+    if kind != "laser2d":  # (its samples near its scan plane, 0.5 m up, are hidden by the crate)
+        assert hidden_2d > hidden  # some samples are seen over the crate
     np.testing.assert_array_equal(got, want)
     # the samples in each sensor frame and their ranges, as the plane moments read them
     ok, Q, r = _visibility(_Sensors(model), parts, 0.1, "s", T, np.radians(10.0))  # type: ignore[arg-type]
@@ -189,13 +197,14 @@ def test_a_2d_laser_sees_samples_near_its_scan_plane_at_any_elevation() -> None:
         np.tile([0.0, 1.0, 0.0], (n, 1)),
         np.zeros(n, bool),
         np.zeros((0, 2)),
+        np.zeros(0),
     )
     model = SensorModel("l", "laser2d", 10.0, _mask((-3, 3), (-20, 20)), (0.05, 6.0), 1.0)
     T = np.tile(np.eye(4), (3, 1, 1))
     T[:, :3, :3] = [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # x forward along -y: at the wall
     T[:, :3, 3] = [[0.0, -1.8, 0.5], [0.05, -1.85, 0.48], [-0.1, -1.75, 0.52]]
     got = visible_samples(_Sensors(model), parts, 0.1, "l", T, np.radians(10.0))  # type: ignore[arg-type]
-    want, _ = _visible_reference(model, parts, 0.1, T, np.radians(10.0))
+    want, _, _ = _visible_reference(model, parts, 0.1, T, np.radians(10.0))
     np.testing.assert_array_equal(got, want)
     k, p = np.nonzero(want)
     rays = xyz[p] - T[k, :3, 3]
