@@ -28,6 +28,10 @@ EXTENT_VOXEL_M = 0.10
 """Sample spacing of the planes' seen parts."""
 PLANE_BAND_M = 0.05
 """A map point within this distance of an observed plane belongs to its seen part."""
+WALL_GAP_M = 0.6
+"""Vertical gaps in a wall's seen part up to this tall are filled (a LiDAR's rings on a far wall)."""
+WALL_MAX_NZ = 0.3
+"""A plane whose normal's z is at most this is a wall (vertical enough to fill its gaps)."""
 MIN_DIRECTION_POINTS = 2
 """Points needed in a direction bin for the sensor to count as seeing that way."""
 
@@ -232,4 +236,52 @@ def _extents(
     mask = np.zeros(len(cells), np.int64)
     np.bitwise_or.at(mask, cell_of, bit)
     xyz = (sums / np.bincount(cell_of, minlength=len(cells))[:, None]).astype(np.float32)
-    return xyz, cells[:, 0].copy(), mask
+    return _close_vertical_gaps(xyz, cells[:, 0].copy(), mask, lm_coeffs)
+
+
+def _close_vertical_gaps(
+    xyz: NDArray[np.float32],
+    lm: NDArray[np.int64],
+    mask: NDArray[np.int64],
+    lm_coeffs: dict[int, NDArray[np.float64]],
+) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.int64]]:
+    """The seen parts of the walls with the vertical gaps up to :data:`WALL_GAP_M` filled.
+
+    A LiDAR sees a far wall as its rings, lines a few decimetres apart; a camera that comes close
+    sees the wall between them. Each vertical wall's samples are rasterized in the plane
+    (``EXTENT_VOXEL_M`` pixels, along the wall and up), and in every column a gap between two seen
+    pixels at most WALL_GAP_M tall is filled, with the sensors of both ends. A doorway or a window
+    is taller than that, or has no wall below it."""
+    add_xyz, add_lm, add_mask = [xyz], [lm], [mask]
+    res = EXTENT_VOXEL_M
+    max_gap = round(WALL_GAP_M / res)
+    for j in np.unique(lm):
+        q = np.asarray(lm_coeffs[int(j)], float)
+        n = q[:3] / np.linalg.norm(q[:3])
+        if abs(n[2]) > WALL_MAX_NZ:
+            continue
+        u = np.cross([0.0, 0.0, 1.0], n)
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)  # up the wall
+        sel = np.flatnonzero(lm == j)
+        P = xyz[sel].astype(float)
+        ia = np.floor(P @ u / res).astype(np.int64)
+        ib = np.floor(P @ v / res).astype(np.int64)
+        order = np.lexsort((ib, ia))
+        ia, ib, bits = ia[order], ib[order], mask[sel][order]
+        same_col = ia[1:] == ia[:-1]
+        gap = ib[1:] - ib[:-1] - 1
+        fill = np.flatnonzero(same_col & (gap >= 1) & (gap <= max_gap))
+        if not len(fill):
+            continue
+        reps = gap[fill]
+        col = np.repeat(ia[fill], reps)
+        first = np.repeat(ib[fill] + 1, reps)
+        offs = np.arange(len(col)) - np.repeat(np.cumsum(reps) - reps, reps)
+        row = first + offs
+        p0 = -q[3] / np.linalg.norm(q[:3]) * n
+        pts = p0 + ((col + 0.5) * res)[:, None] * u + ((row + 0.5) * res)[:, None] * v
+        add_xyz.append(pts.astype(np.float32))
+        add_lm.append(np.full(len(pts), j, np.int64))
+        add_mask.append(np.repeat(bits[fill] | bits[fill + 1], reps))
+    return np.concatenate(add_xyz), np.concatenate(add_lm), np.concatenate(add_mask)

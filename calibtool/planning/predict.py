@@ -180,15 +180,22 @@ class SeenParts:
     floor: NDArray[np.bool_]
     occupied_xy: NDArray[np.float64]
     occupied_top_z: NDArray[np.float64]
+    weight: NDArray[np.float64] | None = None
+
+    def weights(self) -> NDArray[np.float64]:
+        """(P,) how many of the seen part's voxel samples each kept sample stands for (1: all kept)."""
+        return np.ones(len(self.xyz)) if self.weight is None else self.weight
 
     @staticmethod
     def of(log: LogBelief) -> SeenParts:
         """Every landmark's samples, at most :data:`MAX_SAMPLES_PER_LANDMARK` (evenly thinned)."""
         keep: list[NDArray[np.intp]] = []
+        stands_for: list[NDArray[np.float64]] = []
         for j in log.landmark_ids:
             idx = np.flatnonzero(log.extent_landmark == j)
             step = max(int(np.ceil(len(idx) / MAX_SAMPLES_PER_LANDMARK)), 1)
             keep.append(idx[::step])
+            stands_for.append(np.full(len(keep[-1]), len(idx) / max(len(keep[-1]), 1)))
         sel = np.concatenate(keep) if keep else np.zeros(0, np.intp)
         lm = log.extent_landmark[sel]
         row = np.searchsorted(log.landmark_ids, lm)
@@ -204,6 +211,7 @@ class SeenParts:
             log.landmark_is_floor[row],
             occ,
             np.where(np.isnan(top), np.inf, top),
+            np.concatenate(stands_for) if stands_for else np.zeros(0),
         )
 
 
@@ -368,7 +376,7 @@ def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
                 vis = vis & (sp_.landmark == lg.obs_landmark[row])
                 if vis.sum() >= MIN_SAMPLES:
                     rms = float(lg.obs_rms_m[row])
-                    ratios.append(int(lg.obs_n_inliers[row]) / vis.sum())
+                    ratios.append(int(lg.obs_n_inliers[row]) / float(sp_.weights()[vis].sum()))
                     rng = float(np.mean(np.linalg.norm(sp_.xyz[vis] - Tk[:3, 3], axis=1)))
                     sig2.append(rms**2)
                     sig2_r2.append(rms**2 / max(rng, 0.1) ** 2)
@@ -405,7 +413,10 @@ def _detection_threshold(  # type: ignore[no-untyped-def]
         vis = visible_samples(belief, sp_, lg.grid.resolution_m, name, poses, inc)
         kk, pp = np.nonzero(vis)
         L = len(lg.landmark_ids)
-        counts_all.append(np.bincount(kk * L + sp_.row[pp], minlength=len(poses) * L).reshape(len(poses), L))
+        cell = kk * L + sp_.row[pp]
+        raw = np.bincount(cell, minlength=len(poses) * L)
+        area = np.bincount(cell, weights=sp_.weights()[pp], minlength=len(poses) * L)
+        counts_all.append(np.where(raw >= MIN_SAMPLES, area, 0.0).reshape(len(poses), L))
     if not counts_all or observed == 0:
         return base
 
@@ -693,7 +704,8 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     kk, pp = np.nonzero(vis)
     bins = kk * L + parts.row[pp]
     counts = np.bincount(bins, minlength=K * L).reshape(K, L)
-    ok = counts >= max(noise.min_visible, MIN_SAMPLES)
+    area = np.bincount(bins, weights=parts.weights()[pp], minlength=K * L).reshape(K, L)
+    ok = (area >= max(noise.min_visible, MIN_SAMPLES)) & (counts >= MIN_SAMPLES)
     if not ok.any():
         return found
     T_so = np.linalg.inv(T_os)
@@ -723,7 +735,7 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     e1 = np.cross(n, helper)
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
     E = np.stack([e1, np.cross(n, e1)], axis=2)  # (G, 3, 2) in-plane basis
-    n_pred = n_vis * noise.inliers_per_sample
+    n_pred = area[ck, cl] * noise.inliers_per_sample
     sigma2 = noise.variances_m2(ranges / n_vis)
     if settings.tilt_sigma_rad > 0:  # a 2D laser: the line its scan plane cuts from each plane
         wide, cov = _line_covariances(n, c, S, n_vis, n_pred, sigma2, settings)

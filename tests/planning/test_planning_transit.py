@@ -104,10 +104,9 @@ def test_transits_are_searched_only_when_the_first_primitives_leave_a_parameter_
 def test_in_the_hall_plan_next_drives_to_a_wall_and_the_cameras_are_determined(tmp_path: Path) -> None:
     """The depth cameras see only the floor from the hall's start: after a figure-eight there,
     which determines the rest, no primitive moves their lever arms or yaw. plan-next drives to a
-    wall; solved with that drive, the Kinect's yaw sigma falls by 10x and more. The prediction may
-    be pessimistic (the map holds only the parts of the far wall the LiDAR saw from the middle of
-    the hall, and whether the LiDAR's planes along the way clear their detection threshold is
-    decided per pose), never optimistic."""
+    wall; solved with that drive, the Kinect's yaw sigma falls by 10x and more, to what was predicted
+    (the map holds the far wall as the LiDAR's rings from the middle of the hall; the camera sees the
+    wall between them, as the belief's gap-filled extents say)."""
     import json
     import sys
 
@@ -144,4 +143,4 @@ def test_in_the_hall_plan_next_drives_to_a_wall_and_the_cameras_are_determined(t
     write_run_dir(solve_logs([first, second], config_from_dict({})), run1, html=False)
     realized = json.loads((run1 / "result.json").read_text())["sensors"]["kinect"]["sigma"]["yaw"]
     assert realized < 0.1 * before
-    assert 0.7 < predicted / realized < 3.0, (predicted, realized)
+    assert 0.7 < predicted / realized < 1.4, (predicted, realized)
