@@ -421,32 +421,31 @@ def build_occupancy_grid(
     crossed_scans = np.zeros(h * w, np.int32)
     hit_low_m = np.full(h * w, np.inf)
     hit_high_m = np.full(h * w, -np.inf)
-    crossed_per_scan: list[NDArray[np.int64]] = []
-    for i, (origin, points) in enumerate(scan_list):
+
+    def scan_hits(i: int, origin: ArrayLike, points: ArrayLike):  # type: ignore[no-untyped-def]
         o, x, y, z = _relative(origin, points, floor_z_m, i)
         reach, band = _reach(x, y, z, *bands)
-        scan = _bin_rays(o, x, y, reach, resolution_m)
         gx = np.floor((x[band] + (o[0] - origin_grid[0])) / resolution_m).astype(np.int64)
         gy = np.floor((y[band] + (o[1] - origin_grid[1])) / resolution_m).astype(np.int64)
         ok = (gx >= 0) & (gx < w) & (gy >= 0) & (gy < h)
-        hit_flat = gy[ok] * w + gx[ok]
-        hit = np.zeros(h * w, bool)
-        hit[hit_flat] = True
-        z_band = z[band][ok].astype(np.float64, copy=False)
-        np.minimum.at(hit_low_m, hit_flat, z_band)
-        np.maximum.at(hit_high_m, hit_flat, z_band)
-        cy, cx = _crossed_cells((h, w), origin_grid, resolution_m, scan)
-        crossed_flat = cy * w + cx
-        crossed_per_scan.append(crossed_flat[~hit[crossed_flat]])
-        hit_scans += hit
+        return o, x, y, z, reach, gy[ok] * w + gx[ok], z[band][ok].astype(np.float64, copy=False)
+
+    # pass 1: the hits, and the height span of each cell's hits over all scans
+    for i, (origin, points) in enumerate(scan_list):
+        *_, hit_flat, z_hit = scan_hits(i, origin, points)
+        hit_scans[np.unique(hit_flat)] += 1
+        np.minimum.at(hit_low_m, hit_flat, z_hit)
+        np.maximum.at(hit_high_m, hit_flat, z_hit)
     ever_hit = hit_scans > 0
     tol_m = 0.25 * resolution_m
-    for i, ((origin, points), crossed_flat) in enumerate(zip(scan_list, crossed_per_scan, strict=True)):
+    # pass 2: the crossings; of a cell something was hit in, only those within its height span
+    for i, (origin, points) in enumerate(scan_list):
+        o, x, y, z, reach, hit_flat, _ = scan_hits(i, origin, points)
+        cy, cx = _crossed_cells((h, w), origin_grid, resolution_m, _bin_rays(o, x, y, reach, resolution_m))
+        crossed_flat = np.setdiff1d(cy * w + cx, hit_flat)  # within one scan a hit wins
         crossed_scans[crossed_flat[~ever_hit[crossed_flat]]] += 1
         cand = crossed_flat[ever_hit[crossed_flat]]
         if len(cand):
-            o, x, y, z = _relative(origin, points, floor_z_m, i)
-            reach, _ = _reach(x, y, z, *bands)
             centre = origin_grid + (np.column_stack([cand % w, cand // w]) + 0.5) * resolution_m
             through = _crossed_within_span(
                 o[:2],
