@@ -303,6 +303,7 @@ def _visibility(  # type: ignore[no-untyped-def]
 
 
 _SLOPE_CAP = 1e3  # steeper is vertical: an obstacle of any height
+_KEY_SPAN_M = 1e3  # the distance span of one polar bin's sort keys
 
 
 def _hidden_by_skyline(
@@ -325,36 +326,19 @@ def _hidden_by_skyline(
     group = np.cumsum(np.r_[True, b[1:] != b[:-1]]) - 1
     lift = group * (4.0 * _SLOPE_CAP)
     running = np.maximum.accumulate(slope + lift) - lift
+    # the cells of the sample's bin nearer than before_m: one search on (bin, distance) keys
+    # (distances are below _KEY_SPAN_M: the reach of any sensor; the keys stay exact to a micrometre)
+    key = b * _KEY_SPAN_M + np.minimum(dist, _KEY_SPAN_M / 2)
     start = np.searchsorted(b, bin_sample, side="left")
-    stop = np.searchsorted(b, bin_sample, side="right")
-    # within the sample's bin: the cells nearer than before_m (dist is sorted inside each bin)
-    s_idx = np.flatnonzero(stop > start)
-    n_before = _count_before(dist, start[s_idx], stop[s_idx], before_m[s_idx])
-    has = n_before > 0
-    last = start[s_idx] + n_before - 1
-    out[s_idx[has]] = running[last[has]] >= np.minimum(slope_sample[s_idx[has]], _SLOPE_CAP)
+    end = np.searchsorted(key, bin_sample * _KEY_SPAN_M + np.minimum(before_m, _KEY_SPAN_M / 2), side="left")
+    has = end > start
+    out[has] = running[end[has] - 1] >= np.minimum(slope_sample[has], _SLOPE_CAP)
     return out
 
 
-def _count_before(
-    dist: NDArray[np.float64], start: NDArray[np.intp], stop: NDArray[np.intp], before_m: NDArray[np.float64]
-) -> NDArray[np.intp]:
-    """For each segment ``dist[start:stop]`` (sorted), how many of its values are below ``before_m``."""
-    # a vectorized binary search over the segments at once
-    lo, hi = start.copy(), stop.copy()
-    while True:
-        active = lo < hi
-        if not active.any():
-            return lo - start
-        mid = (lo + hi) // 2
-        below = np.zeros(len(lo), bool)
-        below[active] = dist[mid[active]] < before_m[active]
-        lo = np.where(active & below, mid + 1, lo)
-        hi = np.where(active & ~below, mid, hi)
-
-
 def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
-    """Per sensor: the median inliers per visible sample and point noise of the solve's planes."""
+    """Per sensor: the median inliers per visible area (the samples' weights) and point noise of
+    the solve's planes."""
     out: dict[str, SensorNoise] = {}
     parts = [SeenParts.of(lg) for lg in belief.logs]
     for k, s in enumerate(belief.sensors):
