@@ -144,8 +144,8 @@ class SensorModel:
 class Grid:
     """Occupancy grid in a log's odom frame: cells (H, W) int8, -1 unknown, 0 free, 1 occupied;
     cell (r, c) covers ``origin_xy_m + [c, r] * resolution_m`` to one cell further. top_z_m (H, W)
-    float32: odom z of each occupied cell's highest hit (NaN elsewhere); None when the file has none
-    (an occupied cell is then of any height)."""
+    float32: each occupied cell's top, as :class:`calibtool.planning.grid.OccupancyGrid` defines
+    it (NaN elsewhere); None when the file has none (an occupied cell is then of any height)."""
 
     origin_xy_m: NDArray[np.float64]
     resolution_m: float

@@ -56,8 +56,7 @@ class OccupancyGrid:
     ``cells`` (H, W) int8 of UNKNOWN / FREE / OCCUPIED, indexed ``[iy, ix]`` (odom frame);
     ``top_z_m`` (H, W) float32 or None: the odom z of the highest hit in each occupied cell and its
     8 neighbours, +inf where that is within :data:`TALL_MARGIN_M` of the height band's top (it may
-    be taller), NaN in the other cells; None:
-    not known, an occupied cell is taken to be of any height.
+    be taller), NaN in the other cells; None: not known, every occupied cell is of any height.
 
     The arrays are read-only copies (the grid is immutable); edits return a new grid.
     """
