@@ -312,6 +312,18 @@ class ReseedSettings(Strict):
 
     translation_m: PositiveFloat = 0.1
     rotation_rad: PositiveFloat = Field(default=0.087, description="about 5 degrees")
+    turning_sweep_rad: PositiveFloat = Field(
+        default=0.026,
+        description="about 1.5 degrees: a LiDAR whose keyframe sweeps the wheel odometry deskewed through "
+        "the guess (its own odometry disagreeing) turned more than this over a sweep on average (counting "
+        "the other keyframes as 0) is measured again from a solution farther than turning_translation_m / "
+        "turning_rotation_rad from the guess: the turn carries the guess's tilt and lever arm into the "
+        "planes. A 4 Hz LiDAR in a sparse hall driving a figure-eight of 0.6 m radius (9.2 degrees on "
+        "average) came out 0.6 degree off in yaw at 8 sigma from a guess 41 mm / 2.7 degrees off; the "
+        "figure-eight and corridor samples (0.7 and 0.6 degree) are not measured again",
+    )
+    turning_translation_m: PositiveFloat = 0.005
+    turning_rotation_rad: PositiveFloat = Field(default=0.0017, description="about 0.1 degree")
     time_offset_s: PositiveFloat = Field(
         default=0.002,
         description="a clock offset solved farther than this (and than 2 sigma) from the one the clouds "

@@ -102,6 +102,10 @@ class SensorMeasurements:
     the solver's offset for this sensor is relative to it."""
     losses: list[Loss] = field(default_factory=list)
     """Unreadable regions met by a reader of its own (a forked worker's), beside the log's."""
+    guess_deskew_turns_rad: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    """Per keyframe sweep that the wheel odometry deskewed through ``guess`` (its own odometry
+    disagreed, or there was none): the angle the sensor turned over it, rad. Such a sweep carries
+    the guess's errors into its planes while it turns (``frontend.reseed.turning_sweep_rad``)."""
 
     @property
     def T_base_sensor_start(self) -> NDArray[np.float64]:
@@ -253,8 +257,10 @@ def _agree(own: NDArray[np.float64], wheel: NDArray[np.float64]) -> bool:
 
 def _deskewed(
     cloud: PointCloud, own_at: PoseFunction | None, wheel_sensor: PoseFunction
-) -> NDArray[np.float64]:
-    """The cloud's points in the sensor frame at its header stamp (motion during the sweep undone).
+) -> tuple[NDArray[np.float64], float | None]:
+    """The cloud's points in the sensor frame at its header stamp (motion during the sweep undone),
+    and the angle the sensor turned over the sweep when the wheel odometry deskewed it (None: its
+    own odometry did, or there was nothing to undo).
 
     The sensor's own odometry is preferred (it does not depend on the extrinsic), but LiDAR odometry
     fails where the scene is degenerate (a corridor: it stops moving along the axis), so it is used
@@ -262,20 +268,21 @@ def _deskewed(
     """
     P = np.asarray(cloud.points_xyz, float)
     if cloud.point_stamps_ns is None or np.ptp(cloud.point_stamps_ns) == 0:
-        return P
+        return P, None
     span = np.array(
         [cloud.stamp_ns, int(cloud.point_stamps_ns.min()), int(cloud.point_stamps_ns.max())], np.int64
     )
     span = np.array([span.min(), span.max()], np.int64)
+    wheel = relative_motions(*wheel_sensor(span)[:, None])[0]
     if own_at is not None:
         try:
             own = relative_motions(*own_at(span)[:, None])[0]
-            wheel = relative_motions(*wheel_sensor(span)[:, None])[0]
             if _agree(own, wheel):
-                return deskew_points(P, cloud.point_stamps_ns, own_at, cloud.stamp_ns)
+                return deskew_points(P, cloud.point_stamps_ns, own_at, cloud.stamp_ns), None
         except FrontendError:
             pass  # sweep outside the sensor odometry's span (first sweep): use wheel odometry
-    return deskew_points(P, cloud.point_stamps_ns, wheel_sensor, cloud.stamp_ns)
+    turn = rotation_angle_rad(wheel[:3, :3])
+    return deskew_points(P, cloud.point_stamps_ns, wheel_sensor, cloud.stamp_ns), float(turn)
 
 
 def held_pose_params(setup: SensorSetup) -> dict[str, str]:
@@ -366,6 +373,7 @@ def measure_sensor(
     traj: SensorTrajectory | None = None
     planes: list[PlaneObs] = []
     map_points: dict[int, NDArray[np.float32]] = {}
+    guess_turns: list[float] = []  # per keyframe sweep deskewed by the wheels through X0: its turn, rad
     wheel_sensor = sensor_pose_function(base_at, X0)
     wheel_deskew = None if deskew_extrinsic is None else sensor_pose_function(base_at, deskew_extrinsic)
     extract = _plane_extractor(setup, cfg)
@@ -373,9 +381,11 @@ def measure_sensor(
     def take(cloud: PointCloud, own_at: PoseFunction | None) -> None:
         """Planes and map points of a keyframe's cloud."""
         if wheel_deskew is None:
-            P = _deskewed(cloud, own_at, wheel_sensor)
+            P, turn = _deskewed(cloud, own_at, wheel_sensor)
+            if turn is not None:  # through the guess
+                guess_turns.append(turn)
         else:
-            P = _deskewed(cloud, None, wheel_deskew)
+            P, _ = _deskewed(cloud, None, wheel_deskew)
         planes.extend(extract(P, setup.name, cloud.stamp_ns))
         pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
         map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
@@ -403,6 +413,7 @@ def measure_sensor(
     if not one_pass:
         planes.clear()
         map_points.clear()
+        guess_turns.clear()
         key_set = set(int(k) for k in keys)
         own_at = traj.pose_function() if traj is not None else None
         for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}, shift_ns, sweep_ns):
@@ -446,6 +457,7 @@ def measure_sensor(
         reseeded,
         stats["outside"],
         time_shift_s,
+        guess_deskew_turns_rad=np.asarray(guess_turns, float),
     )
 
 

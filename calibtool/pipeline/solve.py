@@ -394,16 +394,18 @@ def _reassociate(indices: list[_LogIndex], cfg: CalibConfig) -> Callable[[SolveO
 
 
 def far_from_guess(
-    first: LogMeasurements, out: SolveOutput, cfg: CalibConfig
+    logs: Sequence[LogMeasurements], out: SolveOutput, cfg: CalibConfig
 ) -> dict[str, NDArray[np.float64]]:
     """Solved extrinsics (by sensor) farther than ``frontend.reseed`` from the guess they were measured with.
 
     Only sensors the data determine count: a lever arm the motion cannot see drifts within its
-    prior (docs/observability.md) and is no better a guess than the log's.
+    prior (docs/observability.md) and is no better a guess than the log's. A LiDAR whose turning
+    sweeps were deskewed by the wheels through the guess (``frontend.reseed.turning_sweep_rad``)
+    is held to the tighter ``turning_*`` limits.
     """
     lim = cfg.frontend.reseed
     far = {}
-    for name, m in first.sensors.items():
+    for name, m in logs[0].sensors.items():
         est = out.sensors.get(name)
         if est is None:
             continue
@@ -411,9 +413,22 @@ def far_from_guess(
         if any(v != "observable" for v in est.observability.values()):
             continue
         dt, dr = pose_error(est.T_base_sensor, guess)
-        if dt > lim.translation_m or dr > lim.rotation_rad:
+        max_t, max_r = lim.translation_m, lim.rotation_rad
+        if guess_deskew_turn_rad(logs, name) > lim.turning_sweep_rad:
+            max_t, max_r = min(max_t, lim.turning_translation_m), min(max_r, lim.turning_rotation_rad)
+        if dt > max_t or dr > max_r:
             far[name] = np.asarray(est.T_base_sensor, float)
     return far
+
+
+def guess_deskew_turn_rad(logs: Sequence[LogMeasurements], sensor: str) -> float:
+    """The angle ``sensor`` turned over its keyframe sweeps deskewed by the wheels through the guess,
+    averaged over all its keyframes (the others counting 0), rad."""
+    turns = [
+        float(np.sum(log.sensors[sensor].guess_deskew_turns_rad)) for log in logs if sensor in log.sensors
+    ]
+    n = sum(len(log.sensors[sensor].keyframe_stamps_ns) for log in logs if sensor in log.sensors)
+    return sum(turns) / n if n else 0.0
 
 
 def time_offsets_to_remeasure(first: LogMeasurements, out: SolveOutput, cfg: CalibConfig) -> dict[str, float]:
@@ -746,7 +761,7 @@ def solve_logs(
         return logs, problem, out, indices
 
     logs, problem, out, indices = measure_and_solve(None, None, "solving")
-    far = far_from_guess(logs[0], out, cfg) if out.status != "failed" else {}
+    far = far_from_guess(logs, out, cfg) if out.status != "failed" else {}
     max_rounds = cfg.frontend.reseed.max_time_offset_rounds
     shifts = time_offsets_to_remeasure(logs[0], out, cfg) if out.status != "failed" and max_rounds else {}
     rounds = 0

@@ -165,3 +165,27 @@ def test_a_lidar_measured_again_deskews_its_sweeps_with_the_wheels_through_the_s
         first = measure_sensor(log, cfg, re05, odom, np.random.default_rng(0))
     assert any(own_at is not None for own_at, _ in calls)  # a first measurement uses its own odometry
     assert not any("deskewed with the wheel odometry" in n for n in first.notes)
+
+
+def test_sweeps_the_wheels_deskew_through_the_guess_keep_their_turn(monkeypatch):
+    import calibtool.pipeline.measure as measure
+
+    log, cfg, setup, odom = _front_end({})
+    re05 = next(s for s in setup.sensors if s.name == "re05")
+    with log:
+        first = measure_sensor(log, cfg, re05, odom, np.random.default_rng(0))
+    # the figure-eight sample: the LiDAR's own odometry agrees with the wheels on most sweeps
+    assert 0 < len(first.guess_deskew_turns_rad) < len(first.keyframe_stamps_ns) / 4
+    monkeypatch.setattr(measure, "_agree", lambda own, wheel: False)
+    log, cfg, setup, odom = _front_end({})
+    with log:
+        wheels = measure_sensor(log, cfg, re05, odom, np.random.default_rng(0))
+    turns = wheels.guess_deskew_turns_rad
+    assert len(turns) == len(wheels.keyframe_stamps_ns)  # every keyframe sweep, through the guess
+    assert np.all(turns >= 0) and turns.max() > np.radians(5)  # it spins at 0.8 rad/s over 0.25 s sweeps
+    log, cfg, setup, odom = _front_end({})
+    with log:
+        solved = measure_sensor(
+            log, cfg, re05, odom, np.random.default_rng(0), deskew_extrinsic=re05.T_base_sensor_init
+        )
+    assert len(solved.guess_deskew_turns_rad) == 0  # through a solved extrinsic, not the guess
