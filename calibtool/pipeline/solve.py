@@ -424,11 +424,9 @@ def far_from_guess(
 def guess_deskew_turn_rad(logs: Sequence[LogMeasurements], sensor: str) -> float:
     """The angle ``sensor`` turned over its keyframe sweeps deskewed by the wheels through the guess,
     averaged over all its keyframes (the others counting 0), rad."""
-    turns = [
-        float(np.sum(log.sensors[sensor].guess_deskew_turns_rad)) for log in logs if sensor in log.sensors
-    ]
-    n = sum(len(log.sensors[sensor].keyframe_stamps_ns) for log in logs if sensor in log.sensors)
-    return sum(turns) / n if n else 0.0
+    ms = [log.sensors[sensor] for log in logs if sensor in log.sensors]
+    n = sum(len(m.keyframe_stamps_ns) for m in ms)
+    return sum(float(np.sum(m.guess_deskew_turns_rad)) for m in ms) / n if n else 0.0
 
 
 def time_offsets_to_remeasure(first: LogMeasurements, out: SolveOutput, cfg: CalibConfig) -> dict[str, float]:
