@@ -67,6 +67,12 @@ class SensorTrajectory:
         return pose_interpolator(self.stamps_ns, self.T_first_sensor, f"{self.sensor_type} odometry")
 
 
+def poses_from_first(kiss_poses: list[NDArray[np.float64]]) -> NDArray[np.float64]:
+    """(N, 4, 4) kiss-icp poses relative to the first (:attr:`SensorTrajectory.T_first_sensor`)."""
+    T = np.stack(kiss_poses)
+    return np.asarray(np.linalg.inv(T[0])[None] @ T, float)
+
+
 def kiss_config(settings: KissSettings) -> KISSConfig:
     """kiss-icp's config from our :class:`KissSettings`, every field explicit."""
     from kiss_icp.config import KISSConfig
@@ -183,13 +189,16 @@ def run_sensor_odometry(
     sensor_type: str,
     settings: FrontendConfig,
     predict_motion: MotionPredictor | None = None,
+    on_pose: Callable[[list[int], list[NDArray[np.float64]]], None] | None = None,
 ) -> SensorTrajectory:
     """Run KISS-ICP over one sensor's clouds (in time order) and return its trajectory.
 
     sensor_type: ``"lidar"`` or ``"rgbd"``, selects ``settings.kiss.<type>``. predict_motion: optional
     wheel-odometry prediction (see :func:`wheel_motion_predictor`) seeding each frame's initial guess
-    and deskew motion, used when ``seed_with_wheel_odometry`` is set. Raises :class:`FrontendError`
-    when clouds are out of order or fewer than two frames can be registered.
+    and deskew motion, used when ``seed_with_wheel_odometry`` is set. on_pose: called after each
+    registered frame with the pose stamps and kiss-icp poses so far (its poses are final once
+    returned: a caller may use the trajectory up to there while the rest is registered). Raises
+    :class:`FrontendError` when clouds are out of order or fewer than two frames can be registered.
     """
     from kiss_icp.kiss_icp import KissICP
 
@@ -220,11 +229,12 @@ def run_sensor_odometry(
         stamps.append(stamp)
         poses.append(np.array(odom.last_pose, float))
         n_points.append(len(source))
-    T = np.stack(poses)
+        if on_pose is not None:
+            on_pose(stamps, poses)
     return SensorTrajectory(
         sensor_type=str(getattr(sensor_type, "value", sensor_type)),
         stamps_ns=np.asarray(stamps, np.int64),
-        T_first_sensor=np.linalg.inv(T[0])[None] @ T,
+        T_first_sensor=poses_from_first(poses),
         n_points=np.asarray(n_points, np.int64),
         skipped_stamps_ns=np.asarray(skipped, np.int64),
         register_time_s=np.asarray(durations, float),

@@ -1,13 +1,17 @@
 """Front end of one log: wheel odometry, sensor odometry, keyframes, planes and the initial guesses.
 
-Reads the log twice per sensor that runs KISS-ICP (once for KISS-ICP over every cloud, once for
-planes on keyframes), once per sensor that does not (:func:`needs_sensor_odometry`), so memory is
-bounded by the keyframes, not by the log's length.
+Reads the log once per sensor. A sensor that runs KISS-ICP (:func:`needs_sensor_odometry`) has its
+keyframes' planes extracted while KISS-ICP runs, each keyframe as soon as its sweep lies inside the
+trajectory registered so far (one frame later: the deskew then interpolates exactly as over the
+whole trajectory); with more than one job, idle workers extract them. Memory is bounded by the
+keyframes, not by the log's length.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import queue
+from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property, partial
@@ -22,7 +26,12 @@ from calibtool.errors import FrontendError, LogError
 from calibtool.frontend.floor import find_floor_in_sensor
 from calibtool.frontend.handeye import HandEyeInit, ParamStatus, init_extrinsic
 from calibtool.frontend.keyframes import KeyframeStream, SteadyMask, select_keyframes, steady_turning
-from calibtool.frontend.kiss import SensorTrajectory, run_sensor_odometry, wheel_motion_predictor
+from calibtool.frontend.kiss import (
+    SensorTrajectory,
+    poses_from_first,
+    run_sensor_odometry,
+    wheel_motion_predictor,
+)
 from calibtool.frontend.lines import SCAN_UNSEEN_PARAMS, extract_lines
 from calibtool.frontend.motion import (
     PoseFunction,
@@ -238,6 +247,71 @@ def _clouds(
         yield rec
 
 
+def _sweep_end_ns(cloud: PointCloud) -> int:
+    """The latest time a cloud's deskew asks its sensor's trajectory for: its header stamp or last
+    point time."""
+    if cloud.point_stamps_ns is None or not len(cloud.point_stamps_ns):
+        return int(cloud.stamp_ns)
+    return max(int(cloud.stamp_ns), int(cloud.point_stamps_ns.max()))
+
+
+@dataclass(frozen=True)
+class PlaneHelpers:
+    """A KISS-ICP sensor's keyframe clouds, handed from its worker to idle workers, which extract
+    their planes while KISS-ICP runs (:func:`measure_sensors`).
+
+    todo: queue of ``(slot, points (N, 3) in the sensor frame, stamp_ns)``; done: queue of
+    ``(slot, planes or the exception raised)``; closed: set once no more clouds will come.
+    """
+
+    todo: Any
+    done: Any
+    closed: Any
+
+    @classmethod
+    def make(cls, ctx: Any) -> PlaneHelpers:
+        return cls(ctx.Queue(), ctx.Queue(), ctx.Event())
+
+    def collect(
+        self,
+        slots: list[list[PlaneObs] | None],
+        extract: Callable[[NDArray[np.float64], str, int], list[PlaneObs]],
+        sensor: str,
+    ) -> None:
+        """Close the queue and fill every slot handed out: the clouds no helper took are extracted
+        here, the others' planes are waited for."""
+        self.closed.set()
+        missing = {k for k, found in enumerate(slots) if found is None}
+        while missing:
+            try:
+                slot, P, stamp = self.todo.get_nowait()
+                found: Any = extract(P, sensor, stamp)
+            except queue.Empty:
+                try:
+                    slot, found = self.done.get(timeout=0.05)
+                except queue.Empty:
+                    continue
+            if isinstance(found, BaseException):
+                raise found
+            slots[slot] = found
+            missing.discard(slot)
+
+    def serve(self, extract: Callable[[NDArray[np.float64], str, int], list[PlaneObs]], sensor: str) -> None:
+        """Extract the clouds handed out until the queue is closed and empty."""
+        while True:
+            try:
+                slot, P, stamp = self.todo.get(timeout=0.05)
+            except queue.Empty:
+                if self.closed.is_set():
+                    return
+                continue
+            try:
+                found: Any = extract(P, sensor, stamp)
+            except Exception as err:  # raised again by the sensor's own worker
+                found = err
+            self.done.put((slot, found))
+
+
 # Sensor odometry used for deskewing only when its motion over the sweep agrees with the wheels.
 _DESKEW_GATE_M = 0.02
 _DESKEW_GATE_RAD = np.radians(1.0)
@@ -346,6 +420,7 @@ def measure_sensor(
     guess: NDArray[np.float64] | None = None,
     time_shift_s: float = 0.0,
     deskew_extrinsic: NDArray[np.float64] | None = None,
+    helpers: PlaneHelpers | None = None,
 ) -> SensorMeasurements:
     """KISS-ICP, keyframes, planes and the initial extrinsic of one sensor.
 
@@ -354,6 +429,8 @@ def measure_sensor(
     time_shift_s: the sensor's clock offset as known, added to its stamps before measuring.
     deskew_extrinsic: a solved extrinsic to deskew the sweeps with, through the wheel odometry,
     instead of the sensor's own odometry (``frontend.reseed.deskew_with_wheels``).
+    helpers: where other processes take the keyframe clouds of a KISS-ICP sensor to extract their
+    planes (:func:`measure_sensors`); the same planes as extracted here.
     """
     shift_ns = round(time_shift_s * 1e9)
     sweep_ns = _sweep_period_ns(log, setup) if setup.type.value == "lidar" else 0
@@ -371,12 +448,13 @@ def measure_sensor(
 
     notes: list[str] = []
     traj: SensorTrajectory | None = None
-    planes: list[PlaneObs] = []
+    slots: list[list[PlaneObs] | None] = []  # per keyframe taken, its planes (None: with a helper)
     map_points: dict[int, NDArray[np.float32]] = {}
     guess_turns: list[float] = []  # per keyframe sweep deskewed by the wheels through X0: its turn, rad
     wheel_sensor = sensor_pose_function(base_at, X0)
     wheel_deskew = None if deskew_extrinsic is None else sensor_pose_function(base_at, deskew_extrinsic)
     extract = _plane_extractor(setup, cfg)
+    handing = helpers
 
     def take(cloud: PointCloud, own_at: PoseFunction | None) -> None:
         """Planes and map points of a keyframe's cloud."""
@@ -386,23 +464,65 @@ def measure_sensor(
                 guess_turns.append(turn)
         else:
             P, _ = _deskewed(cloud, None, wheel_deskew)
-        planes.extend(extract(P, setup.name, cloud.stamp_ns))
+        if handing is None:
+            slots.append(extract(P, setup.name, cloud.stamp_ns))
+        else:
+            handing.todo.put((len(slots), P, cloud.stamp_ns))
+            slots.append(None)
         pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
         map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
 
+    def restart() -> None:
+        """Forget the keyframes taken so far (those with a helper finished first)."""
+        if handing is not None:
+            handing.collect(slots, extract, setup.name)
+        slots.clear()
+        map_points.clear()
+        guess_turns.clear()
+
     one_pass = not needs_sensor_odometry(setup, cfg)
+    stream = KeyframeStream(base_at, fe.keyframes, steady)
     if one_pass:  # keyframes chosen as the clouds come: the log is read once
-        stream = KeyframeStream(base_at, fe.keyframes, steady)
         for cloud in tee():
             if len(stamps) > 1 and cloud.stamp_ns <= stamps[-2]:
                 one_pass = False  # header stamps out of order: choose among the sorted stamps below
             elif one_pass and stream.accept(cloud.stamp_ns):
                 take(cloud, None)
     else:
+        # keyframes chosen as the clouds come, each taken once a pose later than its sweep is
+        # registered: the trajectory's interpolation over the sweep is then the whole one's
+        pending: deque[PointCloud] = deque()
+        in_order = True
+
+        def tee_keys() -> Iterator[PointCloud]:
+            nonlocal in_order
+            for c in tee():
+                if len(stamps) > 1 and c.stamp_ns <= stamps[-2]:
+                    in_order = False  # kiss-icp refuses it; the keyframes are chosen below
+                elif in_order and stream.accept(c.stamp_ns):
+                    pending.append(c)
+                yield c
+
+        def on_pose(pose_stamps: list[int], kiss_poses: list[NDArray[np.float64]]) -> None:
+            if not (in_order and pending and _sweep_end_ns(pending[0]) < pose_stamps[-1]):
+                return
+            own = pose_interpolator(pose_stamps, poses_from_first(kiss_poses), f"{setup.type.value} odometry")
+            while pending and _sweep_end_ns(pending[0]) < pose_stamps[-1]:
+                take(pending.popleft(), own)
+
         try:
-            traj = run_sensor_odometry(tee(), setup.type.value, fe, wheel_motion_predictor(base_at, X0))
+            traj = run_sensor_odometry(
+                tee_keys(), setup.type.value, fe, wheel_motion_predictor(base_at, X0), on_pose
+            )
         except FrontendError as err:
             notes.append(f"{setup.name}: no sensor odometry ({err})")
+        if traj is not None and in_order:
+            own_at = traj.pose_function()
+            while pending:  # sweeps past the last pose: the whole trajectory, as for any other
+                take(pending.popleft(), own_at)
+        else:
+            pending.clear()
+            restart()
     if not stamps:
         raise LogError(
             f"sensor {setup.name}: no valid cloud on {setup.topic} inside the odometry's time span "
@@ -410,16 +530,19 @@ def measure_sensor(
         )
     cloud_stamps = np.unique(np.asarray(stamps, np.int64))
     keys = cloud_stamps[select_keyframes(cloud_stamps, base_at, fe.keyframes, steady)]
-    if not one_pass:
-        planes.clear()
-        map_points.clear()
-        guess_turns.clear()
+    if len(map_points) != len(keys) or not np.array_equal(np.fromiter(map_points, np.int64), keys):
+        # stamps out of order, or no sensor odometry: the keyframes from the sorted stamps, read again
+        restart()
+        handing = None
         key_set = set(int(k) for k in keys)
-        own_at = traj.pose_function() if traj is not None else None
+        whole = traj.pose_function() if traj is not None else None
         for cloud in _clouds(log, setup.topic, odom, {"read": 0, "outside": 0}, shift_ns, sweep_ns):
             if cloud.stamp_ns in key_set:
                 key_set.discard(cloud.stamp_ns)
-                take(cloud, own_at)
+                take(cloud, whole)
+    if handing is not None:
+        handing.collect(slots, extract, setup.name)
+    planes = [p for found in slots for p in (found or [])]
     init = _initialize(setup, X0, traj, planes, odom, cfg, notes)
     reseeded = None
     if guess is not None:
@@ -490,7 +613,10 @@ def measure_sensors(
     With ``jobs > 1`` (and where processes can fork) each sensor is measured in a forked process
     reading its own handle on ``path``: KISS-ICP is one sensor's work at a time, so two cores
     measure a LiDAR and two depth cameras in about the LiDAR's time. Sensors that run KISS-ICP
-    (:func:`needs_sensor_odometry`) start first. Every sensor draws from its own generator
+    (:func:`needs_sensor_odometry`) start first; each hands its keyframe clouds to a helper task
+    (:class:`PlaneHelpers`) queued after the sensors, so that a worker done with its sensors
+    extracts the planes while KISS-ICP goes on (what no helper took, the sensor's worker extracts
+    itself once KISS-ICP is done). Every sensor draws from its own generator
     (``seed`` + its index), and the losses a worker's reader meets come back in
     :attr:`SensorMeasurements.losses` (:func:`log_losses` merges them), so the result does not
     depend on ``jobs``.
@@ -503,7 +629,8 @@ def measure_sensors(
     todo = [j for j in range(len(sensors)) if j not in out]
     if out and done is not None:
         done(len(out), ", ".join(sensors[j].name for j in sorted(out)))
-    jobs = min(jobs, len(todo))
+    # a KISS-ICP sensor keeps a second worker busy with its planes, even alone
+    jobs = min(jobs, len(todo) + sum(needs_sensor_odometry(sensors[j], cfg) for j in todo))
     if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         for j in todo:
             s = sensors[j]
@@ -513,10 +640,16 @@ def measure_sensors(
                 done(len(out), s.name)
         return {s.name: out[j] for j, s in enumerate(sensors)}
     order = sorted(todo, key=lambda j: not needs_sensor_odometry(sensors[j], cfg))
-    _FORKED[:] = [(path, cfg, sensors, odom, rngs, guesses, time_shifts_s, deskew)]
+    ctx = multiprocessing.get_context("fork")
+    helpers = {j: PlaneHelpers.make(ctx) for j in order if needs_sensor_odometry(sensors[j], cfg)}
+    # the sensors first (KISS-ICP's first), then a helper per KISS-ICP sensor for the idle workers
+    tasks = [(j, False) for j in order] + [(j, True) for j in helpers]
+    _FORKED[:] = [(path, cfg, sensors, odom, rngs, guesses, time_shifts_s, deskew, helpers)]
     try:
-        with multiprocessing.get_context("fork").Pool(jobs) as pool:
-            for j, m in pool.imap_unordered(_measure_forked, order):
+        with ctx.Pool(jobs) as pool:
+            for j, m in pool.imap_unordered(_measure_forked, tasks):
+                if m is None:  # a helper's task
+                    continue
                 out[j] = m
                 if done is not None:
                     done(len(out), sensors[j].name)
@@ -525,12 +658,24 @@ def measure_sensors(
     return {s.name: out[j] for j, s in enumerate(sensors)}
 
 
-def _measure_forked(j: int) -> tuple[int, SensorMeasurements]:
-    path, cfg, sensors, odom, rngs, guesses, shifts, deskew = _FORKED[0]
+def _measure_forked(task: tuple[int, bool]) -> tuple[int, SensorMeasurements | None]:
+    path, cfg, sensors, odom, rngs, guesses, shifts, deskew, helpers = _FORKED[0]
+    j, helping = task
     s = sensors[j]
+    if helping:
+        helpers[j].serve(_plane_extractor(s, cfg), s.name)
+        return j, None
     with open_log([path]) as log:
         m = measure_sensor(
-            log, cfg, s, odom, rngs[j], guesses.get(s.name), shifts.get(s.name, 0.0), deskew.get(s.name)
+            log,
+            cfg,
+            s,
+            odom,
+            rngs[j],
+            guesses.get(s.name),
+            shifts.get(s.name, 0.0),
+            deskew.get(s.name),
+            helpers.get(j),
         )
         m.losses = list(log.losses)
     return j, m

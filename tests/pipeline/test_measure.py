@@ -1,14 +1,17 @@
 """The front end of one log: which sensors run KISS-ICP, and sensors measured in forked processes."""
 
+import multiprocessing
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from calibtool.config import config_from_dict
 from calibtool.io import Loss, LostTopic, open_log
 from calibtool.pipeline.discover import discover
 from calibtool.pipeline.measure import (
+    PlaneHelpers,
     SensorMeasurements,
     load_wheel_odometry,
     log_losses,
@@ -53,10 +56,10 @@ def _kinect(motion: bool) -> tuple[SensorMeasurements, int]:
     return m, reads.count([kinect.topic])
 
 
-def test_a_depth_camera_is_measured_without_kiss_icp_in_one_read_unless_its_motion_counts():
+def test_a_depth_camera_is_measured_without_kiss_icp_unless_its_motion_counts_in_one_read_either_way():
     (off, reads_off), (on, reads_on) = _kinect(False), _kinect(True)
     assert off.trajectory is None and on.trajectory is not None
-    assert (reads_off, reads_on) == (1, 2)
+    assert (reads_off, reads_on) == (1, 1)  # with KISS-ICP, its keyframes are taken as it runs
     assert off.n_clouds > 100 and 20 < len(off.keyframe_stamps_ns) < off.n_clouds
     assert off.planes and set(off.map_points) == {int(t) for t in off.keyframe_stamps_ns}
     assert off.init is not None  # the floor still gives z, roll and pitch
@@ -189,3 +192,76 @@ def test_sweeps_the_wheels_deskew_through_the_guess_keep_their_turn(monkeypatch)
             log, cfg, re05, odom, np.random.default_rng(0), deskew_extrinsic=re05.T_base_sensor_init
         )
     assert len(solved.guess_deskew_turns_rad) == 0  # through a solved extrinsic, not the guess
+
+
+def _re05(stream_keys: bool = True) -> tuple[SensorMeasurements, int]:
+    """The LiDAR measured as usual, or (``stream_keys=False``) with no keyframe taken while
+    KISS-ICP runs, and how often its topic was read."""
+    import calibtool.pipeline.measure as measure
+
+    log, cfg, setup, odom = _front_end({})
+    re05 = next(s for s in setup.sensors if s.name == "re05")
+    reads = []
+    messages = log.messages
+
+    def counted(topics=None, **kw):  # type: ignore[no-untyped-def]
+        reads.append(topics)
+        return messages(topics=topics, **kw)
+
+    log.messages = counted  # type: ignore[method-assign]
+    stream = measure.KeyframeStream
+    with pytest.MonkeyPatch.context() as mp:
+        if not stream_keys:
+            mp.setattr(measure, "KeyframeStream", lambda *a: SimpleNamespace(accept=lambda t: False))
+        with log:
+            m = measure_sensor(log, cfg, re05, odom, np.random.default_rng(0))
+    assert measure.KeyframeStream is stream
+    return m, reads.count([re05.topic])
+
+
+def test_a_lidars_keyframes_taken_while_kiss_icp_runs_are_those_of_a_second_read_with_its_whole_odometry():
+    (streamed, reads), (again, reads_again) = _re05(), _re05(stream_keys=False)
+    assert (reads, reads_again) == (2, 3)  # its first cloud looked at for a time field, then one read
+    assert streamed.trajectory is not None and len(streamed.planes) > 100
+    _same(streamed, again)  # the sweeps deskewed by the trajectory so far as by the whole one
+    assert np.allclose(streamed.guess_deskew_turns_rad, again.guess_deskew_turns_rad, atol=1e-12)
+
+
+def _planes_of(P, sensor, stamp_ns):  # type: ignore[no-untyped-def]
+    if stamp_ns == 13:
+        raise ValueError("cloud 13 is bad")
+    return [(sensor, stamp_ns, float(P.sum()))]
+
+
+def test_clouds_no_helper_took_are_extracted_by_the_sensors_own_worker_in_order():
+    helpers = PlaneHelpers.make(multiprocessing.get_context("fork"))
+    slots: list = []
+    for k in range(5):
+        helpers.todo.put((k, np.full((3, 3), float(k)), 100 + k))
+        slots.append(None)
+    helpers.collect(slots, _planes_of, "lidar")  # nobody serves: no wait, every slot filled
+    assert slots == [[("lidar", 100 + k, 9.0 * k)] for k in range(5)]
+
+
+def test_a_helper_in_another_process_extracts_and_its_error_is_raised_by_the_sensors_worker():
+    ctx = multiprocessing.get_context("fork")
+    helpers = PlaneHelpers.make(ctx)
+    helper = ctx.Process(target=helpers.serve, args=(_planes_of, "lidar"))
+    helper.start()
+    try:
+        slots: list = []
+        for k in range(20):
+            helpers.todo.put((k, np.ones((2, 3)), 100 + k))
+            slots.append(None)
+        helpers.collect(slots, _planes_of, "lidar")
+        assert slots == [[("lidar", 100 + k, 6.0)] for k in range(20)]
+        helpers = PlaneHelpers.make(ctx)
+        helper.join(5)
+        helper = ctx.Process(target=helpers.serve, args=(_planes_of, "lidar"))
+        helper.start()
+        helpers.todo.put((0, np.ones((2, 3)), 13))
+        with pytest.raises(ValueError, match="cloud 13 is bad"):
+            helpers.collect([None], _planes_of, "lidar")
+    finally:
+        helper.join(5)
+        assert not helper.is_alive()  # it stops once the queue is closed and empty
