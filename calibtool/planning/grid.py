@@ -437,11 +437,15 @@ def build_occupancy_grid(
         np.maximum.at(hit_high_m, hit_flat, z_hit)
     ever_hit = hit_scans > 0
     tol_m = 0.25 * resolution_m
+    hit_here = np.zeros(h * w, bool)  # this scan's hits, cleared after each scan
     # pass 2: the crossings; of a cell something was hit in, only those within its height span
     for i, (origin, points) in enumerate(scan_list):
         o, x, y, z, reach, hit_flat, _ = scan_hits(i, origin, points)
         cy, cx = _crossed_cells((h, w), origin_grid, resolution_m, _bin_rays(o, x, y, reach, resolution_m))
-        crossed_flat = np.setdiff1d(cy * w + cx, hit_flat)  # within one scan a hit wins
+        crossed_flat = cy * w + cx  # distinct and increasing (row-major)
+        hit_here[hit_flat] = True
+        crossed_flat = crossed_flat[~hit_here[crossed_flat]]  # within one scan a hit wins
+        hit_here[hit_flat] = False
         crossed_scans[crossed_flat[~ever_hit[crossed_flat]]] += 1
         cand = crossed_flat[ever_hit[crossed_flat]]
         if len(cand):
