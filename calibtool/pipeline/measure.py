@@ -255,48 +255,78 @@ def _sweep_end_ns(cloud: PointCloud) -> int:
     return max(int(cloud.stamp_ns), int(cloud.point_stamps_ns.max()))
 
 
-@dataclass(frozen=True)
+MAX_HANDED = 4
+"""Keyframe clouds a sensor's worker has out with the helpers at most; beyond, it extracts the next
+itself (no helper may be free: the clouds waiting stay few, and so does the memory they hold)."""
+
+Extractor = Callable[[NDArray[np.float64], str, int], list[PlaneObs]]
+
+
+@dataclass
 class PlaneHelpers:
     """A KISS-ICP sensor's keyframe clouds, handed from its worker to idle workers, which extract
     their planes while KISS-ICP runs (:func:`measure_sensors`).
 
     todo: queue of ``(slot, points (N, 3) in the sensor frame, stamp_ns)``; done: queue of
     ``(slot, planes or the exception raised)``; closed: set once no more clouds will come.
+    handed: the slots out with the helpers (kept by the sensor's own worker).
     """
 
     todo: Any
     done: Any
     closed: Any
+    handed: set[int] = field(default_factory=set)
 
     @classmethod
     def make(cls, ctx: Any) -> PlaneHelpers:
         return cls(ctx.Queue(), ctx.Queue(), ctx.Event())
 
-    def collect(
+    def hand(
         self,
         slots: list[list[PlaneObs] | None],
-        extract: Callable[[NDArray[np.float64], str, int], list[PlaneObs]],
+        slot: int,
+        P: NDArray[np.float64],
+        stamp_ns: int,
+        extract: Extractor,
         sensor: str,
     ) -> None:
+        """Hand the cloud of ``slot`` to a helper, or extract it here when ``MAX_HANDED`` are out."""
+        self._receive(slots, block=False)
+        if len(self.handed) >= MAX_HANDED:
+            slots[slot] = extract(P, sensor, stamp_ns)
+            return
+        self.todo.put((slot, P, stamp_ns))
+        self.handed.add(slot)
+
+    def collect(self, slots: list[list[PlaneObs] | None], extract: Extractor, sensor: str) -> None:
         """Close the queue and fill every slot handed out: the clouds no helper took are extracted
         here, the others' planes are waited for."""
         self.closed.set()
-        missing = {k for k, found in enumerate(slots) if found is None}
-        while missing:
+        while self.handed:
             try:
                 slot, P, stamp = self.todo.get_nowait()
-                found: Any = extract(P, sensor, stamp)
             except queue.Empty:
-                try:
-                    slot, found = self.done.get(timeout=0.05)
-                except queue.Empty:
-                    continue
-            if isinstance(found, BaseException):
-                raise found
-            slots[slot] = found
-            missing.discard(slot)
+                self._receive(slots, block=True)
+                continue
+            self._fill(slots, slot, extract(P, sensor, stamp))
 
-    def serve(self, extract: Callable[[NDArray[np.float64], str, int], list[PlaneObs]], sensor: str) -> None:
+    def _receive(self, slots: list[list[PlaneObs] | None], block: bool) -> None:
+        """The planes the helpers have sent back (waiting a little for one when ``block``)."""
+        while self.handed:
+            try:
+                slot, found = self.done.get(timeout=0.05) if block else self.done.get_nowait()
+            except queue.Empty:
+                return
+            self._fill(slots, slot, found)
+            block = False
+
+    def _fill(self, slots: list[list[PlaneObs] | None], slot: int, found: Any) -> None:
+        if isinstance(found, BaseException):
+            raise found
+        slots[slot] = found
+        self.handed.discard(slot)
+
+    def serve(self, extract: Extractor, sensor: str) -> None:
         """Extract the clouds handed out until the queue is closed and empty."""
         while True:
             try:
@@ -366,9 +396,7 @@ def held_pose_params(setup: SensorSetup) -> dict[str, str]:
     return dict(SCAN_UNSEEN_PARAMS) if setup.type.value == "laser2d" else {}
 
 
-def _plane_extractor(
-    setup: SensorSetup, cfg: CalibConfig
-) -> Callable[[NDArray[np.float64], str, int], list[PlaneObs]]:
+def _plane_extractor(setup: SensorSetup, cfg: CalibConfig) -> Extractor:
     """``(points_xyz, sensor, stamp_ns) -> planes`` of the sensor's type: vertical planes from the
     lines of a 2D scan, planes of a 3D cloud otherwise."""
     planes = cfg.frontend.planes
@@ -464,11 +492,11 @@ def measure_sensor(
                 guess_turns.append(turn)
         else:
             P, _ = _deskewed(cloud, None, wheel_deskew)
+        slots.append(None)
         if handing is None:
-            slots.append(extract(P, setup.name, cloud.stamp_ns))
+            slots[-1] = extract(P, setup.name, cloud.stamp_ns)
         else:
-            handing.todo.put((len(slots), P, cloud.stamp_ns))
-            slots.append(None)
+            handing.hand(slots, len(slots) - 1, P, cloud.stamp_ns, extract, setup.name)
         pick = rng.choice(len(P), size=min(MAP_POINTS_PER_KEYFRAME, len(P)), replace=False)
         map_points[cloud.stamp_ns] = P[np.sort(pick)].astype(np.float32)
 

@@ -11,6 +11,7 @@ from calibtool.config import config_from_dict
 from calibtool.io import Loss, LostTopic, open_log
 from calibtool.pipeline.discover import discover
 from calibtool.pipeline.measure import (
+    MAX_HANDED,
     PlaneHelpers,
     SensorMeasurements,
     load_wheel_odometry,
@@ -236,11 +237,13 @@ def _planes_of(P, sensor, stamp_ns):  # type: ignore[no-untyped-def]
 def test_clouds_no_helper_took_are_extracted_by_the_sensors_own_worker_in_order():
     helpers = PlaneHelpers.make(multiprocessing.get_context("fork"))
     slots: list = []
-    for k in range(5):
-        helpers.todo.put((k, np.full((3, 3), float(k)), 100 + k))
+    for k in range(10):  # nobody serves
         slots.append(None)
-    helpers.collect(slots, _planes_of, "lidar")  # nobody serves: no wait, every slot filled
-    assert slots == [[("lidar", 100 + k, 9.0 * k)] for k in range(5)]
+        helpers.hand(slots, k, np.full((3, 3), float(k)), 100 + k, _planes_of, "lidar")
+    # the first MAX_HANDED wait in the queue; the sensor's worker extracted the others at once
+    assert slots[:MAX_HANDED] == [None] * MAX_HANDED and all(s is not None for s in slots[MAX_HANDED:])
+    helpers.collect(slots, _planes_of, "lidar")  # no wait: it takes them back
+    assert slots == [[("lidar", 100 + k, 9.0 * k)] for k in range(10)]
 
 
 def test_a_helper_in_another_process_extracts_and_its_error_is_raised_by_the_sensors_worker():
@@ -251,17 +254,18 @@ def test_a_helper_in_another_process_extracts_and_its_error_is_raised_by_the_sen
     try:
         slots: list = []
         for k in range(20):
-            helpers.todo.put((k, np.ones((2, 3)), 100 + k))
             slots.append(None)
+            helpers.hand(slots, k, np.ones((2, 3)), 100 + k, _planes_of, "lidar")
         helpers.collect(slots, _planes_of, "lidar")
         assert slots == [[("lidar", 100 + k, 6.0)] for k in range(20)]
-        helpers = PlaneHelpers.make(ctx)
         helper.join(5)
+        helpers = PlaneHelpers.make(ctx)
         helper = ctx.Process(target=helpers.serve, args=(_planes_of, "lidar"))
         helper.start()
-        helpers.todo.put((0, np.ones((2, 3)), 13))
+        bad: list = [None]
+        helpers.hand(bad, 0, np.ones((2, 3)), 13, _planes_of, "lidar")
         with pytest.raises(ValueError, match="cloud 13 is bad"):
-            helpers.collect([None], _planes_of, "lidar")
+            helpers.collect(bad, _planes_of, "lidar")
     finally:
         helper.join(5)
         assert not helper.is_alive()  # it stops once the queue is closed and empty
