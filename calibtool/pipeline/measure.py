@@ -255,9 +255,10 @@ def _sweep_end_ns(cloud: PointCloud) -> int:
     return max(int(cloud.stamp_ns), int(cloud.point_stamps_ns.max()))
 
 
-MAX_HANDED = 4
-"""Keyframe clouds a sensor's worker has out with the helpers at most; beyond, it extracts the next
-itself (no helper may be free: the clouds waiting stay few, and so does the memory they hold)."""
+MAX_HANDED_BYTES = 64 * 2**20
+"""Points a sensor's worker has out with the helpers at most (bytes); beyond, it extracts the next
+cloud itself. A helper may not be free for a while (a worker still on the depth cameras, or two
+LiDARs on two workers): about 190 clouds of a 16-beam LiDAR's 14 400 points wait at most."""
 
 Extractor = Callable[[NDArray[np.float64], str, int], list[PlaneObs]]
 
@@ -269,13 +270,14 @@ class PlaneHelpers:
 
     todo: queue of ``(slot, points (N, 3) in the sensor frame, stamp_ns)``; done: queue of
     ``(slot, planes or the exception raised)``; closed: set once no more clouds will come.
-    handed: the slots out with the helpers (kept by the sensor's own worker).
+    handed: the slots out with the helpers and the bytes of their points (kept by the sensor's own
+    worker).
     """
 
     todo: Any
     done: Any
     closed: Any
-    handed: set[int] = field(default_factory=set)
+    handed: dict[int, int] = field(default_factory=dict)
 
     @classmethod
     def make(cls, ctx: Any) -> PlaneHelpers:
@@ -290,13 +292,14 @@ class PlaneHelpers:
         extract: Extractor,
         sensor: str,
     ) -> None:
-        """Hand the cloud of ``slot`` to a helper, or extract it here when ``MAX_HANDED`` are out."""
+        """Hand the cloud of ``slot`` to a helper, or extract it here when ``MAX_HANDED_BYTES`` are
+        out."""
         self._receive(slots, block=False)
-        if len(self.handed) >= MAX_HANDED:
+        if sum(self.handed.values()) + P.nbytes > MAX_HANDED_BYTES:
             slots[slot] = extract(P, sensor, stamp_ns)
             return
         self.todo.put((slot, P, stamp_ns))
-        self.handed.add(slot)
+        self.handed[slot] = P.nbytes
 
     def collect(self, slots: list[list[PlaneObs] | None], extract: Extractor, sensor: str) -> None:
         """Close the queue and fill every slot handed out: the clouds no helper took are extracted
@@ -324,7 +327,7 @@ class PlaneHelpers:
         if isinstance(found, BaseException):
             raise found
         slots[slot] = found
-        self.handed.discard(slot)
+        del self.handed[slot]
 
     def serve(self, extract: Extractor, sensor: str) -> None:
         """Extract the clouds handed out until the queue is closed and empty."""

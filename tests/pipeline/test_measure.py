@@ -11,7 +11,6 @@ from calibtool.config import config_from_dict
 from calibtool.io import Loss, LostTopic, open_log
 from calibtool.pipeline.discover import discover
 from calibtool.pipeline.measure import (
-    MAX_HANDED,
     PlaneHelpers,
     SensorMeasurements,
     load_wheel_odometry,
@@ -234,14 +233,17 @@ def _planes_of(P, sensor, stamp_ns):  # type: ignore[no-untyped-def]
     return [(sensor, stamp_ns, float(P.sum()))]
 
 
-def test_clouds_no_helper_took_are_extracted_by_the_sensors_own_worker_in_order():
+def test_clouds_no_helper_took_are_extracted_by_the_sensors_own_worker_in_order(monkeypatch):
+    import calibtool.pipeline.measure as measure
+
+    monkeypatch.setattr(measure, "MAX_HANDED_BYTES", 4 * 9 * 8)  # four clouds of 3 x 3 points
     helpers = PlaneHelpers.make(multiprocessing.get_context("fork"))
     slots: list = []
     for k in range(10):  # nobody serves
         slots.append(None)
         helpers.hand(slots, k, np.full((3, 3), float(k)), 100 + k, _planes_of, "lidar")
-    # the first MAX_HANDED wait in the queue; the sensor's worker extracted the others at once
-    assert slots[:MAX_HANDED] == [None] * MAX_HANDED and all(s is not None for s in slots[MAX_HANDED:])
+    # the first four wait in the queue; the sensor's worker extracted the others at once
+    assert slots[:4] == [None] * 4 and all(s is not None for s in slots[4:])
     helpers.collect(slots, _planes_of, "lidar")  # no wait: it takes them back
     assert slots == [[("lidar", 100 + k, 9.0 * k)] for k in range(10)]
 
