@@ -39,10 +39,13 @@ def test_kiss_icp_runs_for_lidars_and_for_depth_cameras_only_with_their_motion_f
     assert all(needs_sensor_odometry(s, cfg) for s in setup.sensors)
 
 
-def _kinect(motion: bool) -> tuple[SensorMeasurements, int]:
-    """The kinect measured with its motion factors on or off, and how often its topic was read."""
-    log, cfg, setup, odom = _front_end({"solver": {"motion": {"rgbd": {"use": motion}}}})
-    kinect = next(s for s in setup.sensors if s.name == "kinect")
+def _measured(name: str, cfg_dict: dict, stream_keys: bool = True) -> tuple[SensorMeasurements, int]:
+    """Sensor ``name`` measured with ``cfg_dict``, and how often its topic was read; with
+    ``stream_keys=False`` no keyframe is taken as the clouds come."""
+    import calibtool.pipeline.measure as measure
+
+    log, cfg, setup, odom = _front_end(cfg_dict)
+    sensor = next(s for s in setup.sensors if s.name == name)
     reads = []
     messages = log.messages
 
@@ -51,9 +54,17 @@ def _kinect(motion: bool) -> tuple[SensorMeasurements, int]:
         return messages(topics=topics, **kw)
 
     log.messages = counted  # type: ignore[method-assign]
-    with log:
-        m = measure_sensor(log, cfg, kinect, odom, np.random.default_rng(0))
-    return m, reads.count([kinect.topic])
+    with pytest.MonkeyPatch.context() as mp:
+        if not stream_keys:
+            mp.setattr(measure, "KeyframeStream", lambda *a: SimpleNamespace(accept=lambda t: False))
+        with log:
+            m = measure_sensor(log, cfg, sensor, odom, np.random.default_rng(0))
+    return m, reads.count([sensor.topic])
+
+
+def _kinect(motion: bool) -> tuple[SensorMeasurements, int]:
+    """The kinect measured with its motion factors on or off, and how often its topic was read."""
+    return _measured("kinect", {"solver": {"motion": {"rgbd": {"use": motion}}}})
 
 
 def test_a_depth_camera_is_measured_without_kiss_icp_unless_its_motion_counts_in_one_read_either_way():
@@ -194,33 +205,8 @@ def test_sweeps_the_wheels_deskew_through_the_guess_keep_their_turn(monkeypatch)
     assert len(solved.guess_deskew_turns_rad) == 0  # through a solved extrinsic, not the guess
 
 
-def _re05(stream_keys: bool = True) -> tuple[SensorMeasurements, int]:
-    """The LiDAR measured as usual, or (``stream_keys=False``) with no keyframe taken while
-    KISS-ICP runs, and how often its topic was read."""
-    import calibtool.pipeline.measure as measure
-
-    log, cfg, setup, odom = _front_end({})
-    re05 = next(s for s in setup.sensors if s.name == "re05")
-    reads = []
-    messages = log.messages
-
-    def counted(topics=None, **kw):  # type: ignore[no-untyped-def]
-        reads.append(topics)
-        return messages(topics=topics, **kw)
-
-    log.messages = counted  # type: ignore[method-assign]
-    stream = measure.KeyframeStream
-    with pytest.MonkeyPatch.context() as mp:
-        if not stream_keys:
-            mp.setattr(measure, "KeyframeStream", lambda *a: SimpleNamespace(accept=lambda t: False))
-        with log:
-            m = measure_sensor(log, cfg, re05, odom, np.random.default_rng(0))
-    assert measure.KeyframeStream is stream
-    return m, reads.count([re05.topic])
-
-
 def test_a_lidars_keyframes_taken_while_kiss_icp_runs_are_those_of_a_second_read_with_its_whole_odometry():
-    (streamed, reads), (again, reads_again) = _re05(), _re05(stream_keys=False)
+    (streamed, reads), (again, reads_again) = _measured("re05", {}), _measured("re05", {}, False)
     assert (reads, reads_again) == (2, 3)  # its first cloud looked at for a time field, then one read
     assert streamed.trajectory is not None and len(streamed.planes) > 100
     _same(streamed, again)  # the sweeps deskewed by the trajectory so far as by the whole one
