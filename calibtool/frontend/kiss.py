@@ -67,10 +67,11 @@ class SensorTrajectory:
         return pose_interpolator(self.stamps_ns, self.T_first_sensor, f"{self.sensor_type} odometry")
 
 
-def poses_from_first(kiss_poses: list[NDArray[np.float64]]) -> NDArray[np.float64]:
-    """(N, 4, 4) kiss-icp poses relative to the first (:attr:`SensorTrajectory.T_first_sensor`)."""
-    T = np.stack(kiss_poses)
-    return np.asarray(np.linalg.inv(T[0])[None] @ T, float)
+def poses_from_first(kiss_poses: list[NDArray[np.float64]], start: int = 0) -> NDArray[np.float64]:
+    """(N - start, 4, 4) kiss-icp poses from index ``start`` on, relative to the first of all
+    (:attr:`SensorTrajectory.T_first_sensor`, whose rows ``start:`` they are)."""
+    T = np.stack(kiss_poses[start:])
+    return np.asarray(np.linalg.inv(kiss_poses[0])[None] @ T, float)
 
 
 def kiss_config(settings: KissSettings) -> KISSConfig:

@@ -9,6 +9,7 @@ keyframes, not by the log's length.
 
 from __future__ import annotations
 
+import bisect
 import multiprocessing
 import queue
 from collections import deque
@@ -245,6 +246,13 @@ def _clouds(
             stats["outside"] += 1
             continue
         yield rec
+
+
+def _sweep_start_ns(cloud: PointCloud) -> int:
+    """The earliest time a cloud's deskew asks its sensor's trajectory for."""
+    if cloud.point_stamps_ns is None or not len(cloud.point_stamps_ns):
+        return int(cloud.stamp_ns)
+    return min(int(cloud.stamp_ns), int(cloud.point_stamps_ns.min()))
 
 
 def _sweep_end_ns(cloud: PointCloud) -> int:
@@ -535,11 +543,17 @@ def measure_sensor(
                 yield c
 
         def on_pose(pose_stamps: list[int], kiss_poses: list[NDArray[np.float64]]) -> None:
-            if not (in_order and pending and _sweep_end_ns(pending[0]) < pose_stamps[-1]):
+            if not in_order:
                 return
-            own = pose_interpolator(pose_stamps, poses_from_first(kiss_poses), f"{setup.type.value} odometry")
             while pending and _sweep_end_ns(pending[0]) < pose_stamps[-1]:
-                take(pending.popleft(), own)
+                cloud = pending.popleft()
+                # the poses from the last one at or before the sweep's start: the same bracketing
+                # poses as the whole trajectory's, in time independent of the log's length
+                first = max(bisect.bisect_right(pose_stamps, _sweep_start_ns(cloud)) - 1, 0)
+                own = pose_interpolator(
+                    pose_stamps[first:], poses_from_first(kiss_poses, first), f"{setup.type.value} odometry"
+                )
+                take(cloud, own)
 
         try:
             traj = run_sensor_odometry(
