@@ -239,28 +239,20 @@ def _clouds(
             points_ns = None if rec.point_stamps_ns is None else rec.point_stamps_ns + shift_ns
             rec = replace(rec, stamp_ns=rec.stamp_ns + shift_ns, point_stamps_ns=points_ns)
         stats["read"] += 1
-        lo = hi = rec.stamp_ns
-        if rec.point_stamps_ns is not None and len(rec.point_stamps_ns):
-            lo, hi = min(lo, int(rec.point_stamps_ns.min())), max(hi, int(rec.point_stamps_ns.max()))
+        lo, hi = _sweep_span_ns(rec)
         if lo < t0 or hi > t1 or len(rec.points_xyz) == 0:
             stats["outside"] += 1
             continue
         yield rec
 
 
-def _sweep_start_ns(cloud: PointCloud) -> int:
-    """The earliest time a cloud's deskew asks its sensor's trajectory for."""
-    if cloud.point_stamps_ns is None or not len(cloud.point_stamps_ns):
-        return int(cloud.stamp_ns)
-    return min(int(cloud.stamp_ns), int(cloud.point_stamps_ns.min()))
-
-
-def _sweep_end_ns(cloud: PointCloud) -> int:
-    """The latest time a cloud's deskew asks its sensor's trajectory for: its header stamp or last
-    point time."""
-    if cloud.point_stamps_ns is None or not len(cloud.point_stamps_ns):
-        return int(cloud.stamp_ns)
-    return max(int(cloud.stamp_ns), int(cloud.point_stamps_ns.max()))
+def _sweep_span_ns(cloud: PointCloud) -> tuple[int, int]:
+    """The times a cloud's deskew asks its sensor's trajectory for: from the earliest of its header
+    stamp and point times to the latest."""
+    lo = hi = int(cloud.stamp_ns)
+    if cloud.point_stamps_ns is not None and len(cloud.point_stamps_ns):
+        lo, hi = min(lo, int(cloud.point_stamps_ns.min())), max(hi, int(cloud.point_stamps_ns.max()))
+    return lo, hi
 
 
 MAX_HANDED_BYTES = 64 * 2**20
@@ -384,10 +376,7 @@ def _deskewed(
     P = np.asarray(cloud.points_xyz, float)
     if cloud.point_stamps_ns is None or np.ptp(cloud.point_stamps_ns) == 0:
         return P, None
-    span = np.array(
-        [cloud.stamp_ns, int(cloud.point_stamps_ns.min()), int(cloud.point_stamps_ns.max())], np.int64
-    )
-    span = np.array([span.min(), span.max()], np.int64)
+    span = np.array(_sweep_span_ns(cloud), np.int64)
     wheel = relative_motions(*wheel_sensor(span)[:, None])[0]
     if own_at is not None:
         try:
@@ -519,37 +508,36 @@ def measure_sensor(
         map_points.clear()
         guess_turns.clear()
 
-    one_pass = not needs_sensor_odometry(setup, cfg)
+    # keyframes chosen as the clouds come (the log is read once); out of order, among the sorted
+    # stamps below. Without KISS-ICP each is taken at once; with it, once a pose later than its sweep
+    # is registered: the trajectory's interpolation over the sweep is then the whole one's
     stream = KeyframeStream(base_at, fe.keyframes, steady)
-    if one_pass:  # keyframes chosen as the clouds come: the log is read once
-        for cloud in tee():
-            if len(stamps) > 1 and cloud.stamp_ns <= stamps[-2]:
-                one_pass = False  # header stamps out of order: choose among the sorted stamps below
-            elif one_pass and stream.accept(cloud.stamp_ns):
-                take(cloud, None)
-    else:
-        # keyframes chosen as the clouds come, each taken once a pose later than its sweep is
-        # registered: the trajectory's interpolation over the sweep is then the whole one's
-        pending: deque[PointCloud] = deque()
-        in_order = True
+    pending: deque[PointCloud] = deque()
+    in_order = True
 
-        def tee_keys() -> Iterator[PointCloud]:
-            nonlocal in_order
-            for c in tee():
-                if len(stamps) > 1 and c.stamp_ns <= stamps[-2]:
-                    in_order = False  # kiss-icp refuses it; the keyframes are chosen below
-                elif in_order and stream.accept(c.stamp_ns):
-                    pending.append(c)
-                yield c
+    def tee_keys() -> Iterator[PointCloud]:
+        nonlocal in_order
+        for c in tee():
+            if len(stamps) > 1 and c.stamp_ns <= stamps[-2]:
+                in_order = False  # header stamps out of order (kiss-icp refuses them)
+            elif in_order and stream.accept(c.stamp_ns):
+                pending.append(c)
+            yield c
+
+    if not needs_sensor_odometry(setup, cfg):
+        for _ in tee_keys():
+            while pending:
+                take(pending.popleft(), None)
+    else:
 
         def on_pose(pose_stamps: list[int], kiss_poses: list[NDArray[np.float64]]) -> None:
             if not in_order:
                 return
-            while pending and _sweep_end_ns(pending[0]) < pose_stamps[-1]:
+            while pending and _sweep_span_ns(pending[0])[1] < pose_stamps[-1]:
                 cloud = pending.popleft()
                 # the poses from the last one at or before the sweep's start: the same bracketing
                 # poses as the whole trajectory's, in time independent of the log's length
-                first = max(bisect.bisect_right(pose_stamps, _sweep_start_ns(cloud)) - 1, 0)
+                first = max(bisect.bisect_right(pose_stamps, _sweep_span_ns(cloud)[0]) - 1, 0)
                 own = pose_interpolator(
                     pose_stamps[first:], poses_from_first(kiss_poses, first), f"{setup.type.value} odometry"
                 )
