@@ -340,6 +340,14 @@ class ReseedSettings(Strict):
         "one known to tens of milliseconds is not (measured again there, a real log's fell into another "
         "solution)",
     )
+    keyframe_density: Annotated[float, Field(ge=1.0, le=4.0)] = Field(
+        default=1.5,
+        description="a front end run again takes keyframes this many times more densely (divides "
+        "frontend.keyframes.min_translation_m and min_rotation_rad): the clock offsets are read from the "
+        "base's motion around each keyframe. On eight figure-eights with offsets of up to 80 ms, 1.5 left "
+        "the offsets within 1.4 ms (3.6 ms with 1), for a quarter more time on logs measured again; a log "
+        "that is not measured again (no offset, a close guess) is not slowed",
+    )
     deskew_with_wheels: bool = Field(
         default=True,
         description="a LiDAR measured again deskews its sweeps with the wheel odometry through the solved "

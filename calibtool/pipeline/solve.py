@@ -457,6 +457,20 @@ def time_offsets_to_remeasure(first: LogMeasurements, out: SolveOutput, cfg: Cal
     return out_shifts
 
 
+def remeasure_config(cfg: CalibConfig) -> CalibConfig:
+    """The configuration a log is measured again with: keyframes ``frontend.reseed.keyframe_density``
+    times as dense."""
+    k = cfg.frontend.reseed.keyframe_density
+    if k == 1.0:
+        return cfg
+    kf = cfg.frontend.keyframes
+    keyframes = kf.model_copy(
+        update={"min_translation_m": kf.min_translation_m / k, "min_rotation_rad": kf.min_rotation_rad / k}
+    )
+    frontend = cfg.frontend.model_copy(update={"keyframes": keyframes})
+    return cfg.model_copy(update={"frontend": frontend})
+
+
 def deskew_extrinsics(out: SolveOutput, cfg: CalibConfig) -> dict[str, NDArray[np.float64]]:
     """Per sensor, the solved extrinsic to deskew its sweeps with when it is measured again
     (``frontend.reseed.deskew_with_wheels``): those whose rotation the data determine.
@@ -748,7 +762,8 @@ def solve_logs(
         what: str,
         deskew: Mapping[str, NDArray[np.float64]] | None = None,
     ) -> tuple[list[LogMeasurements], sp.CalibProblem, SolveOutput, list[_LogIndex]]:
-        logs = measure_logs(log_paths, cfg, progress, guesses, shifts, jobs, deskew, cache, sha256_by_file)
+        fe_cfg = cfg if guesses is None and shifts is None else remeasure_config(cfg)
+        logs = measure_logs(log_paths, fe_cfg, progress, guesses, shifts, jobs, deskew, cache, sha256_by_file)
         t1 = time.perf_counter()
         progress(0.9, what)
         problem, indices = build_problem(logs, cfg)

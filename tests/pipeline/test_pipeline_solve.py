@@ -13,7 +13,7 @@ from calibtool.errors import CalibtoolError, LogError
 from calibtool.geometry import T_from_vec6, pose_error, vec6_from_T
 from calibtool.pipeline.compare import compare
 from calibtool.pipeline.discover import guess_sensor_type
-from calibtool.pipeline.solve import solve_logs, time_offsets_to_remeasure
+from calibtool.pipeline.solve import remeasure_config, solve_logs, time_offsets_to_remeasure
 from calibtool.report import write_run_dir
 from calibtool.result import load_calibration
 
@@ -273,3 +273,18 @@ def test_a_weakly_determined_clock_offset_far_from_its_measurement_is_measured_a
     )
     shifts = time_offsets_to_remeasure(first, out, config_from_dict({}))  # type: ignore[arg-type]
     assert shifts == pytest.approx({"a": 0.177, "b": 0.177})
+
+
+def test_a_log_measured_again_takes_its_keyframes_more_densely() -> None:
+    cfg = config_from_dict({"frontend": {"reseed": {"keyframe_density": 2.0}}})
+    again = remeasure_config(cfg)
+    kf, kf_again = cfg.frontend.keyframes, again.frontend.keyframes
+    assert kf_again.min_translation_m == pytest.approx(kf.min_translation_m / 2.0)
+    assert kf_again.min_rotation_rad == pytest.approx(kf.min_rotation_rad / 2.0)
+    assert kf_again.max_interval_s == kf.max_interval_s
+    assert again.frontend.reseed == cfg.frontend.reseed and again.solver == cfg.solver
+    assert cfg.frontend.keyframes.min_translation_m == 0.15  # the config itself is not changed
+    plain = config_from_dict({"frontend": {"reseed": {"keyframe_density": 1.0}}})
+    assert remeasure_config(plain) is plain
+    with pytest.raises(CalibtoolError):
+        config_from_dict({"frontend": {"reseed": {"keyframe_density": 0.5}}})
