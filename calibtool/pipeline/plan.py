@@ -31,7 +31,7 @@ from calibtool.planning.candidates import (
     rollout,
     schedule_rows,
 )
-from calibtool.planning.grid import OccupancyGrid, clear_samples, clearance_map
+from calibtool.planning.grid import OccupancyGrid, clear_samples, clearance_map, close_ray_gaps
 from calibtool.planning.plan_file import (
     SCHEMA_VERSION,
     Bottleneck,
@@ -124,11 +124,13 @@ def plan_next(
     pc = PlanningConfig.model_validate({**pc.model_dump(), **updates})
     belief = load_belief(run_dir)
     log = belief.logs[-1]
-    grid = OccupancyGrid(
-        np.asarray(log.grid.origin_xy_m, float),
-        float(log.grid.resolution_m),
-        log.grid.cells,
-        log.grid.top_z_m,
+    grid = close_ray_gaps(
+        OccupancyGrid(
+            np.asarray(log.grid.origin_xy_m, float),
+            float(log.grid.resolution_m),
+            log.grid.cells,
+            log.grid.top_z_m,
+        )
     )
     clearance = clearance_map(grid)
     T_start = np.asarray(log.T_odom_last, float)

@@ -500,6 +500,53 @@ def mark_free_disc(grid: OccupancyGrid, xy_m: ArrayLike, radius_m: float) -> Occ
     return OccupancyGrid(grid.origin_xy_m, res, cells, top)
 
 
+RAY_GAP_CELLS = 2
+"""Unknown gaps up to this many cells wide between free cells are closed (:func:`close_ray_gaps`)."""
+
+
+def close_ray_gaps(grid: OccupancyGrid, max_gap_cells: int = RAY_GAP_CELLS) -> OccupancyGrid:
+    """A copy of ``grid`` with the unknown cells that lie in a gap of at most ``max_gap_cells``
+    between two free cells (along a row, a column or a diagonal) set FREE, unless an occupied cell
+    is within ``max_gap_cells`` of them.
+
+    Far from the sensor, neighbouring rays of a scan pass more than a cell apart: the free space
+    they cross is combed with single unknown cells, and strips of them a cell wide, where no ray
+    passed. Counted as obstacles, they leave the open floor metres from any wall short of the
+    clearance a plan keeps (a 30 m hall's goals in front of its walls all were). An obstacle there
+    would have been hit by the rays on either side, unless thinner than the gap; cells near a hit
+    (a shadow behind an obstacle) stay unknown, as do wider unknown regions."""
+    cells = grid.cells
+    unknown = cells == UNKNOWN
+    if not unknown.any():
+        return grid
+    g = max(int(max_gap_cells), 1)
+    free = np.pad(cells == FREE, g, constant_values=False)
+    occ = np.pad(cells == OCCUPIED, g, constant_values=False)
+    h, w = cells.shape
+
+    def shifted(a: NDArray[np.bool_], dy: int, dx: int) -> NDArray[np.bool_]:
+        return a[g + dy : g + dy + h, g + dx : g + dx + w]
+
+    near_hit = np.zeros_like(unknown)
+    for dy in range(-g, g + 1):
+        for dx in range(-g, g + 1):
+            near_hit |= shifted(occ, dy, dx)
+    # a free cell within the gap on both sides of the cell, along one of four directions: the gap
+    # from the free cell at -a to the one at +b holds a + b - 1 <= g cells
+    bridged = np.zeros_like(unknown)
+    for uy, ux in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        for a in range(1, g + 1):
+            before = shifted(free, -a * uy, -a * ux)
+            for b in range(1, g + 2 - a):
+                bridged |= before & shifted(free, b * uy, b * ux)
+    fill = unknown & bridged & ~near_hit
+    if not fill.any():
+        return grid
+    out = cells.copy()
+    out[fill] = FREE
+    return OccupancyGrid(grid.origin_xy_m, grid.resolution_m, out, grid.top_z_m)
+
+
 # ------------------------------------------------------------------------------------------ clearance
 def clearance_map(grid: OccupancyGrid) -> NDArray[np.float64]:
     """(H, W) metres from each cell centre to the nearest non-free cell (OCCUPIED or UNKNOWN; beyond

@@ -36,7 +36,7 @@ from calibtool.frontend.keyframes import select_keyframes
 from calibtool.frontend.lines import LineFit, line_plane_covariance
 from calibtool.frontend.planes import plane_covariances
 from calibtool.geometry import inv_T
-from calibtool.planning.belief import Belief, LogBelief, direction_bins
+from calibtool.planning.belief import Belief, LogBelief, SensorModel, direction_bins
 from calibtool.planning.information import predicted_information
 from calibtool.solver import problem as sp
 from calibtool.solver.graph import StartValues
@@ -116,12 +116,21 @@ class MeasurementModel:
     cfg: CalibConfig
     noise: dict[str, SensorNoise]
     parts: SeenParts
+    """The last log's seen parts as most sensors see them (:meth:`SeenParts.of`)."""
+    sensor_parts: dict[str, SeenParts]
+    """Per sensor, the seen parts it is predicted on (:func:`seen_parts_for`)."""
 
     @staticmethod
     def of(belief: Belief, cfg: CalibConfig) -> MeasurementModel:
         """The model for planning from the belief's last log, calibrated on the solve's planes."""
         log = belief.logs[-1]
-        return MeasurementModel(belief, log, cfg, calibrate_noise(belief, cfg), SeenParts.of(log))
+        parts = SeenParts.of(log)
+        own = {s.name: seen_parts_for(log, s, parts) for s in belief.sensors}
+        return MeasurementModel(belief, log, cfg, calibrate_noise(belief, cfg), parts, own)
+
+    def parts_for(self, sensor: str) -> SeenParts:
+        """The seen parts ``sensor`` is predicted on."""
+        return self.sensor_parts.get(sensor, self.parts)
 
     def plane_weight(self, sensor: str) -> float:
         """The mean robust weight the solve gave ``sensor``'s planes (at most 1, at least 0.05)."""
@@ -164,6 +173,12 @@ SCAN_BAND_M = 0.1
 POLAR_BINS = 1440
 """Angular bins of the occlusion map around a sensor (0.25 degree)."""
 MAX_SAMPLES_PER_LANDMARK = 120
+SHORT_RANGE_M = 10.0
+"""Sensors whose 99th-percentile range is below this see the seen parts on a grid of their own
+(:meth:`SeenParts.on_grid`) instead of :data:`MAX_SAMPLES_PER_LANDMARK` samples per plane."""
+SAMPLES_PER_RANGE = 12.0
+"""A short-range sensor's grid spacing is its 99th-percentile range over this (not below the seen
+parts' own 10 cm voxels): about as many samples across its view at any range."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,6 +212,51 @@ class SeenParts:
             keep.append(idx[::step])
             stands_for.append(np.full(len(keep[-1]), len(idx) / max(len(keep[-1]), 1)))
         sel = np.concatenate(keep) if keep else np.zeros(0, np.intp)
+        return SeenParts._select(log, sel, np.concatenate(stands_for) if stands_for else np.zeros(0))
+
+    @staticmethod
+    def on_grid(log: LogBelief, spacing_m: float) -> SeenParts:
+        """Every landmark's samples thinned to one per cube of ``spacing_m``, each standing for its
+        cube's share of the plane (weight 1: the area of a plane is then its cubes). A fixed count
+        per plane leaves a hall's 30 m wall a sample every 1.5 m^2 and its floor one every 4 m^2: a
+        depth camera 2 m from the wall sees a handful of them, or none, and its predicted planes
+        come and go with the thinning. The seen parts' own samples are as dense as the sensor that
+        saw each part saw it (a wall seen only by a LiDAR from far holds a fifth of the samples of
+        the floor a camera saw near its path): counted, they would measure who saw a plane, not
+        its area."""
+        xyz = np.asarray(log.extent_xyz, float)
+        if not len(xyz):
+            return SeenParts._select(log, np.zeros(0, np.intp), np.zeros(0))
+        cube = np.floor((xyz - xyz.min(axis=0)) / spacing_m).astype(np.int64)
+        key = np.column_stack([np.asarray(log.extent_landmark, np.int64), cube])
+        _, first = np.unique(key, axis=0, return_index=True)
+        first = np.sort(first).astype(np.intp)
+        return SeenParts._select(log, first, np.ones(len(first)))
+
+    def near(self, T_odom_sensor: NDArray[np.float64], reach_m: float) -> SeenParts:
+        """The samples within ``reach_m`` of some position of ``T_odom_sensor`` (K, 4, 4) in x and
+        y (a box around them: what a sensor of that range can see from there), the rest dropped."""
+        t = np.asarray(T_odom_sensor, float).reshape(-1, 4, 4)[:, :2, 3]
+        if not len(t) or not len(self.xyz):
+            return self
+        lo, hi = t.min(axis=0) - reach_m, t.max(axis=0) + reach_m
+        xy = self.xyz[:, :2]
+        sel = np.flatnonzero(np.all((xy >= lo) & (xy <= hi), axis=1))
+        if len(sel) == len(self.xyz):
+            return self
+        return SeenParts(
+            self.xyz[sel],
+            self.landmark[sel],
+            self.row[sel],
+            self.normal[sel],
+            self.floor[sel],
+            self.occupied_xy,
+            self.occupied_top_z,
+            self.weights()[sel],
+        )
+
+    @staticmethod
+    def _select(log: LogBelief, sel: NDArray[np.intp], stands_for: NDArray[np.float64]) -> SeenParts:
         lm = log.extent_landmark[sel]
         row = np.searchsorted(log.landmark_ids, lm)
         g = log.grid
@@ -211,8 +271,17 @@ class SeenParts:
             log.landmark_is_floor[row],
             occ,
             np.where(np.isnan(top), np.inf, top),
-            np.concatenate(stands_for) if stands_for else np.zeros(0),
+            stands_for,
         )
+
+
+def seen_parts_for(log: LogBelief, model: SensorModel, coarse: SeenParts | None = None) -> SeenParts:
+    """The seen-part samples ``model``'s sensor is predicted on: a short-range sensor's own grid
+    (:meth:`SeenParts.on_grid`), any other's :meth:`SeenParts.of` (``coarse`` when given)."""
+    hi = float(model.range_m[1])
+    if 0.0 < hi < SHORT_RANGE_M:
+        return SeenParts.on_grid(log, max(hi / SAMPLES_PER_RANGE, 0.1))
+    return SeenParts.of(log) if coarse is None else coarse
 
 
 def visible_samples(
@@ -340,8 +409,9 @@ def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
     """Per sensor: the median inliers per visible area (the samples' weights) and point noise of
     the solve's planes."""
     out: dict[str, SensorNoise] = {}
-    parts = [SeenParts.of(lg) for lg in belief.logs]
+    coarse = [SeenParts.of(lg) for lg in belief.logs]
     for k, s in enumerate(belief.sensors):
+        parts = [seen_parts_for(lg, s, c) for lg, c in zip(belief.logs, coarse, strict=True)]
         inc = Extraction.of(cfg, s.type).min_incidence_rad
         ratios, sig2, sig2_r2 = [], [], []
         for lg, sp_ in zip(belief.logs, parts, strict=True):
@@ -680,7 +750,8 @@ def _observations(model: MeasurementModel, sensor: str, T_os: NDArray, settings,
     found: list[list[tuple[int, NDArray, NDArray]]] = [[] for _ in range(K)]
     if noise.inliers_per_sample <= 0 or K == 0:
         return found
-    parts = model.parts
+    s_model = model.belief.sensors[model.belief.sensor_index(sensor)]
+    parts = model.parts_for(sensor).near(T_os, float(s_model.range_m[1]))
     vis, Q_sensor, range_m = _visibility(
         model.belief, parts, log.grid.resolution_m, sensor, T_os, model.incidence_rad(sensor)
     )

@@ -17,6 +17,7 @@ from calibtool.planning.grid import (
     build_occupancy_grid,
     clear_samples,
     clearance_map,
+    close_ray_gaps,
     mark_free_disc,
     path_is_clear,
     squared_distance_cells,
@@ -242,3 +243,44 @@ def test_mark_free_disc_frees_the_driven_path_only():
     assert freed.values_at([[2.0, 2.25], [2.75, 2.0], [2.25, 2.0]]).tolist() == [FREE, FREE, FREE]
     assert freed.values_at([[2.0, 2.45], [1.6, 2.0]]).tolist() == [UNKNOWN, UNKNOWN]
     assert freed.cells[0, 0] == OCCUPIED and g.cells[20, 20] == UNKNOWN  # input unchanged
+
+
+def _comb(h: int = 40, w: int = 40) -> np.ndarray:
+    """Free space with the gaps far rays leave: single unknown cells and a one-cell strip."""
+    cells = np.full((h, w), FREE, np.int8)
+    cells[10, 10] = UNKNOWN
+    cells[20, 5:15] = UNKNOWN  # a strip a cell wide: bridged across it
+    cells[30:32, 30:32] = UNKNOWN  # a 2 x 2 pocket: bridged
+    return cells
+
+
+def test_close_ray_gaps_frees_the_gaps_between_rays() -> None:
+    cells = _comb()
+    grid = OccupancyGrid(np.zeros(2), RES_M, cells)
+    closed = close_ray_gaps(grid)
+    assert (closed.cells == FREE).all()
+    assert (grid.cells == cells).all()  # the input is not changed
+    # the clearance in the middle of the comb is the open space's, not a cell's
+    assert clearance_map(closed)[20, 10] > 10 * RES_M
+    assert clearance_map(grid)[20, 10] == 0.0
+
+
+def test_close_ray_gaps_keeps_wide_unknown_regions_and_shadows() -> None:
+    cells = np.full((40, 40), FREE, np.int8)
+    cells[5:15, 5:15] = UNKNOWN  # never seen: wider than a gap
+    cells[25, 25] = OCCUPIED  # a pole, its shadow behind it a cell wide
+    cells[25, 26:36] = UNKNOWN
+    cells[0:40, 38:40] = UNKNOWN  # beyond the last ray, at the edge: only one side free
+    closed = close_ray_gaps(OccupancyGrid(np.zeros(2), RES_M, cells))
+    assert (closed.cells[7:13, 7:13] == UNKNOWN).all()  # the inside of the region stays unknown
+    assert closed.cells[25, 25] == OCCUPIED
+    assert (closed.cells[25, 26:28] == UNKNOWN).all()  # next to the hit: stays unknown
+    assert (closed.cells[:, 39] == UNKNOWN).all()
+    # a gap of three cells is not bridged with the default of two
+    cells = np.full((20, 20), FREE, np.int8)
+    cells[5:8, 10] = UNKNOWN
+    cells[5:8, 9] = UNKNOWN
+    cells[5:8, 11] = UNKNOWN
+    closed = close_ray_gaps(OccupancyGrid(np.zeros(2), RES_M, cells))
+    assert closed.cells[6, 10] == UNKNOWN
+    assert (close_ray_gaps(OccupancyGrid(np.zeros(2), RES_M, cells), 3).cells == FREE).all()
