@@ -89,13 +89,15 @@ def goals(belief: Belief, start_xy: NDArray[np.float64], limit: int) -> list[Goa
 def transit_items(
     start_xy: NDArray[np.float64], start_yaw_rad: float, goal_xy: NDArray[np.float64]
 ) -> list[Item]:
-    """Turn towards ``goal_xy`` and drive straight there: backwards when that needs less turning."""
+    """Turn towards ``goal_xy`` and drive straight there, forwards even when backing up would turn
+    less. In the hall's closed loop (bench/bench_planning.py, ten seeds) every cell whose transit
+    backed up 7.8-7.9 m ended with all three sensors' yaws 0.05-0.15 deg off in the same direction
+    (up to 4 sigma; plan-next said converged, the truth was 1.1-1.5 tolerances out), the cells that
+    drove there forwards within 0.10 deg: the solve's yaws after a long reverse drive are not what
+    their sigmas say (not explained yet, docs/planning.md), so a plan does not ask for one."""
     dx, dy = np.asarray(goal_xy, float) - np.asarray(start_xy, float)
     dist = float(math.hypot(dx, dy))
     turn = math.remainder(math.atan2(dy, dx) - start_yaw_rad, math.tau)
-    if abs(turn) > math.pi / 2:  # back up instead of turning round
-        turn = math.remainder(turn + math.pi, math.tau)
-        dist = -dist
     items: list[Item] = []
     if abs(turn) > math.radians(1.0):
         items.append({"spin": {"angle_rad": turn}})
