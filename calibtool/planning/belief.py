@@ -33,6 +33,9 @@ from calibtool.errors import PlanningError
 SCHEMA_VERSION = 1
 BELIEF_FILE = "belief.npz"
 DIRECTION_BIN_RAD = np.deg2rad(5.0)
+SHORT_RANGE_M = 10.0
+"""Sensors whose 99th-percentile range (``SensorModel.range_m``) is below this are the short-range
+ones (depth cameras): transits serve them, and they are predicted on a grid of samples of their own."""
 N_AZIMUTH_BINS = 72
 N_ELEVATION_BINS = 36
 

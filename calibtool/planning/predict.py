@@ -36,7 +36,7 @@ from calibtool.frontend.keyframes import select_keyframes
 from calibtool.frontend.lines import LineFit, line_plane_covariance
 from calibtool.frontend.planes import plane_covariances
 from calibtool.geometry import inv_T
-from calibtool.planning.belief import Belief, LogBelief, SensorModel, direction_bins
+from calibtool.planning.belief import SHORT_RANGE_M, Belief, LogBelief, SensorModel, direction_bins
 from calibtool.planning.information import predicted_information
 from calibtool.solver import problem as sp
 from calibtool.solver.graph import StartValues
@@ -173,12 +173,10 @@ SCAN_BAND_M = 0.1
 POLAR_BINS = 1440
 """Angular bins of the occlusion map around a sensor (0.25 degree)."""
 MAX_SAMPLES_PER_LANDMARK = 120
-SHORT_RANGE_M = 10.0
-"""Sensors whose 99th-percentile range is below this see the seen parts on a grid of their own
-(:meth:`SeenParts.on_grid`) instead of :data:`MAX_SAMPLES_PER_LANDMARK` samples per plane."""
 SAMPLES_PER_RANGE = 12.0
-"""A short-range sensor's grid spacing is its 99th-percentile range over this (not below the seen
-parts' own 10 cm voxels): about as many samples across its view at any range."""
+"""A short-range sensor's (:data:`calibtool.planning.belief.SHORT_RANGE_M`) grid spacing is its
+99th-percentile range over this (not below the seen parts' own 10 cm voxels): about as many
+samples across its view at any range."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -17,15 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from calibtool.planning.belief import Belief
+from calibtool.planning.belief import SHORT_RANGE_M, Belief
 from calibtool.planning.candidates import Item
 
 MIN_DISTANCE_M = 1.5
 """Goals closer than this to the start are left to the primitives."""
 SEPARATION_M = 1.0
 """Goals closer than this to a goal already chosen are the same goal."""
-SHORT_RANGE_M = 10.0
-"""Sensors whose 99th-percentile range is below this are the short-range ones a transit serves."""
 STANDOFF_FRACTION = 0.55
 """Goal distance from the plane, as a fraction of the shortest short-range sensor range."""
 STANDOFF_LIMITS_M = (1.0, 3.0)
