@@ -126,7 +126,7 @@ class MeasurementModel:
         log = belief.logs[-1]
         parts = SeenParts.of(log)
         own = {s.name: seen_parts_for(log, s, parts) for s in belief.sensors}
-        return MeasurementModel(belief, log, cfg, calibrate_noise(belief, cfg), parts, own)
+        return MeasurementModel(belief, log, cfg, calibrate_noise(belief, cfg, own), parts, own)
 
     def parts_for(self, sensor: str) -> SeenParts:
         """The seen parts ``sensor`` is predicted on."""
@@ -403,13 +403,22 @@ def _hidden_by_skyline(
     return out
 
 
-def calibrate_noise(belief: Belief, cfg: CalibConfig) -> dict[str, SensorNoise]:
+def calibrate_noise(
+    belief: Belief, cfg: CalibConfig, last_parts: dict[str, SeenParts] | None = None
+) -> dict[str, SensorNoise]:
     """Per sensor: the median inliers per visible area (the samples' weights) and point noise of
-    the solve's planes."""
+    the solve's planes. ``last_parts``: each sensor's :func:`seen_parts_for` of the last log, when
+    already made (the rest are made here)."""
     out: dict[str, SensorNoise] = {}
     coarse = [SeenParts.of(lg) for lg in belief.logs]
+    last = len(belief.logs) - 1
     for k, s in enumerate(belief.sensors):
-        parts = [seen_parts_for(lg, s, c) for lg, c in zip(belief.logs, coarse, strict=True)]
+        parts = [
+            last_parts[s.name]
+            if last_parts is not None and i == last and s.name in last_parts
+            else seen_parts_for(lg, s, c)
+            for i, (lg, c) in enumerate(zip(belief.logs, coarse, strict=True))
+        ]
         inc = Extraction.of(cfg, s.type).min_incidence_rad
         ratios, sig2, sig2_r2 = [], [], []
         for lg, sp_ in zip(belief.logs, parts, strict=True):
