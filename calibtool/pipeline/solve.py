@@ -24,7 +24,7 @@ from calibtool.errors import LogError, SolverError
 from calibtool.frontend.association import PlaneAssociation, associate_planes
 from calibtool.frontend.motion import MotionPairs, gate_motion_pairs, relative_motions, turn_rate_excess
 from calibtool.frontend.settings import AssociationSettings
-from calibtool.geometry import pose_error, transform_points
+from calibtool.geometry import PARAM_NAMES_6DOF, pose_error, transform_points
 from calibtool.io import open_log
 from calibtool.model import PlaneObs, SensorType
 from calibtool.pipeline.cache import FrontendCache, log_digest
@@ -398,10 +398,15 @@ def far_from_guess(
 ) -> dict[str, NDArray[np.float64]]:
     """Solved extrinsics (by sensor) farther than ``frontend.reseed`` from the guess they were measured with.
 
-    Only sensors the data determine count: a lever arm the motion cannot see drifts within its
-    prior (docs/observability.md) and is no better a guess than the log's. A LiDAR whose turning
-    sweeps were deskewed by the wheels through the guess (``frontend.reseed.turning_sweep_rad``)
-    is held to the tighter ``turning_*`` limits.
+    Only sensors whose pose the data determine count: a lever arm the motion cannot see drifts
+    within its prior (docs/observability.md) and is no better a guess than the log's. A pose
+    parameter held by the config or the sensor type (``not_estimated``) does not move, and the
+    clock offset is measured again on its own terms (:func:`time_offsets_to_remeasure`): neither
+    keeps a determined pose from being measured again (a LiDAR whose offset was still `weak` or
+    held at 0 kept 0.14-0.4 deg of its guess's yaw error at 2-7 sigma after a figure-eight in the
+    hall, ``bench/probe_lidar_sweep.py``). A LiDAR whose turning sweeps were deskewed by the
+    wheels through the guess (``frontend.reseed.turning_sweep_rad``) is held to the tighter
+    ``turning_*`` limits.
     """
     lim = cfg.frontend.reseed
     far = {}
@@ -410,7 +415,8 @@ def far_from_guess(
         if est is None:
             continue
         guess = m.setup.T_base_sensor_init if m.guess is None else m.guess
-        if any(v != "observable" for v in est.observability.values()):
+        pose = [est.observability.get(k, "observable") for k in PARAM_NAMES_6DOF]
+        if any(v not in ("observable", "not_estimated") for v in pose):
             continue
         dt, dr = pose_error(est.T_base_sensor, guess)
         max_t, max_r = lim.translation_m, lim.rotation_rad

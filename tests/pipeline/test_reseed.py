@@ -77,6 +77,32 @@ def test_a_lidar_whose_turning_sweeps_went_through_the_guess_is_held_to_the_tigh
     assert far_from_guess(_logs(turning, [10], guess), _solved(solved), loose) == {}
 
 
+def _solved_with(T: np.ndarray, verdicts: dict[str, str]):  # type: ignore[no-untyped-def]
+    obs = {**dict.fromkeys(PARAMS, "observable"), **verdicts}
+    return SimpleNamespace(sensors={"lidar": SimpleNamespace(T_base_sensor=T, observability=obs)})
+
+
+def test_a_determined_pose_is_measured_again_whatever_its_clock_offset_or_held_parameters():
+    """Only the pose's own verdicts keep it from being measured again: a clock offset still `weak`
+    or held by the config, or a pose parameter the sensor type cannot see (a 2D laser's z, roll,
+    pitch: `not_estimated`), left a LiDAR's yaw with its guess's error after a figure-eight."""
+    cfg = config_from_dict({})
+    guess = T_from_vec6(np.array([0.05, 0.0, 1.15, 0.0, 0.0, 0.0]))
+    solved = T_from_vec6(np.array([0.05, 0.02, 1.15, 0.03, 0.0, 0.0]))
+    turning = _logs([[0.2] * 9], [10], guess)
+    for verdicts in (
+        {"time_offset_s": "weak"},
+        {"time_offset_s": "not_estimated"},
+        {"time_offset_s": "unobservable"},
+        {"z": "not_estimated", "roll": "not_estimated", "pitch": "not_estimated"},
+    ):
+        far = far_from_guess(turning, _solved_with(solved, verdicts), cfg)
+        assert set(far) == {"lidar"}, verdicts
+    # a pose parameter the data leave weak or undetermined still keeps the pose from it
+    for verdicts in ({"y": "weak"}, {"yaw": "unobservable", "time_offset_s": "observable"}):
+        assert far_from_guess(turning, _solved_with(solved, verdicts), cfg) == {}, verdicts
+
+
 @pytest.fixture(scope="module")
 def tight_fig8(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("tight_fig8")
