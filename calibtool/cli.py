@@ -18,7 +18,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from calibtool import __version__
-from calibtool.errors import EXIT_DEGENERATE, EXIT_FAILED, EXIT_NO_GAIN, CalibtoolError, one_line
+from calibtool.errors import EXIT_DEGENERATE, EXIT_FAILED, EXIT_NO_GAIN, CalibtoolError, OutputError, one_line
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -666,7 +666,7 @@ def plan_next_cmd(
     `calibtool simulate --motion PLAN.yaml` drives it.
 
     Exit status: 0 a plan, 0 converged, 9 no_gain; 8 cannot plan (no belief, failed solve, no free
-    space around the start); 2 a bad config or option.
+    space around the start); 5 the plan cannot be written there; 2 a bad config or option.
 
     Examples:
       calibtool plan-next runs/fig8 --out runs/fig8/PLAN.yaml
@@ -679,6 +679,11 @@ def plan_next_cmd(
     from calibtool.planning.plan_file import write_plan_file
 
     def body() -> str:
+        if not out.parent.is_dir():  # before the search, not after it
+            raise OutputError(
+                f"output directory {out.parent} for {out.name} does not exist; create it first "
+                "(plan-next writes the plan file and plan.png there)"
+            )
         with _Bar("plan-next", quiet or as_json) as bar:
             outcome = plan_next(
                 run,

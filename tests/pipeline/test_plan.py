@@ -172,6 +172,10 @@ def test_bad_input_one_line_errors(straight_run: Path, tmp_path: Path) -> None:
     res = runner.invoke(app, ["plan-next", str(no_belief), "--out", str(tmp_path / "p.yaml")])
     assert res.exit_code == 8 and "belief.npz" in res.output and "Traceback" not in res.output
     assert not (tmp_path / "p.yaml").exists()
+    # an --out in a directory that does not exist: said before the search, nothing written
+    res = runner.invoke(app, ["plan-next", str(straight_run), "--out", str(tmp_path / "nowhere" / "p.yaml")])
+    assert res.exit_code == 5 and "nowhere for p.yaml does not exist; create it first" in res.output
+    assert "candidates" not in res.output and not (tmp_path / "nowhere").exists()
 
 
 def test_a_start_closer_than_the_clearance_leaves_in_place(straight_run: Path, tmp_path: Path) -> None:
