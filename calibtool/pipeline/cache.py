@@ -5,10 +5,10 @@ each solve runs KISS-ICP and the plane extraction again over the old logs, with 
 entry is keyed by everything :func:`calibtool.pipeline.measure.measure_sensor` reads: the log's
 content (sha256 of its files, not its path), its place in the solve (the random generator's seed),
 the log's discovered setup, the effective configuration but its ``planning`` section, the guess,
-clock shift and deskew extrinsic it is measured with, and the tool's own source and dependency
-versions. So a hit returns what measuring again would, to the bit. A log whose reader lost a
-region is not stored (its losses come from reading it). An entry that cannot be read is measured
-again and replaced.
+clock shift, deskew extrinsic and deskew odometry bias it is measured with, and the tool's own
+source and dependency versions. So a hit returns what measuring again would, to the bit. A log
+whose reader lost a region is not stored (its losses come from reading it). An entry that cannot
+be read is measured again and replaced.
 """
 
 from __future__ import annotations
@@ -120,6 +120,7 @@ class FrontendCache:
         guess: np.ndarray | None,
         time_shift_s: float,
         deskew_extrinsic: np.ndarray | None,
+        deskew_odometry: Any = None,
     ) -> str:
         """Hex sha256 of everything the sensor's measurement depends on (see the module docstring)."""
         cfg_data = cfg.model_dump(mode="python", exclude={"planning"})
@@ -135,6 +136,7 @@ class FrontendCache:
             "guess": canonical(None if guess is None else np.asarray(guess, float)),
             "time_shift_s": canonical(float(time_shift_s)),
             "deskew": canonical(None if deskew_extrinsic is None else np.asarray(deskew_extrinsic, float)),
+            "deskew_odometry": canonical(deskew_odometry),
         }
         return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
 

@@ -60,6 +60,16 @@ MAP_POINTS_PER_KEYFRAME = 400
 
 
 @dataclass(frozen=True)
+class OdometryCorrection:
+    """A solved wheel-odometry bias (``model``'s parameters ``omega`` in its order, see
+    :mod:`calibtool.solver.odometry`) to integrate the raw wheel odometry with."""
+
+    model: str
+    omega: tuple[float, ...]
+    track_width_m: float | None = None
+
+
+@dataclass(frozen=True)
 class WheelOdometry:
     """The log's wheel odometry: stamps_ns (N,), T_odom_base (N, 4, 4); wheel angles (N, 2) rad
     [left, right] for the diff_drive model, else None."""
@@ -78,6 +88,45 @@ class WheelOdometry:
 
     def contains(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.bool_]:
         return (stamps_ns >= self.stamps_ns[0]) & (stamps_ns <= self.stamps_ns[-1])
+
+    def corrected(self, correction: OdometryCorrection) -> WheelOdometry:
+        """The same odometry integrated sample by sample with the bias ``correction`` (the solver's
+        own integration, :class:`calibtool.solver.odometry.OdometryIntegrator`), from the first
+        pose: planar poses at the same stamps. A LiDAR measured again deskews its sweeps with it:
+        the raw odometry's turn, 1 % off with a 1 % wrong track width, turned each sweep of a
+        4 Hz LiDAR on a figure-eight by a tenth of a degree too little or too much, and every
+        sensor's yaw came out 0.05 deg off (1.5 sigma) on noise-free logs."""
+        from calibtool.solver.odometry import OdometryIntegrator
+
+        n = len(self.stamps_ns)
+        if n < 2:
+            return self
+        t0, t1 = int(self.stamps_ns[0]), int(self.stamps_ns[-1])
+        if correction.model == "twist_scale":
+            inc = planar_increments(self, t0, t1)
+        elif self.wheel_angles_rad is not None:
+            inc = wheel_increments(self, t0, t1)
+        else:
+            return self
+        steps = OdometryIntegrator(correction.model, list(inc[:, None, :]), None, correction.track_width_m)
+        motion = steps.integrate(np.asarray(correction.omega, float))
+        T0 = self.T_odom_base[0]
+        th0 = float(np.arctan2(T0[1, 0], T0[0, 0]))
+        heading = th0 + np.concatenate([[0.0], np.cumsum(motion.theta)])
+        c, s = np.cos(heading[:-1]), np.sin(heading[:-1])
+        step_xy = np.column_stack(
+            [c * motion.t[:, 0] - s * motion.t[:, 1], s * motion.t[:, 0] + c * motion.t[:, 1]]
+        )
+        xy = T0[:2, 3] + np.concatenate([np.zeros((1, 2)), np.cumsum(step_xy, axis=0)])
+        T = np.tile(np.eye(4), (len(heading), 1, 1))
+        T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = (
+            np.cos(heading),
+            -np.sin(heading),
+            np.sin(heading),
+            np.cos(heading),
+        )
+        T[:, :2, 3], T[:, 2, 3] = xy, T0[2, 3]
+        return WheelOdometry(self.stamps_ns, T, self.wheel_angles_rad)
 
     def heading_at(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.float64]:
         """The base's unwrapped heading in odom, rad, linearly interpolated at ``stamps_ns``."""
@@ -449,6 +498,7 @@ def measure_sensor(
     time_shift_s: float = 0.0,
     deskew_extrinsic: NDArray[np.float64] | None = None,
     helpers: PlaneHelpers | None = None,
+    deskew_odometry: OdometryCorrection | None = None,
 ) -> SensorMeasurements:
     """KISS-ICP, keyframes, planes and the initial extrinsic of one sensor.
 
@@ -457,6 +507,8 @@ def measure_sensor(
     time_shift_s: the sensor's clock offset as known, added to its stamps before measuring.
     deskew_extrinsic: a solved extrinsic to deskew the sweeps with, through the wheel odometry,
     instead of the sensor's own odometry (``frontend.reseed.deskew_with_wheels``).
+    deskew_odometry: the solved odometry bias that wheel odometry is corrected with first (None:
+    the raw odometry).
     helpers: where other processes take the keyframe clouds of a KISS-ICP sensor to extract their
     planes (:func:`measure_sensors`); the same planes as extracted here.
     """
@@ -480,7 +532,12 @@ def measure_sensor(
     map_points: dict[int, NDArray[np.float32]] = {}
     guess_turns: list[float] = []  # per keyframe sweep deskewed by the wheels through X0: its turn, rad
     wheel_sensor = sensor_pose_function(base_at, X0)
-    wheel_deskew = None if deskew_extrinsic is None else sensor_pose_function(base_at, deskew_extrinsic)
+    wheel_deskew = None
+    if deskew_extrinsic is not None:
+        deskew_base_at = (
+            base_at if deskew_odometry is None else odom.corrected(deskew_odometry).pose_function()
+        )
+        wheel_deskew = sensor_pose_function(deskew_base_at, deskew_extrinsic)
     extract = _plane_extractor(setup, cfg)
     handing = helpers
 
@@ -638,6 +695,7 @@ def measure_sensors(
     done: SensorDone | None = None,
     deskew_extrinsics: Mapping[str, NDArray[np.float64]] | None = None,
     known: Mapping[str, SensorMeasurements] | None = None,
+    deskew_odometry: OdometryCorrection | None = None,
 ) -> dict[str, SensorMeasurements]:
     """:func:`measure_sensor` for every sensor of ``setup`` (keys in its order), ``jobs`` at once.
 
@@ -668,7 +726,9 @@ def measure_sensors(
         for j in todo:
             s = sensors[j]
             guess, shift = guesses.get(s.name), time_shifts_s.get(s.name, 0.0)
-            out[j] = measure_sensor(log, cfg, s, odom, rngs[j], guess, shift, deskew.get(s.name))
+            out[j] = measure_sensor(
+                log, cfg, s, odom, rngs[j], guess, shift, deskew.get(s.name), deskew_odometry=deskew_odometry
+            )
             if done is not None:
                 done(len(out), s.name)
         return {s.name: out[j] for j, s in enumerate(sensors)}
@@ -677,7 +737,7 @@ def measure_sensors(
     helpers = {j: PlaneHelpers.make(ctx) for j in order if needs_sensor_odometry(sensors[j], cfg)}
     # the sensors first (KISS-ICP's first), then a helper per KISS-ICP sensor for the idle workers
     tasks = [(j, False) for j in order] + [(j, True) for j in helpers]
-    _FORKED[:] = [(path, cfg, sensors, odom, rngs, guesses, time_shifts_s, deskew, helpers)]
+    _FORKED[:] = [(path, cfg, sensors, odom, rngs, guesses, time_shifts_s, deskew, helpers, deskew_odometry)]
     try:
         with ctx.Pool(jobs) as pool:
             for j, m in pool.imap_unordered(_measure_forked, tasks):
@@ -692,7 +752,7 @@ def measure_sensors(
 
 
 def _measure_forked(task: tuple[int, bool]) -> tuple[int, SensorMeasurements | None]:
-    path, cfg, sensors, odom, rngs, guesses, shifts, deskew, helpers = _FORKED[0]
+    path, cfg, sensors, odom, rngs, guesses, shifts, deskew, helpers, deskew_odometry = _FORKED[0]
     j, helping = task
     s = sensors[j]
     if helping:
@@ -709,6 +769,7 @@ def _measure_forked(task: tuple[int, bool]) -> tuple[int, SensorMeasurements | N
             shifts.get(s.name, 0.0),
             deskew.get(s.name),
             helpers.get(j),
+            deskew_odometry,
         )
         m.losses = list(log.losses)
     return j, m

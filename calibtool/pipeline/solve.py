@@ -31,6 +31,7 @@ from calibtool.pipeline.cache import FrontendCache, log_digest
 from calibtool.pipeline.discover import LogSetup, discover
 from calibtool.pipeline.measure import (
     LogMeasurements,
+    OdometryCorrection,
     WheelOdometry,
     held_pose_params,
     load_wheel_odometry,
@@ -92,13 +93,15 @@ def measure_logs(
     deskew_extrinsics: Mapping[str, NDArray[np.float64]] | None = None,
     cache: FrontendCache | None = None,
     sha256_by_file: Mapping[str, str] | None = None,
+    deskew_odometry: OdometryCorrection | None = None,
 ) -> list[LogMeasurements]:
     """Run the front end on every log; the first log decides the sensors when the config has none.
 
     guesses: per sensor name, the extrinsic the front end works with instead of the log's guess
     (see :func:`calibtool.pipeline.measure.measure_sensor`). time_shifts_s: per sensor name, the
     clock offset its stamps are moved by before measuring. deskew_extrinsics: per sensor name, a
-    solved extrinsic its sweeps are deskewed with through the wheel odometry. jobs: sensors
+    solved extrinsic its sweeps are deskewed with through the wheel odometry, corrected by the
+    solved bias ``deskew_odometry`` (None: the raw odometry). jobs: sensors
     measured at once, each in a forked process of its own
     (:func:`calibtool.pipeline.measure.measure_sensors`); the result does not depend on it.
     cache: sensors measured before with the same inputs are taken from it, and those measured
@@ -136,6 +139,7 @@ def measure_logs(
                         (guesses or {}).get(sensor.name),
                         (time_shifts_s or {}).get(sensor.name, 0.0),
                         (deskew_extrinsics or {}).get(sensor.name),
+                        deskew_odometry if sensor.name in (deskew_extrinsics or {}) else None,
                     )
                     hit = cache.load(keys[sensor.name])
                     if hit is not None:
@@ -153,6 +157,7 @@ def measure_logs(
                 done,
                 deskew_extrinsics,
                 known,
+                deskew_odometry,
             )
             losses = log_losses(log, measured)
             if cache is not None and not losses:  # a log with losses is measured by reading it
@@ -496,6 +501,16 @@ def deskew_extrinsics(out: SolveOutput, cfg: CalibConfig) -> dict[str, NDArray[n
     }
 
 
+def deskew_odometry(problem: sp.CalibProblem, out: SolveOutput) -> OdometryCorrection:
+    """The solved odometry bias that a LiDAR measured again deskews its sweeps with, through the
+    wheel odometry and :func:`deskew_extrinsics` (the raw odometry's turn carried a 1 % wrong
+    track width into every sweep of a 4 Hz LiDAR on a figure-eight: ``WheelOdometry.corrected``)."""
+    odo = problem.odometry
+    return OdometryCorrection(
+        odo.model, tuple(float(out.odometry.params[n]) for n in odo.param_names), odo.track_width_m
+    )
+
+
 # -- the result ----------------------------------------------------------------------------
 
 
@@ -767,9 +782,12 @@ def solve_logs(
         shifts: Mapping[str, float] | None,
         what: str,
         deskew: Mapping[str, NDArray[np.float64]] | None = None,
+        deskew_odo: OdometryCorrection | None = None,
     ) -> tuple[list[LogMeasurements], sp.CalibProblem, SolveOutput, list[_LogIndex]]:
         fe_cfg = cfg if guesses is None and shifts is None else remeasure_config(cfg)
-        logs = measure_logs(log_paths, fe_cfg, progress, guesses, shifts, jobs, deskew, cache, sha256_by_file)
+        logs = measure_logs(
+            log_paths, fe_cfg, progress, guesses, shifts, jobs, deskew, cache, sha256_by_file, deskew_odo
+        )
         t1 = time.perf_counter()
         progress(0.9, what)
         problem, indices = build_problem(logs, cfg)
@@ -788,8 +806,13 @@ def solve_logs(
         progress(0.5, f"measuring again from the solution: {', '.join(sorted({*far, *shifts}))}")
         known = {n: s.time_shift_s for n, s in logs[0].sensors.items() if s.time_shift_s}
         guesses = {n: s.guess for n, s in logs[0].sensors.items() if s.guess is not None}
+        deskew = deskew_extrinsics(out, cfg)
         logs, problem, out, indices = measure_and_solve(
-            {**guesses, **far}, {**known, **shifts}, "solving again", deskew_extrinsics(out, cfg)
+            {**guesses, **far},
+            {**known, **shifts},
+            "solving again",
+            deskew,
+            deskew_odometry(problem, out) if deskew else None,
         )
         rounds += 1
         if out.status == "failed" or rounds >= max_rounds:
