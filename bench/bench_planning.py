@@ -582,6 +582,44 @@ def prediction_ratios(cell: Cell) -> list[float]:
     return out
 
 
+def final_errors_over_sigma(cells: list[Cell]) -> dict[str, list[float]]:
+    """Per parameter label, true error / sigma of each cell's last solve with status ok."""
+    out: dict[str, list[float]] = {}
+    for c in cells:
+        last = next((s for s in reversed(c.steps) if s.get("status") == "ok"), None)
+        if last is None:
+            continue
+        for label, e in (last.get("error") or {}).items():
+            sg = (last.get("sigma") or {}).get(label)
+            if e is not None and sg:
+                out.setdefault(label, []).append(float(e) / float(sg))
+    return out
+
+
+def honesty(cells: list[Cell]) -> tuple[dict[str, Any], str]:
+    """The last ok solves against their truth: beyond 3 sigma, and the yaws' mean error / sigma
+    (a mean far from 0 with many cells is a bias the seeds share, not noise)."""
+    z = final_errors_over_sigma(cells)
+    every = [v for vs in z.values() for v in vs]
+    yaws = {k: v for k, v in z.items() if k.endswith(".yaw")}
+    out: dict[str, Any] = {
+        "parameters": len(every),
+        "beyond_3_sigma": int(sum(abs(v) > 3 for v in every)),
+        "yaw_mean_error_over_sigma": {k: float(np.mean(v)) for k, v in sorted(yaws.items())},
+        "yaw_rms_error_over_sigma": {
+            k: float(np.sqrt(np.mean(np.square(v)))) for k, v in sorted(yaws.items())
+        },
+    }
+    cells_n = max((len(v) for v in yaws.values()), default=0)
+    mean, rms = out["yaw_mean_error_over_sigma"], out["yaw_rms_error_over_sigma"]
+    per_yaw = ", ".join(f"{k.split('.')[0]} {mean[k]:+.2f} ({rms[k]:.2f})" for k in sorted(yaws))
+    text = (
+        f"  last ok solves ({cells_n} cells): {out['beyond_3_sigma']} of {out['parameters']} "
+        f"parameters beyond 3 sigma; yaw error/sigma mean (RMS): {per_yaw}"
+    )
+    return out, text
+
+
 def median_inf(values: list[float | None]) -> float:
     """Median with failures (None) counted as infinitely long."""
     if not values:
@@ -637,7 +675,9 @@ def summarize(cells: list[Cell]) -> tuple[dict[str, Any], list[str]]:
             ):
                 if other in w_out:
                     extra[f"plan_next_over_{other}"] = pn / w_out[other]["median_time_s"]
-        out[world] = {"methods": w_out, **extra}
+        world_cells = [c for c in cells if c.world == world and not c.full]
+        honest, honest_text = honesty(world_cells)
+        out[world] = {"methods": w_out, **extra, "final_solves": honest}
         title = f"{world}: median driving until converged (failures count as infinite)"
         header = ["method", "cells", "success", "median s", "median m", "stops", "early stops"]
         text.append(table(header, rows, title))
@@ -647,6 +687,7 @@ def summarize(cells: list[Cell]) -> tuple[dict[str, Any], list[str]]:
                 f"; {k.replace('_', ' ')} {v:.2f}" for k, v in extra.items() if k != "best_fixed_recipe"
             )
         )
+        text.append(honest_text)
     ratios = [r for c in cells for r in prediction_ratios(c)]
     if ratios:
         lo, hi = PREDICTION_BAND
@@ -662,6 +703,21 @@ def summarize(cells: list[Cell]) -> tuple[dict[str, Any], list[str]]:
             f"[{lo}, {hi}], median {np.median(ratios):.2f}"
         )
     return out, text
+
+
+def print_summary(path: Path) -> int:
+    """The summary tables of a result file written earlier (cells as they ended)."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        cells = [
+            Cell(c["world"], c["method"], int(c["seed"]), bool(c["full_resolution"]), c["steps"], c["stop"])
+            for c in data["cells"]
+        ]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise SystemExit(f"{path}: not a result file of bench_planning.py ({err})") from None
+    print(f"{path}: {len(cells)} cells; settings {json.dumps(data.get('settings', {}))}")
+    print("\n" + "\n\n".join(summarize(cells)[1]))
+    return 0
 
 
 def main() -> int:
@@ -701,7 +757,16 @@ def main() -> int:
         "measurements for its later solves, as `calibtool batch --cache`; the results are the same)",
     )
     ap.add_argument("--out", type=Path, default=Path("bench/results/planning.json"), help="result file")
+    ap.add_argument(
+        "--summarize",
+        type=Path,
+        default=None,
+        metavar="RESULT.json",
+        help="print the tables of a result file this script wrote (this code's summary), run nothing",
+    )
     args = ap.parse_args()
+    if args.summarize is not None:
+        return print_summary(args.summarize)
     worlds = [w for w in args.worlds.split(",") if w]
     methods = [m for m in args.methods.split(",") if m]
     for label, got, known in (("world", worlds, WORLDS), ("method", methods, METHODS)):
