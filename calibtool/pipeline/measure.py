@@ -93,9 +93,10 @@ class WheelOdometry:
         """The same odometry integrated sample by sample with the bias ``correction`` (the solver's
         own integration, :class:`calibtool.solver.odometry.OdometryIntegrator`), from the first
         pose: planar poses at the same stamps. A LiDAR measured again deskews its sweeps with it:
-        the raw odometry's turn, 1 % off with a 1 % wrong track width, turned each sweep of a
-        4 Hz LiDAR on a figure-eight by a tenth of a degree too little or too much, and every
-        sensor's yaw came out 0.05 deg off (1.5 sigma) on noise-free logs."""
+        the raw odometry's turn, 1 % off with a 1 % wrong track width, turned each 11 deg sweep of
+        a 4 Hz LiDAR on a figure-eight a tenth of a degree too little or too much, which left its
+        clock offset 1.4 ms off and the depth cameras' yaws 0.03 deg on noise-free hall logs
+        (``bench/probe_lidar_sweep.py --hall-cell``)."""
         from calibtool.solver.odometry import OdometryIntegrator
 
         n = len(self.stamps_ns)
@@ -118,13 +119,9 @@ class WheelOdometry:
             [c * motion.t[:, 0] - s * motion.t[:, 1], s * motion.t[:, 0] + c * motion.t[:, 1]]
         )
         xy = T0[:2, 3] + np.concatenate([np.zeros((1, 2)), np.cumsum(step_xy, axis=0)])
+        ch, sh = np.cos(heading), np.sin(heading)
         T = np.tile(np.eye(4), (len(heading), 1, 1))
-        T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = (
-            np.cos(heading),
-            -np.sin(heading),
-            np.sin(heading),
-            np.cos(heading),
-        )
+        T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = ch, -sh, sh, ch
         T[:, :2, 3], T[:, 2, 3] = xy, T0[2, 3]
         return WheelOdometry(self.stamps_ns, T, self.wheel_angles_rad)
 
