@@ -681,8 +681,9 @@ def summarize(cells: list[Cell]) -> tuple[dict[str, Any], list[str]]:
         title = f"{world}: median driving until converged (failures count as infinite)"
         header = ["method", "cells", "success", "median s", "median m", "stops", "early stops"]
         text.append(table(header, rows, title))
+        ran = any(k in RECIPES for k in w_out)
         text.append(
-            f"  best fixed recipe: {best or 'none converged'}"
+            f"  best fixed recipe: {best or ('none converged' if ran else 'none run')}"
             + "".join(
                 f"; {k.replace('_', ' ')} {v:.2f}" for k, v in extra.items() if k != "best_fixed_recipe"
             )
