@@ -366,3 +366,12 @@ class FrontendConfig(Strict):
     association: AssociationSettings = Field(default_factory=AssociationSettings)
     handeye: HandEyeSettings = Field(default_factory=HandEyeSettings)
     motion_factors: MotionFactorSettings = Field(default_factory=MotionFactorSettings)
+    sweep_deskew: Literal["auto", "wheels"] = Field(
+        default="auto",
+        description="what deskews a LiDAR's sweeps on the first pass: auto = its own odometry where it "
+        "agrees with the wheels over the sweep, else the wheel odometry through the guess; wheels = the "
+        "wheel odometry through the guess always (a log that turned is then measured again through its "
+        "solution, frontend.reseed.turning_sweep_rad). After a square of -90 degree spins in the "
+        "simulated room, auto left every sensor's y -3 to -4.8 mm off at 3.1-3.6 sigma and wheels within "
+        "0.8 mm, but one depth camera's x 6.2 mm off at 4 sigma (docs/observability.md)",
+    )

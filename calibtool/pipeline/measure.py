@@ -541,7 +541,7 @@ def measure_sensor(
     def take(cloud: PointCloud, own_at: PoseFunction | None) -> None:
         """Planes and map points of a keyframe's cloud."""
         if wheel_deskew is None:
-            P, turn = _deskewed(cloud, own_at, wheel_sensor)
+            P, turn = _deskewed(cloud, own_at if fe.sweep_deskew == "auto" else None, wheel_sensor)
             if turn is not None:  # through the guess
                 guess_turns.append(turn)
         else:

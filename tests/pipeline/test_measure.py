@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from calibtool.config import config_from_dict
+from calibtool.errors import ConfigError
 from calibtool.io import Loss, LostTopic, open_log
 from calibtool.pipeline.discover import discover
 from calibtool.pipeline.measure import (
@@ -197,6 +198,14 @@ def test_sweeps_the_wheels_deskew_through_the_guess_keep_their_turn(monkeypatch)
     turns = wheels.guess_deskew_turns_rad
     assert len(turns) == len(wheels.keyframe_stamps_ns)  # every keyframe sweep, through the guess
     assert np.all(turns >= 0) and turns.max() > np.radians(5)  # it spins at 0.8 rad/s over 0.25 s sweeps
+    monkeypatch.undo()
+    # frontend.sweep_deskew: wheels deskews every sweep through the guess, whatever the own odometry says
+    log, cfg, setup, odom = _front_end({"frontend": {"sweep_deskew": "wheels"}})
+    with log:
+        chosen = measure_sensor(log, cfg, re05, odom, np.random.default_rng(0))
+    assert np.allclose(chosen.guess_deskew_turns_rad, turns, atol=1e-12)
+    with pytest.raises(ConfigError, match="sweep_deskew"):
+        config_from_dict({"frontend": {"sweep_deskew": "own"}})
     log, cfg, setup, odom = _front_end({})
     with log:
         solved = measure_sensor(
