@@ -7,9 +7,10 @@ radius and track biases, which the solve estimates). Then solves both logs twice
 (clock offsets estimated) and with every clock offset held at its true 0 (a config with
 `time_offset: {estimate: false}`), and prints the LiDAR's yaw error against its sigma. An error of
 several sigma on such a log is the solver's own (no noise to blame); the planning benchmark's
-reduced LiDAR (4 Hz, 200 azimuth steps) is the first row. `--hall-cell` drives on as one of that
-benchmark's hall cells did (a spin, 7.9 m to the south wall, a figure-eight there, a spin and half
-a metre: four logs), after which the depth cameras' yaws are determined too.
+reduced LiDAR (4 Hz, 200 azimuth steps; its 2 mm point quantum left out) is the first row.
+`--hall-cell` drives on as one of that benchmark's hall cells did (a spin, 7.9 m to the south
+wall, a figure-eight there, a spin and half a metre: four logs), after which the depth cameras'
+yaws are determined too.
 
 Usage (from the project root):
     .venv/bin/python bench/probe_lidar_sweep.py --work /tmp/sweep

@@ -54,6 +54,7 @@ from calibtool.geometry import (
 from calibtool.io import Log, Loss, load_joint_states, load_odometry, load_tf_odometry, open_log
 from calibtool.model import PlaneObs, PointCloud
 from calibtool.pipeline.discover import LogSetup, SensorSetup
+from calibtool.solver.odometry import OdometryIntegrator
 
 Progress = Callable[[float, str], None]
 MAP_POINTS_PER_KEYFRAME = 400
@@ -97,8 +98,6 @@ class WheelOdometry:
         a 4 Hz LiDAR on a figure-eight a tenth of a degree too little or too much, which left its
         clock offset 1.4 ms off and the depth cameras' yaws 0.03 deg on noise-free hall logs
         (``bench/probe_lidar_sweep.py --hall-cell``)."""
-        from calibtool.solver.odometry import OdometryIntegrator
-
         n = len(self.stamps_ns)
         if n < 2:
             return self
