@@ -33,6 +33,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import ROOT, finish, machine, table
 from _loop import compose, end_pose_in_odom
+from bench_real_conditions import REDUCED
 
 WORLD = "hall"
 DRIVES: tuple[dict[str, Any], ...] = (
@@ -78,7 +79,7 @@ FIXED_OFFSETS = """sensors:
 def noise_free(rate_hz: float, azimuth_steps: int) -> dict[str, Any]:
     """Robot overrides: every noise source off (not the wheels' biases), the LiDAR at ``rate_hz``
     with ``azimuth_steps``, the depth cameras at the planning benchmark's reduced rates."""
-    quiet_rgbd = {"depth_noise_per_m": 0.0, "dropout": 0.0, "rate_hz": 5.0}
+    quiet = {"depth_noise_per_m": 0.0, "dropout": 0.0}
     return {
         "sensors": {
             "re05": {
@@ -87,8 +88,8 @@ def noise_free(rate_hz: float, azimuth_steps: int) -> dict[str, Any]:
                 "rate_hz": rate_hz,
                 "azimuth_steps": azimuth_steps,
             },
-            "kinect": {**quiet_rgbd, "resolution": [40, 30]},
-            "xtion": {**quiet_rgbd, "resolution": [32, 24]},
+            "kinect": {**REDUCED["kinect"], **quiet},
+            "xtion": {**REDUCED["xtion"], **quiet},
         },
         "drive": {"encoder": {"ticks_per_rev": 4096, "increment_noise_frac": 0.0}},
     }

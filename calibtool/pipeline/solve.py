@@ -501,7 +501,7 @@ def deskew_extrinsics(out: SolveOutput, cfg: CalibConfig) -> dict[str, NDArray[n
     }
 
 
-def deskew_odometry(problem: sp.CalibProblem, out: SolveOutput) -> OdometryCorrection:
+def solved_odometry_correction(problem: sp.CalibProblem, out: SolveOutput) -> OdometryCorrection:
     """The solved odometry bias that a LiDAR measured again deskews its sweeps with, through the
     wheel odometry and :func:`deskew_extrinsics` (the raw odometry's turn carried a 1 % wrong
     track width into every sweep of a 4 Hz LiDAR on a figure-eight: ``WheelOdometry.corrected``)."""
@@ -812,7 +812,7 @@ def solve_logs(
             {**known, **shifts},
             "solving again",
             deskew,
-            deskew_odometry(problem, out) if deskew else None,
+            solved_odometry_correction(problem, out) if deskew else None,
         )
         rounds += 1
         if out.status == "failed" or rounds >= max_rounds:

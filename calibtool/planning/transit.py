@@ -91,8 +91,9 @@ def transit_items(
     less. In the hall's closed loop (bench/bench_planning.py, ten seeds) every cell whose transit
     backed up 7.8-7.9 m ended with all three sensors' yaws 0.05-0.15 deg off in the same direction
     (up to 4 sigma; plan-next said converged, the truth was 1.1-1.5 tolerances out), the cells that
-    drove there forwards within 0.10 deg: the solve's yaws after a long reverse drive are not what
-    their sigmas say (not explained yet, docs/planning.md), so a plan does not ask for one."""
+    drove there forwards within 0.10 deg. Two causes of that shared yaw, in how a LiDAR is measured
+    again, were fixed since; whether a reverse drive adds one of its own was not measured again
+    (docs/observability.md, "Known limits"), so a plan does not ask for one."""
     dx, dy = np.asarray(goal_xy, float) - np.asarray(start_xy, float)
     dist = float(math.hypot(dx, dy))
     turn = math.remainder(math.atan2(dy, dx) - start_yaw_rad, math.tau)
